@@ -23,9 +23,35 @@ def wrap(a):
     return (a + 0.5) % 1.0 - 0.5
 
 
-def interior(g, cam, erode=3, min_cos=0.3):
-    """Foreground pixels at least ``erode`` px from the background, not grazing."""
+def footprint(g, cam):
+    """World size of one pixel at each pixel's position (perspective or parallel)."""
+    h = g["mask"].shape[0]
+    if cam.parallel_projection:
+        return np.full(g["mask"].shape, 2.0 * cam.parallel_scale / h)
+    dist = np.linalg.norm(np.nan_to_num(g["position"]) - np.asarray(cam.position), axis=-1)
+    return dist * 2.0 * np.tan(np.radians(cam.view_angle) / 2.0) / h
+
+
+def interior(g, cam, erode=3, min_cos=0.3, jump=3.0):
+    """Foreground pixels at least ``erode`` px from any silhouette, not grazing.
+
+    A silhouette is the border with the background or with another surface piece: a
+    neighbour whose position jumps by more than ``jump`` footprints (divided by the cosine of
+    the view angle, at least ``min_cos``), such as a vessel passing in front of another one.
+    Differences across such borders do not measure the parameterization of either surface.
+    """
+    p = np.nan_to_num(g["position"])
+    view = np.asarray(cam.position) - p
+    view /= np.maximum(np.linalg.norm(view, axis=-1, keepdims=True), 1e-12)
+    cosv = np.abs(np.einsum("ijc,ijc->ij", np.nan_to_num(g["normal"]), view))
+    reach = jump * footprint(g, cam) / np.maximum(cosv, min_cos)
     m = g["mask"].copy()
+    bx = np.linalg.norm(p[:, 1:] - p[:, :-1], axis=-1) > reach[:, 1:]
+    by = np.linalg.norm(p[1:] - p[:-1], axis=-1) > reach[1:]
+    m[:, 1:] &= ~bx
+    m[:, :-1] &= ~bx
+    m[1:] &= ~by
+    m[:-1] &= ~by
     for _ in range(erode):
         e = m.copy()
         e[1:, :] &= m[:-1, :]
@@ -34,23 +60,34 @@ def interior(g, cam, erode=3, min_cos=0.3):
         e[:, :-1] &= m[:, 1:]
         e[0, :] = e[-1, :] = e[:, 0] = e[:, -1] = False
         m = e
-    view = np.asarray(cam.position) - np.nan_to_num(g["position"])
-    view /= np.linalg.norm(view, axis=-1, keepdims=True)
-    cosv = np.abs(np.einsum("ijc,ijc->ij", np.nan_to_num(g["normal"]), view))
     return m & (cosv > min_cos)
 
 
 def quality(g, cam, U, V):
-    """Mean angle (deg) between grad U and the guide, CV and median of the world period."""
+    """Mean angle (deg) between grad U and the guide, CV and median of the world period.
+
+    Gradients are sign-aligned central differences (pitfall P5): the guide's sign is
+    arbitrary per pixel and the solver conjugates a neighbour's phase where the two guides
+    disagree, so a neighbour's U (or V) counts as -U there, exactly as in the solver.
+    """
     sel = interior(g, cam)[1:-1, 1:-1]
     out = {}
     p = g["position"]
     dpx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2
     dpy = (p[2:, 1:-1] - p[:-2, 1:-1]) / 2
-    gx, gy = g["guide"][1:-1, 1:-1, 0], g["guide"][1:-1, 1:-1, 1]
+    G = g["guide"]
+    gc = G[1:-1, 1:-1]
+    gx, gy = gc[..., 0], gc[..., 1]
+    right, left = (slice(1, -1), slice(2, None)), (slice(1, -1), slice(None, -2))
+    up, down = (slice(2, None), slice(1, -1)), (slice(None, -2), slice(1, -1))
+
+    def aligned(F, sl):
+        flip = np.einsum("ijc,ijc->ij", G[sl], gc) < 0
+        return np.where(flip, -F[sl], F[sl])
+
     for name, F, (ex, ey) in (("U", U, (gx, gy)), ("V", V, (-gy, gx))):
-        fx = wrap(F[1:-1, 2:] - F[1:-1, :-2]) / 2
-        fy = wrap(F[2:, 1:-1] - F[:-2, 1:-1]) / 2
+        fx = wrap(aligned(F, right) - aligned(F, left)) / 2
+        fy = wrap(aligned(F, up) - aligned(F, down)) / 2
         gn = np.hypot(fx, fy)
         ok = sel & (gn > 1e-6)
         if name == "U":
@@ -61,6 +98,7 @@ def quality(g, cam, U, V):
         per = (foot / np.maximum(gn, 1e-12))[ok]
         out["cv_" + name] = float(per.std() / per.mean())
         out["period_" + name] = float(np.median(per))
+    out["pixels"] = int(sel.sum())
     return out
 
 
@@ -196,6 +234,44 @@ def test_quality_crossing_cylinders(scenes):
     print(f"cross: {q}")
     assert q["angle"] < 10.0
     assert q["period_U"] == pytest.approx(per, rel=0.05)
+
+
+@pytest.fixture(scope="module")
+def liver_sdf():
+    import vesselvtk as vv
+
+    tree = vv.samples.liver_tree(n_edges=1000)
+    return tree, vv.SkeletonSDF(tree, resolution=192)
+
+
+@pytest.mark.parametrize("zoom", [1.0, 3.0])
+def test_quality_liver_sample(liver_sdf, zoom):
+    """The issue's alignment and regularity targets on the real 1000-edge sample, through the
+    whole device frame pipeline (S3 trace, S4 guide, S5 with the screen lift), 512^2."""
+    from vesselvtk.render.cli_pattern import screen_period
+    from vesselvtk.render.frame import FramePipeline
+    from vesselvtk.render.view3d import default_camera as view_camera
+
+    tree, sdf = liver_sdf
+    size = (512, 512)
+    cam = view_camera(tree.surface_bounds, size, elevation=20, zoom=zoom)
+    period = screen_period(cam, tree)
+    fp = FramePipeline(sdf, size=size, period=period)
+    for _ in range(3):
+        img = fp.render(cam)
+    shape = (size[1], size[0])
+    g = {k: np.asarray(img.point_data[k]).reshape(*shape, -1)
+         for k in ("position", "normal", "guide")}
+    g["mask"] = np.asarray(img.point_data["mask"]).reshape(shape) > 0
+    U = np.asarray(img.point_data["U"]).reshape(shape)
+    V = np.asarray(img.point_data["V"]).reshape(shape)
+    q = quality(g, cam, U, V)
+    print(f"liver sample zoom {zoom}, period {period:.3f} mm: {q}")
+    assert q["pixels"] > 500
+    assert q["angle"] < 10.0
+    assert q["cv_U"] < 0.25
+    assert q["cv_V"] < 0.35          # V (around the vessels) is less regular at junctions
+    assert q["period_U"] == pytest.approx(period, rel=0.1)
 
 
 def test_redblack_converges_faster_than_jacobi(scenes):
