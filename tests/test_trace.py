@@ -256,3 +256,58 @@ def test_fine_grid_exact_bound_is_lower_bound(small, fk):
     assert np.all(g1.bound[sel] <= ex + 1e-4 * diag)
     assert np.all(g1.bound >= g0.bound)
     assert g1.bound.mean() > g0.bound.mean()
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_tile_culling_is_conservative(small, parallel):
+    """Per-tile culling (kernel "grid"): every hit lies past its tile's ray start, the rays of
+    a culled tile stay farther than the band from the surface (sampled along each ray with
+    the exact distance), and the culled tracer draws what the unculled one draws."""
+    import dataclasses
+
+    import pyopencl as cl
+
+    from vesselvtk.geometry import exact_sdf
+
+    tree, sdf = small
+    size = (96, 80)
+    cam = default_camera(sdf.bounds, size, azimuth=30, elevation=10, zoom=2.0)
+    if parallel:
+        cam = dataclasses.replace(cam, parallel_projection=True,
+                                  parallel_scale=0.25 * (sdf.bounds[1] - sdf.bounds[0]))
+    a = Tracer(sdf, size, cull_band=None)
+    b = Tracer(sdf, size)
+    assert b.cull_band == 8.0
+    a.run(cam)
+    b.run(cam)
+    ra, rb = a.read(), b.read()
+    ntx, nty = -(-size[0] // 4), -(-size[1] // 4)
+    tt = np.empty(ntx * nty, np.float32)
+    cl.enqueue_copy(sdf.runtime.queue, tt, b._tile_t)
+    j, i = np.divmod(np.arange(size[0] * size[1]), size[0])
+    tile = tt[(i // 4) + ntx * (j // 4)]
+    hit = rb["segment"] >= 0
+    assert 100 < hit.sum() and (tt > 1e37).any()
+    assert np.all(tile[hit] <= rb["t"][hit])
+    assert np.all(tile[ra["segment"] >= 0] <= ra["t"][ra["segment"] >= 0])
+    # rays of culled tiles: the exact distance along them stays above the band
+    o, d = cam.rays()
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    culled = np.flatnonzero(tile > 1e37)
+    pick = np.random.default_rng(0).choice(culled, min(60, culled.size), replace=False)
+    lo, hi = np.asarray(sdf.origin), np.asarray(sdf.origin) + np.asarray(sdf.spacing) * (
+        np.asarray(sdf.dims) - 1)
+    ts = np.linspace(0, np.linalg.norm(hi - lo) + np.linalg.norm(o[0] - (lo + hi) / 2), 300)
+    pts = o[pick, None, :] + ts[None, :, None] * d[pick, None, :]
+    inside = np.all((pts >= lo) & (pts <= hi), axis=-1)
+    dist = exact_sdf(tree, pts[inside])[0]
+    fp0, fp1 = float(b._cull_host[5]), float(b._cull_host[6])
+    band = 8.0 * (fp0 + fp1 * np.broadcast_to(ts, inside.shape)[inside])
+    assert np.all(dist > band * 0.999), float((dist - band).min())
+    # the same picture as without culling, up to the silhouette pixels
+    ma, mb = ra["segment"] >= 0, rb["segment"] >= 0
+    zone = _silhouette_zone(ma.reshape(size[1], size[0]),
+                            np.where(ma, ra["t"], np.nan).reshape(size[1], size[0])).ravel()
+    assert np.all((ma == mb) | zone)
+    both = ma & mb & ~zone
+    assert np.median(np.abs(ra["t"][both] - rb["t"][both])) < 1e-3

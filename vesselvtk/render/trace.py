@@ -46,7 +46,9 @@ GRID_NEAR = 0.5  # kernel "grid": exact steps where the cell bound is below this
 GRID2_CAP = 8.0  # kernel "grid2": exact distances at empty fine cell centres up to this many |h|
 GRID2_OMEGA = 1.3  # kernel "grid2": over-relaxation of the steps (1: off)
 GRID3_QCUT = (16, 6)  # kernel "grid3": hand-off after >= 16 iterations once <= 6 lanes march
-GRID3_CHUNK_ITEMS = 64  # kernel "grid3": work-items of the queue pass (chunks fetched dynamically)
+GRID3_CHUNK_ITEMS = 64
+CULL_BAND = 8.0  # kernels grid/grid2: per-tile culling keeps dmin exact below 8 px footprints
+_BIG_F32 = 3.0e38  # VV_BIG  # kernel "grid3": work-items of the queue pass (chunks fetched dynamically)
 
 
 class FineGrid:
@@ -214,6 +216,28 @@ def camera_coefficients(cam: Camera, origin) -> np.ndarray:
     return c.astype(np.float32)
 
 
+def cull_coefficients(cam: Camera, origin) -> np.ndarray:
+    """The 20 floats of ``tile_cull`` (``kernels/trace_grid.cl``), local coordinates: the
+    view-depth row (0 on the near plane), the largest ray length per unit of view depth
+    (image corners), the pixel footprint ``FP0 + FP1 t`` and rows 0, 1, 3 of the local
+    view-projection matrix."""
+    c = camera_coefficients(cam, origin).astype(np.float64)
+    vp = cam.view_projection @ np.array([[1, 0, 0, origin[0]], [0, 1, 0, origin[1]],
+                                         [0, 0, 1, origin[2]], [0, 0, 0, 1.0]])
+    v = np.asarray(cam.focal_point, float) - np.asarray(cam.position, float)
+    v /= np.linalg.norm(v)
+    out = np.zeros(20)
+    out[0:3], out[3] = v, -float(v @ c[0:3])
+    kedge = 1.0
+    for x in (-1.0, 1.0):
+        for y in (-1.0, 1.0):
+            d = c[9:12] + x * c[12:15] + y * c[15:18]
+            kedge = max(kedge, float(np.linalg.norm(d) / max(d @ v, 1e-12)))
+    out[4], out[5], out[6] = kedge * (1 + 1e-4), c[26], c[27]
+    out[8:12], out[12:16], out[16:20] = vp[0], vp[1], vp[3]
+    return out.astype(np.float32)
+
+
 class Tracer:
     """Device-resident hybrid sphere tracer: output buffers allocated once, re-used per
     frame; a frame uploads only the camera (128 bytes).
@@ -252,6 +276,14 @@ class Tracer:
         chunk's lanes lie in different fine cells and each cell costs a list pass.
         ``"grid4"``: ``"grid2"`` on 1-voxel fine cells (``FineGrid(fk=1)``: tighter
         early exit and far bound, more cells per tile): within a few % of ``"grid2"``.
+    cull_band : float or None, default ``CULL_BAND`` (8 pixels)
+        Kernels ``grid`` / ``grid2``: per-frame tile culling (``tile_cull`` in
+        ``kernels/trace_grid.cl``). The bounding sphere of every segment, inflated by this
+        many pixel footprints, is projected onto the 4x4 tiles; a tile's rays start at the
+        nearest view depth of the spheres over it, and a tile under none is not marched
+        (background). Hits are unchanged; ``dmin`` / ``contour_dmin`` stay exact where they
+        are below the band (enough for silhouettes and the depth shadows' default
+        ``shadow_a`` = 8 px). ``None``: no culling.
     debug_stats : bool, default False
         Profiling build: per 4x4 tile, lanes 0-3 of ``contour_t`` receive the tile's
         iterations, iterations with exact steps, list passes and segment evaluations.
@@ -276,7 +308,8 @@ class Tracer:
     """
 
     def __init__(self, sdf, size=(512, 512), *, hybrid=True, eps=0.2, max_steps=256,
-                 hybrid_threshold=None, kernel="grid", debug_stats=False):
+                 hybrid_threshold=None, kernel="grid", cull_band=CULL_BAND,
+                 debug_stats=False):
         import pyopencl as cl
 
         self.sdf = sdf
@@ -305,6 +338,10 @@ class Tracer:
         opts = list(sdf._options()) + (["-DVV_GRID", f"-DFK={fk}"] if kernel in grids else [])
         if kernel in relaxed and GRID2_OMEGA != 1.0:
             opts += ["-DVV_RELAX", f"-DOMEGA={GRID2_OMEGA!r}f"]
+        self.cull_band = None if cull_band is None or kernel not in ("grid", "grid2") \
+            else float(cull_band)
+        if self.cull_band is not None:
+            opts += ["-DVV_CULL"]
         if kernel == "grid3":
             opts += ["-DVV_QUEUE", f"-DVV_QCUT_IT={int(GRID3_QCUT[0])}",
                      f"-DVV_QCUT_K={int(GRID3_QCUT[1])}"]
@@ -322,6 +359,14 @@ class Tracer:
             self._qcount = cl.Buffer(rt.context, mf.READ_WRITE, 4 * 8)
             self._qstate = cl.Buffer(rt.context, mf.READ_WRITE, 64 * n)
             self._qzero = np.zeros(8, np.int32)
+        if self.cull_band is not None:
+            w, h = self.size
+            ntiles = (-(-w // 4)) * (-(-h // 4))
+            self._cull = rt.kernel(rt.program("trace_grid.cl", list(sdf._options())),
+                                   "tile_cull")
+            self._tile_t = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
+            self._cull_host = np.zeros(20, np.float32)
+            self._cull_buf = cl.Buffer(rt.context, mf.READ_ONLY, 20 * 4)
         self._events = ()
         self.buffers = {name: cl.Buffer(rt.context, mf.READ_WRITE | mf.ALLOC_HOST_PTR,
                                         np.dtype(dt).itemsize * k * n)
@@ -360,6 +405,19 @@ class Tracer:
         else:
             gsize = (w, h)
         q = self.runtime.queue
+        if self.cull_band is not None:
+            self._cull_host[:] = cull_coefficients(cam, sdf.origin)
+            cu = cl.enqueue_copy(q, self._cull_buf, self._cull_host, is_blocking=False)
+            fill = cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
+                                          self._tile_t.size)
+            nseg = sdf.n_segments
+            ec = self._cull(q, (-(-nseg // 64) * 64,), None, sdf.segments_buf,
+                            np.int32(nseg), self._cull_buf, np.int32(w), np.int32(h),
+                            np.float32(self.cull_band), self._tile_t, wait_for=[cu, fill])
+            self.last_event = self._kernel(q, gsize, None, *args, self._tile_t,
+                                           wait_for=[up, ec])
+            self._events = (ec, self.last_event)
+            return self.last_event
         if self._qkernel is None:
             self.last_event = self._kernel(q, gsize, None, *args, wait_for=[up])
             self._events = (self.last_event,)

@@ -412,6 +412,14 @@ __kernel void trace_pixel(TRACE_ARGS)
 #else
 #define QUEUE_ARGS
 #endif
+/* With -DVV_CULL: per-tile ray start from tile_cull (trace_grid.cl): a tile's rays start at
+ * tile_t[tile] (no inflated segment sphere is met before it) and a tile left at VV_BIG meets
+ * none, so its rays do not march at all. */
+#ifdef VV_CULL
+#define CULL_ARGS , __global const float* tile_t
+#else
+#define CULL_ARGS
+#endif
 
 /* With -DVV_QUEUE (kernel "grid3"): straggler hand-off. Once at most VV_QCUT_K lanes of a
  * tile are still marching (after at least VV_QCUT_IT lock-step iterations), the tile stops;
@@ -420,7 +428,7 @@ __kernel void trace_pixel(TRACE_ARGS)
  * kernel built with -DVV_QPASS takes 16 queued rays per chunk (chunks fetched dynamically,
  * qcount[1]) and marches them in lock-step to the end with exactly the same steps, so the
  * lanes of a tile are refilled with other tiles' stragglers. */
-__kernel void trace_tile(TRACE_ARGS QUEUE_ARGS)
+__kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
 {
 #ifdef VV_QPASS
     const int qn = qcount[0];
@@ -484,6 +492,12 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS)
     SLAB(OX, DX, bx) SLAB(OY, DY, by) SLAB(OZ, DZ, bz)
 #undef SLAB
     T1 = T1 < cam[28] ? T1 : (float16)(cam[28]);
+#if defined(VV_CULL) && !defined(VV_QPASS)
+    {
+        const float tt = tile_t[gx + ((w + 3) >> 2) * gy];
+        T0 = T0 > tt ? T0 : (float16)(tt);
+    }
+#endif
 #ifdef VV_RELAX
 #ifndef OMEGA
 #define OMEGA 1.6f

@@ -121,3 +121,69 @@ __kernel void fine_exact(__global const float16* segs, const int nseg,
     const int n = nfx - x0 < 16 ? nfx - x0 : 16;
     for (int l = 0; l < n; ++l) out[base + l] = u[l];
 }
+
+/* Per-frame tile culling (kernel option cull, render/trace.py): one work-item per segment.
+ * Its bounding sphere (centre a + s/2 e, radius s/2 + ra: it holds both spheres and the cone
+ * between them) is inflated by BAND pixel footprints (at the far side of the sphere, rays
+ * at most KEDGE times longer than their view depth) and projected through its bounding
+ * cube's 8 corners (the projection of a convex set lies in the hull of the projected corners
+ * when all of them are in front of the eye; otherwise every tile is covered). Every 4x4 tile
+ * whose pixel centres may fall inside gets tile_t = min(tile_t, z - R) with z the sphere
+ * centre's view depth past the near plane: a ray of the tile reaches a point of view depth
+ * z' only at t >= z', so no ray of the tile meets the inflated sphere before tile_t. A tile
+ * left at VV_BIG meets no inflated sphere at all: its rays stay farther than the band from
+ * every surface (background, dmin above the band).
+ * C: [0..3] view-depth row (local coordinates, 0 on the near plane), [4] KEDGE,
+ * [5] FP0, [6] FP1 (the tracer's pixel footprint FP0 + FP1 t), [8..11] [12..15] [16..19]
+ * rows 0, 1 and 3 of the local view-projection matrix. */
+__kernel void tile_cull(__global const float16* segs, const int nseg, __constant float* C,
+                        const int w, const int h, const float BAND, __global int* tile_t)
+{
+    const int k = get_global_id(0);
+    if (k >= nseg) return;
+    const float16 S = segs[k];
+    const float hs = 0.5f * S.s6;
+    const float cx = S.s0 + hs * S.s3, cy = S.s1 + hs * S.s4, cz = S.s2 + hs * S.s5;
+    const float z = C[0] * cx + C[1] * cy + C[2] * cz + C[3];
+    const float R0 = hs + S.s7;
+    float zf = z + R0;
+    zf = zf > 0.0f ? zf : 0.0f;
+    const float b1 = BAND * (C[5] + C[6] * C[4] * zf);
+    const float b = BAND * (C[5] + C[6] * C[4] * (zf + b1));
+    const float R = R0 + b;
+    if (z + R < 0.0f) return;  /* behind the near plane */
+    const int ntx = (w + 3) / 4, nty = (h + 3) / 4;
+    int tx0 = 0, tx1 = ntx - 1, ty0 = 0, ty1 = nty - 1;
+    float xlo = VV_BIG, xhi = -VV_BIG, ylo = VV_BIG, yhi = -VV_BIG;
+    int all = 0;
+    for (int q = 0; q < 8; ++q) {
+        const float px = cx + ((q & 1) ? R : -R), py = cy + ((q & 2) ? R : -R);
+        const float pz = cz + ((q & 4) ? R : -R);
+        const float X = C[8] * px + C[9] * py + C[10] * pz + C[11];
+        const float Y = C[12] * px + C[13] * py + C[14] * pz + C[15];
+        const float W = C[16] * px + C[17] * py + C[18] * pz + C[19];
+        if (!(W > 1e-6f)) { all = 1; break; }
+        const float iw = 1.0f / W;
+        xlo = fmin(xlo, X * iw); xhi = fmax(xhi, X * iw);
+        ylo = fmin(ylo, Y * iw); yhi = fmax(yhi, Y * iw);
+    }
+    if (!all) {
+        /* pixel i's centre has NDC x = 2 (i + 0.5) / w - 1 */
+        const float i0 = ceil(0.5f * (xlo + 1.0f) * w - 0.5f);
+        const float i1 = floor(0.5f * (xhi + 1.0f) * w - 0.5f);
+        const float j0 = ceil(0.5f * (ylo + 1.0f) * h - 0.5f);
+        const float j1 = floor(0.5f * (yhi + 1.0f) * h - 0.5f);
+        if (i1 < 0.0f || j1 < 0.0f || i0 > (float)(w - 1) || j0 > (float)(h - 1) ||
+            i0 > i1 || j0 > j1) return;
+        tx0 = i0 > 0.0f ? (int)i0 / 4 : 0;
+        ty0 = j0 > 0.0f ? (int)j0 / 4 : 0;
+        tx1 = i1 < (float)(w - 1) ? (int)i1 / 4 : ntx - 1;
+        ty1 = j1 < (float)(h - 1) ? (int)j1 / 4 : nty - 1;
+    }
+    float t = z - R;
+    t = t > 0.0f ? t : 0.0f;
+    const int v = as_int(t);  /* non-negative floats order like their bits */
+    for (int ty = ty0; ty <= ty1; ++ty)
+        for (int tx = tx0; tx <= tx1; ++tx)
+            atomic_min(tile_t + tx + ntx * ty, v);
+}
