@@ -131,3 +131,47 @@ def test_bad_points_shape():
         exact_sdf(random_tree(5), np.zeros((4, 2)))
     d, s = exact_sdf(random_tree(5), np.zeros((0, 3)))
     assert d.shape == (0,) and s.shape == (0,)
+
+
+def test_ray_sphere_cone_matches_marching():
+    """The analytic first hit against sphere tracing of the exact distance itself, on random
+    round cones (tapered, cylinders, one sphere inside the other) and rays aimed near them
+    (grazing, along the axis, through the caps)."""
+    from vesselvtk.geometry import ray_sphere_cone
+
+    rng = np.random.default_rng(3)
+    checked = 0
+    for trial in range(40):
+        a = rng.normal(size=3)
+        b = a + rng.normal(size=3) * rng.choice([0.0, 0.3, 3.0])
+        ra, rb = rng.uniform(0.05, 1.5, 2)
+        if trial % 5 == 0:
+            rb = ra
+        target = a + rng.uniform(-0.3, 1.3) * (b - a) + rng.normal(size=(64, 3)) * max(ra, rb)
+        o = target + rng.normal(size=(64, 3)) * 8.0
+        if trial % 7 == 0:  # along the axis
+            ax = (b - a) / max(np.linalg.norm(b - a), 1e-9)
+            o[:16] = a - 6.0 * ax + rng.normal(size=(16, 3)) * 0.2 * ra
+            target[:16] = o[:16] + ax
+        d = target - o
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        t = ray_sphere_cone(o, d, a, b, ra, rb)
+        start = sphere_cone_distance(o, a, b, ra, rb)
+        # sphere tracing to 1e-9, with a far limit
+        tm = np.zeros(len(o))
+        hit = np.zeros(len(o), bool)
+        for _ in range(4000):
+            dist = sphere_cone_distance(o + tm[:, None] * d, a, b, ra, rb)
+            hit |= dist < 1e-9
+            tm = np.where(hit, tm, tm + dist)
+            if np.all(hit | (tm > 100)):
+                break
+        ok = start > 1e-6
+        hm = hit & ok & (tm < 100)
+        assert np.all(np.isfinite(t[hm])), trial
+        assert np.allclose(t[hm], tm[hm], atol=1e-6), (trial, np.abs(t[hm] - tm[hm]).max())
+        # misses: the analytic miss, or a grazing ray the marching did not finish
+        miss = ok & ~hit
+        assert np.all(~np.isfinite(t[miss]) | (t[miss] > 99)), trial
+        checked += hm.sum()
+    assert checked > 1000

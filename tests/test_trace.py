@@ -15,7 +15,7 @@ from vesselvtk.render.trace import Tracer, trace
 from vesselvtk.render.trace_reference import trace_reference
 from vesselvtk.render.view3d import default_camera
 
-KERNELS = ["pixel", "tile", "grid", "grid2", "grid3", "grid4"]
+KERNELS = ["pixel", "tile", "grid", "grid2", "grid3", "grid4", "cast"]
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +82,7 @@ def test_trace_matches_reference(small, kernel, view):
     assert np.all(g.point_data["depth"][~mask] == 1.0)
 
 
-@pytest.mark.parametrize("kernel", ["tile", "grid", "grid2", "grid3", "grid4"])
+@pytest.mark.parametrize("kernel", ["tile", "grid", "grid2", "grid3", "grid4", "cast"])
 def test_pixel_and_tile_kernels_agree(small, kernel):
     _, sdf = small
     cam = default_camera(sdf.bounds, (96, 80), azimuth=20, zoom=1.5)
@@ -275,8 +275,8 @@ def test_tile_culling_is_conservative(small, parallel):
     if parallel:
         cam = dataclasses.replace(cam, parallel_projection=True,
                                   parallel_scale=0.25 * (sdf.bounds[1] - sdf.bounds[0]))
-    a = Tracer(sdf, size, cull_band=None)
-    b = Tracer(sdf, size)
+    a = Tracer(sdf, size, kernel="grid", cull_band=None)
+    b = Tracer(sdf, size, kernel="grid")
     assert b.cull_band == 8.0
     a.run(cam)
     b.run(cam)
@@ -311,3 +311,47 @@ def test_tile_culling_is_conservative(small, parallel):
     assert np.all((ma == mb) | zone)
     both = ma & mb & ~zone
     assert np.median(np.abs(ra["t"][both] - rb["t"][both])) < 1e-3
+
+
+def test_cast_bins_overflow_to_sphere_tracing(small):
+    """Kernel "cast": tiles whose bin overflows are sphere traced, and the picture does not
+    change (up to silhouette pixels) whatever the capacity."""
+    _, sdf = small
+    size = (96, 80)
+    cam = default_camera(sdf.bounds, size, azimuth=20, zoom=1.5)
+    full = Tracer(sdf, size, kernel="cast")
+    tiny = Tracer(sdf, size, kernel="cast", bin_capacity=2)
+    full.run(cam)
+    tiny.run(cam)
+    a, b = full.read(), tiny.read()
+    ma, mb = a["segment"] >= 0, b["segment"] >= 0
+    assert (ma != mb).mean() < 0.003
+    both = ma & mb
+    assert np.median(np.abs(a["t"][both] - b["t"][both])) < 1e-3
+    # the overflowing tiles did march (steps count iterations there, bin sizes elsewhere)
+    assert b["steps"][mb].mean() > 3 and tiny.bin_capacity == 2
+    with pytest.raises(ValueError, match="cull_band"):
+        Tracer(sdf, size, kernel="cast", cull_band=None)
+
+
+def test_cast_dmin_is_the_closest_approach(small):
+    """Kernel "cast": on missed rays near the surface, dmin is the least exact distance along
+    the ray (sampled densely with the numpy oracle) to 0.02 mm, where sphere tracing only
+    gets the least of its step lengths."""
+    from vesselvtk.geometry import exact_sdf
+
+    tree, sdf = small
+    size = (128, 128)
+    cam = default_camera(sdf.bounds, size, azimuth=70, elevation=35, zoom=3.0)
+    tr = Tracer(sdf, size, kernel="cast")
+    tr.run(cam)
+    g = tr.read()
+    fp = float(tr._cull_host[5] + tr._cull_host[6] * 300.0)
+    near = np.flatnonzero((g["segment"] < 0) & (g["dmin"] < 3 * fp))
+    assert near.size > 50
+    idx = np.random.default_rng(0).choice(near, 50, replace=False)
+    o, d = cam.rays()
+    o, d = o.reshape(-1, 3)[idx], d.reshape(-1, 3)[idx]
+    ts = np.linspace(0, 600, 12001)
+    true = np.array([exact_sdf(tree, o[k] + ts[:, None] * d[k])[0].min() for k in range(50)])
+    assert np.abs(g["dmin"][idx] - true).max() < 0.02

@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import TreeError
 
-__all__ = ["exact_sdf", "sphere_cone_distance", "tree_segments"]
+__all__ = ["exact_sdf", "ray_sphere_cone", "sphere_cone_distance", "tree_segments"]
 
 #: Default number of (point, edge) pairs evaluated at once by :func:`exact_sdf`
 #: (about 20 float64 temporaries each: ~100 MB).
@@ -121,6 +121,74 @@ def sphere_cone_distance(points, a, b, ra, rb):
     d = b - a
     s = np.sqrt(np.sum(d * d))
     return _pair_distance(p - a, d, s, np.float64(ra), np.float64(rb))
+
+
+def ray_sphere_cone(origins, directions, a, b, ra, rb):
+    """First intersection of rays with one sphere-cone (round cone), float64.
+
+    The round cone is convex, so its first boundary point along a ray is the least of the
+    roots of its frustum's infinite cone whose axial coordinate lies on the frustum (the band
+    between the two tangent circles) and the first roots of the two spheres (after Quilez's
+    round-cone intersector, with both cone roots tested). The equations are those of
+    ``SC_RAY`` in ``cl/kernels/sphere_cone.h``, whose oracle this is.
+
+    Parameters
+    ----------
+    origins, directions : (M, 3) array_like
+        Ray origins, and unit directions.
+    a, b : (3,) array_like
+        The centres of the two spheres.
+    ra, rb : float
+        Their radii.
+
+    Returns
+    -------
+    (M,) ndarray of float64
+        The ray parameter ``t >= 0`` of the first intersection, ``inf`` where the ray misses
+        (or starts inside).
+
+    Examples
+    --------
+    >>> from vesselvtk.geometry import ray_sphere_cone
+    >>> ray_sphere_cone([[5, -10, 0], [5, -10, 5]], [[0, 1, 0], [0, 1, 0]],
+    ...                 (0, 0, 0), (10, 0, 0), 2.0, 1.0).round(6)
+    array([8.492443,      inf])
+    """
+    o = np.atleast_2d(np.asarray(origins, dtype=np.float64))
+    d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if rb > ra:  # the kernel's records keep the larger sphere at a
+        a, b, ra, rb = b, a, rb, ra
+    ra, rb = float(ra), float(rb)
+    ba = b - a
+    s2 = float(ba @ ba)
+    rr = ra - rb
+    oa = o - a
+    m1, m2 = oa @ ba, d @ ba
+    m3, m5 = np.einsum("ij,ij->i", d, oa), np.einsum("ij,ij->i", oa, oa)
+    best = np.full(len(o), np.inf)
+    d2 = s2 - rr * rr
+    if d2 > 0:  # a frustum exists (otherwise one sphere holds the other)
+        k2 = d2 - m2 * m2
+        k1 = d2 * m3 - m1 * m2 + m2 * rr * ra
+        k0 = d2 * m5 - m1 * m1 + 2 * m1 * rr * ra - s2 * ra * ra
+        h = k1 * k1 - k0 * k2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sh = np.sqrt(np.maximum(h, 0.0))
+            for t in ((-k1 - sh) / k2, (-k1 + sh) / k2):
+                y = m1 - ra * rr + t * m2
+                ok = (h >= 0) & np.isfinite(t) & (t >= 0) & (y > 0) & (y < d2)
+                best = np.where(ok & (t < best), t, best)
+    for c, r in ((a, ra), (b, rb)):
+        oc = o - c
+        mc = np.einsum("ij,ij->i", d, oc)
+        hc = mc * mc - np.einsum("ij,ij->i", oc, oc) + r * r
+        with np.errstate(invalid="ignore"):
+            t = -mc - np.sqrt(np.maximum(hc, 0.0))
+        ok = (hc >= 0) & (t >= 0)
+        best = np.where(ok & (t < best), t, best)
+    return best
 
 
 def exact_sdf(tree, points, *, chunk=DEFAULT_CHUNK_PAIRS):

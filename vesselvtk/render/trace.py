@@ -41,14 +41,15 @@ _FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float
            ("dmin_t", np.float32, 1), ("contour_dmin", np.float32, 1),
            ("contour_t", np.float32, 1), ("steps", np.int32, 1))
 _BIG = 1.0e38
-_KERNELS = ("grid4", "grid3", "grid2", "grid", "tile", "pixel")
+_KERNELS = ("cast", "grid4", "grid3", "grid2", "grid", "tile", "pixel")
 GRID_NEAR = 0.5  # kernel "grid": exact steps where the cell bound is below this many |h|
 GRID2_CAP = 8.0  # kernel "grid2": exact distances at empty fine cell centres up to this many |h|
 GRID2_OMEGA = 1.3  # kernel "grid2": over-relaxation of the steps (1: off)
 GRID3_QCUT = (16, 6)  # kernel "grid3": hand-off after >= 16 iterations once <= 6 lanes march
 GRID3_CHUNK_ITEMS = 64
 CULL_BAND = 8.0  # kernels grid/grid2: per-tile culling keeps dmin exact below 8 px footprints
-_BIG_F32 = 3.0e38  # VV_BIG  # kernel "grid3": work-items of the queue pass (chunks fetched dynamically)
+_BIG_F32 = 3.0e38  # VV_BIG
+BIN_CAPACITY = 128  # kernel "cast": segments per 4x4 tile bin (a fuller tile is sphere traced)  # kernel "grid3": work-items of the queue pass (chunks fetched dynamically)
 
 
 class FineGrid:
@@ -251,7 +252,8 @@ class Tracer:
         ``False``: trilinear-only tracing (the volume sample is the step and the hit test),
         which misses vessels thinner than a voxel (seed Fig. 4).
     eps : float, default 0.2
-        Hit threshold as a fraction of the pixel footprint at the ray's ``t``.
+        Hit threshold of the sphere-tracing kernels (and of ``cast`` on tiles that overflow)
+        as a fraction of the pixel footprint at the ray's ``t``.
     max_steps : int, default 256
     hybrid_threshold : float, optional
         Kernels ``tile`` / ``pixel``: the trilinear sample value below which the exact list
@@ -260,7 +262,17 @@ class Tracer:
         (``FB - |p - c'|``, see :class:`FineGrid`) below which they are used; default
         ``GRID_NEAR`` = 0.5 voxel diagonals (measured fastest; any value is correct, every
         step being a proven lower bound).
-    kernel : {"grid", "grid2", "grid3", "grid4", "tile", "pixel"}, default "grid"
+    kernel : {"cast", "grid", "grid2", "grid3", "grid4", "tile", "pixel"}, default "cast"
+        ``"cast"``: per frame, the segments are binned onto the 4x4 pixel tiles (their
+        bounding spheres, inflated by ``cull_band`` pixels, projected: ``tile_bin`` in
+        ``kernels/trace_grid.cl``); each tile then intersects its 16 rays exactly with the
+        round cones of its bin (``SC_RAY`` in ``kernels/sphere_cone.h``: the first hit is
+        the least first intersection, no stepping, no hit tolerance) and takes ``dmin`` /
+        ``contour_dmin`` from each segment's closest approach (the ray point nearest its
+        axis; on hit rays only where that segment is nearer than the hit segment, so a
+        local minimum of the union distance before the hit, the inner-contour rule). A tile
+        whose bin holds more than ``bin_capacity`` segments is sphere traced as ``"grid"``.
+        The other kernels sphere trace (the hybrid rule of the seed, section 3.2):
         ``"pixel"``: one pixel per work-item (the simple version); ``"tile"``: a 4x4 pixel
         tile per work-item as the 16 lanes of ``float16`` vectors, exact steps on the SDF's
         4^3-voxel cell lists; ``"grid"``: the same tiles, exact steps on the tracer's own
@@ -277,13 +289,16 @@ class Tracer:
         ``"grid4"``: ``"grid2"`` on 1-voxel fine cells (``FineGrid(fk=1)``: tighter
         early exit and far bound, more cells per tile): within a few % of ``"grid2"``.
     cull_band : float or None, default ``CULL_BAND`` (8 pixels)
-        Kernels ``grid`` / ``grid2``: per-frame tile culling (``tile_cull`` in
+        Kernels ``cast`` / ``grid`` / ``grid2``: per-frame tile culling (``tile_cull`` in
         ``kernels/trace_grid.cl``). The bounding sphere of every segment, inflated by this
         many pixel footprints, is projected onto the 4x4 tiles; a tile's rays start at the
         nearest view depth of the spheres over it, and a tile under none is not marched
         (background). Hits are unchanged; ``dmin`` / ``contour_dmin`` stay exact where they
         are below the band (enough for silhouettes and the depth shadows' default
-        ``shadow_a`` = 8 px). ``None``: no culling.
+        ``shadow_a`` = 8 px). ``None``: no culling (not with ``cast``).
+    bin_capacity : int, default ``BIN_CAPACITY`` (128)
+        Kernel ``cast``: segments stored per tile (device memory ``4 * bin_capacity`` bytes
+        a tile: 8 MB at 512^2, 32 MB at 1024^2).
     debug_stats : bool, default False
         Profiling build: per 4x4 tile, lanes 0-3 of ``contour_t`` receive the tile's
         iterations, iterations with exact steps, list passes and segment evaluations.
@@ -308,8 +323,8 @@ class Tracer:
     """
 
     def __init__(self, sdf, size=(512, 512), *, hybrid=True, eps=0.2, max_steps=256,
-                 hybrid_threshold=None, kernel="grid", cull_band=CULL_BAND,
-                 debug_stats=False):
+                 hybrid_threshold=None, kernel="cast", cull_band=CULL_BAND,
+                 bin_capacity=BIN_CAPACITY, debug_stats=False):
         import pyopencl as cl
 
         self.sdf = sdf
@@ -324,7 +339,7 @@ class Tracer:
         self.eps = float(eps)
         self.max_steps = int(max_steps)
         diag = float(np.sqrt(np.sum(np.asarray(sdf.spacing) ** 2)))
-        grids = ("grid", "grid2", "grid3", "grid4")
+        grids = ("cast", "grid", "grid2", "grid3", "grid4")
         if kernel in grids and not self.hybrid:
             kernel = "tile"  # trilinear-only tracing: the volume's kernel
         default = (GRID_NEAR if kernel in grids else 1.5) * diag
@@ -338,10 +353,17 @@ class Tracer:
         opts = list(sdf._options()) + (["-DVV_GRID", f"-DFK={fk}"] if kernel in grids else [])
         if kernel in relaxed and GRID2_OMEGA != 1.0:
             opts += ["-DVV_RELAX", f"-DOMEGA={GRID2_OMEGA!r}f"]
-        self.cull_band = None if cull_band is None or kernel not in ("grid", "grid2") \
+        self.cull_band = None if cull_band is None or kernel not in ("cast", "grid", "grid2") \
             else float(cull_band)
+        if kernel == "cast" and self.cull_band is None:
+            raise ValueError("kernel 'cast' needs cull_band (its bins come from the culling)")
+        self.bin_capacity = int(bin_capacity) if kernel == "cast" else 0
         if self.cull_band is not None:
             opts += ["-DVV_CULL"]
+        if kernel == "cast":
+            if self.bin_capacity < 1:
+                raise ValueError(f"bin_capacity must be >= 1, got {bin_capacity}")
+            opts += ["-DVV_CAST", f"-DVV_BIN_CAP={self.bin_capacity}"]
         if kernel == "grid3":
             opts += ["-DVV_QUEUE", f"-DVV_QCUT_IT={int(GRID3_QCUT[0])}",
                      f"-DVV_QCUT_K={int(GRID3_QCUT[1])}"]
@@ -363,8 +385,12 @@ class Tracer:
             w, h = self.size
             ntiles = (-(-w // 4)) * (-(-h // 4))
             self._cull = rt.kernel(rt.program("trace_grid.cl", list(sdf._options())),
-                                   "tile_cull")
+                                   "tile_bin" if kernel == "cast" else "tile_cull")
             self._tile_t = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
+            if kernel == "cast":
+                self._bin_count = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
+                self._bins = cl.Buffer(rt.context, mf.READ_WRITE,
+                                       4 * ntiles * self.bin_capacity)
             self._cull_host = np.zeros(20, np.float32)
             self._cull_buf = cl.Buffer(rt.context, mf.READ_ONLY, 20 * 4)
         self._events = ()
@@ -408,13 +434,19 @@ class Tracer:
         if self.cull_band is not None:
             self._cull_host[:] = cull_coefficients(cam, sdf.origin)
             cu = cl.enqueue_copy(q, self._cull_buf, self._cull_host, is_blocking=False)
-            fill = cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
-                                          self._tile_t.size)
+            fills = [cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
+                                            self._tile_t.size)]
             nseg = sdf.n_segments
-            ec = self._cull(q, (-(-nseg // 64) * 64,), None, sdf.segments_buf,
-                            np.int32(nseg), self._cull_buf, np.int32(w), np.int32(h),
-                            np.float32(self.cull_band), self._tile_t, wait_for=[cu, fill])
-            self.last_event = self._kernel(q, gsize, None, *args, self._tile_t,
+            cargs = [sdf.segments_buf, np.int32(nseg), self._cull_buf, np.int32(w),
+                     np.int32(h), np.float32(self.cull_band), self._tile_t]
+            targs = [self._tile_t]
+            if self.kernel_name == "cast":
+                fills.append(cl.enqueue_fill_buffer(q, self._bin_count, np.int32(0), 0,
+                                                    self._bin_count.size))
+                cargs += [np.int32(self.bin_capacity), self._bin_count, self._bins]
+                targs += [self._bin_count, self._bins]
+            ec = self._cull(q, (-(-nseg // 64) * 64,), None, *cargs, wait_for=[cu] + fills)
+            self.last_event = self._kernel(q, gsize, None, *args, *targs,
                                            wait_for=[up, ec])
             self._events = (ec, self.last_event)
             return self.last_event
@@ -515,12 +547,15 @@ _TRACERS: dict = {}
 
 
 def trace(sdf, camera, size=(512, 512), *, hybrid=True, eps=0.2, max_steps=256,
-          hybrid_threshold=None, kernel="grid"):
-    """Sphere-trace a :class:`~vesselvtk.SkeletonSDF` through ``camera`` into a G-buffer.
+          hybrid_threshold=None, kernel="cast"):
+    """Trace a :class:`~vesselvtk.SkeletonSDF` through ``camera`` into a G-buffer.
 
-    Hybrid exact sphere tracing (Hart 1996; Lichtenberg et al., VCBM 2019, section 3.2):
-    trilinear steps in the volume far from the surface, exact sphere-cone distances of the
-    cell's segment list near it. Rays start where they enter the volume box.
+    By default (kernel ``"cast"``) every ray is intersected exactly with the segments binned
+    onto its 4x4 pixel tile, falling back to hybrid exact sphere tracing (Hart 1996;
+    Lichtenberg et al., VCBM 2019, section 3.2: bounded steps far from the surface, exact
+    sphere-cone distances of the cell's segment list near it) on tiles with too many
+    segments; the other kernels sphere trace everywhere. Rays start where they enter the
+    volume box.
 
     Parameters
     ----------
@@ -536,7 +571,8 @@ def trace(sdf, camera, size=(512, 512), *, hybrid=True, eps=0.2, max_steps=256,
     max_steps : int, default 256
     hybrid_threshold : float, optional
         See :class:`Tracer`.
-    kernel : {"grid", "tile", "pixel"}, default "grid"
+    kernel : {"cast", "grid", "grid2", "grid3", "grid4", "tile", "pixel"}, default "cast"
+        See :class:`Tracer`.
 
     Returns
     -------

@@ -415,7 +415,10 @@ __kernel void trace_pixel(TRACE_ARGS)
 /* With -DVV_CULL: per-tile ray start from tile_cull (trace_grid.cl): a tile's rays start at
  * tile_t[tile] (no inflated segment sphere is met before it) and a tile left at VV_BIG meets
  * none, so its rays do not march at all. */
-#ifdef VV_CULL
+#if defined(VV_CAST)
+#define CULL_ARGS , __global const float* tile_t, __global const int* bin_count,            \
+    __global const int* bins
+#elif defined(VV_CULL)
 #define CULL_ARGS , __global const float* tile_t
 #else
 #define CULL_ARGS
@@ -532,7 +535,98 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
     const float16 EPS0 = (float16)(EPSR * cam[26]), EPS1 = (float16)(EPSR * cam[27]);
     const int sy = nx, sz = nx * ny;
     int st_it = 0, st_near = 0, st_list = 0, st_seg = 0;
-    for (int it = 0; it < max_steps; ++it) {
+    int casted = 0;
+#ifdef VV_CAST
+    /* Ray casting of the tile's bin (tile_bin, trace_grid.cl): the exact first hit is the
+     * least first intersection (SC_RAY) over the bin's segments whose bare bounding sphere
+     * covers the tile (every segment a ray of the tile can hit is among them). Then, over the
+     * whole bin (band included), each segment's closest approach: the ray point nearest to
+     * its axis (clamped to the ray's span before the hit), where its exact distance gives
+     * dmin (missed rays: the silhouettes) and, on hit rays, contour_dmin where the segment
+     * is nearer than the hit segment there (a local minimum of the union distance before
+     * the hit: the inner-contour rule). A tile whose bin overflowed is sphere traced. */
+    {
+        const int tile = gx + ((w + 3) >> 2) * gy;
+        const int nb = bin_count[tile];
+        if (nb <= VV_BIN_CAP) {
+            __global const int* bin = bins + VV_BIN_CAP * tile;
+            const int16 live = active;
+            float16 th = (float16)(VV_BIG);
+            int16 B = (int16)(-1);
+            for (int k = 0; k < nb; ++k) {
+                const int e = bin[k];
+                if (e < 0) continue;  /* band only */
+                const float16 S = segs[e];
+                const float hs = 0.5f * S.s6;
+                const float cx = S.s0 + hs * S.s3, cy = S.s1 + hs * S.s4;
+                const float cz = S.s2 + hs * S.s5;
+                /* shift each ray's origin to its point nearest the segment's centre */
+                const float16 tc = (cx - OX) * DX + (cy - OY) * DY + (cz - OZ) * DZ;
+                const float16 ax = OX + tc * DX - S.s0, ay = OY + tc * DY - S.s1;
+                const float16 az = OZ + tc * DZ - S.s2;
+                float16 tr;
+                SC_RAY(float16, int16, VV_SQRT16, S, ax, ay, az, DX, DY, DZ, T0 - tc, tr);
+                const float16 tt = tc + tr;
+                const int16 m = live & (tr < VV_BIG) & (tt <= T1) &
+                                ((tt < th) | ((tt == th) & ((int16)(e) < B)));
+                th = m ? tt : th;
+                B = m ? (int16)(e) : B;
+            }
+            const int16 hitm = B >= 0;
+            const float16 tend = hitm ? th : T1;
+            /* the hit segment's fields, per lane (misses: segment 0, masked below) */
+            const int16 bi = (hitm ? B : (int16)(0)) * 16;
+            __global const float* sf = (__global const float*)segs;
+            const float16 F0 = GATHER16(sf, bi, 0), F1 = GATHER16(sf, bi, 1);
+            const float16 F2 = GATHER16(sf, bi, 2), F3 = GATHER16(sf, bi, 3);
+            const float16 F4 = GATHER16(sf, bi, 4), F5 = GATHER16(sf, bi, 5);
+            const float16 F6 = GATHER16(sf, bi, 6), F7 = GATHER16(sf, bi, 7);
+            const float16 F8 = GATHER16(sf, bi, 8), F9 = GATHER16(sf, bi, 9);
+            const float16 F10 = GATHER16(sf, bi, 10), F11 = GATHER16(sf, bi, 11);
+            const float16 F12 = GATHER16(sf, bi, 12);
+            for (int k = 0; k < nb; ++k) {
+                const int e0 = bin[k];
+                const int e = e0 < 0 ? ~e0 : e0;
+                const float16 S = segs[e];
+                const float16 wx = OX - S.s0, wy = OY - S.s1, wz = OZ - S.s2;
+                const float16 be = DX * S.s3 + DY * S.s4 + DZ * S.s5;
+                const float16 dw = DX * wx + DY * wy + DZ * wz;
+                const float16 ew = S.s3 * wx + S.s4 * wy + S.s5 * wz;
+                const float16 den = 1.0f - be * be;
+                const float16 tl = den > 1e-6f ? (be * ew - dw) / (den > 1e-6f ? den : 1.0f)
+                                               : -dw;
+                float16 sg = ew + tl * be;
+                sg = sg < 0.0f ? (float16)(0.0f) : (sg > S.s6 ? (float16)(S.s6) : sg);
+                const float16 tau = sg * be - dw;
+                const int16 inner = (tau > T0) & (tau < tend);
+                const float16 tq = tau < T0 ? T0 : (tau > tend ? tend : tau);
+                const float16 qx = OX + tq * DX, qy = OY + tq * DY, qz = OZ + tq * DZ;
+                float16 de;
+                SC_DIST(float16, int16, VV_SQRT16, S, qx, qy, qz, de);
+                const int16 lm = live & ~hitm & (de < dmin);
+                dmin = lm ? de : dmin;
+                tmin = lm ? tq : tmin;
+                const int16 cand = live & hitm & inner & ((int16)(e) != B) & (de < cmin);
+                int anyc;
+                ANY16(cand, anyc);
+                if (anyc) {
+                    float16 dB;
+                    SC_DIST_F(float16, int16, VV_SQRT16, F0, F1, F2, F3, F4, F5, F6, F7, F8,
+                              F9, F10, F11, F12, qx, qy, qz, dB);
+                    const int16 cm = cand & (de < dB);
+                    cmin = cm ? de : cmin;
+                    ctmin = cm ? tq : ctmin;
+                }
+            }
+            t = hitm ? th : t;
+            hitv = hitm;
+            bkv = B;
+            stepsv = (int16)(nb);
+            casted = 1;
+        }
+    }
+#endif
+    for (int it = 0; it < max_steps && !casted; ++it) {
 #ifdef VV_QPASS
         active = active & (stepsv < max_steps);
 #endif
@@ -818,7 +912,7 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
         int hit = ahit[l] != 0, bk = abk[l], steps = ast[l];
         if (hit) {
             CAMERA_RAY(i, j, ox, oy, oz, dx, dy, dz);
-            if (hybrid) {
+            if (hybrid && !casted) {
                 const float eps = EPSR * (cam[26] + cam[27] * t);
                 float tn = t, U; int b;
                 REFINE(tn, U, b);

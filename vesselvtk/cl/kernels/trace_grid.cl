@@ -136,54 +136,89 @@ __kernel void fine_exact(__global const float16* segs, const int nseg,
  * C: [0..3] view-depth row (local coordinates, 0 on the near plane), [4] KEDGE,
  * [5] FP0, [6] FP1 (the tracer's pixel footprint FP0 + FP1 t), [8..11] [12..15] [16..19]
  * rows 0, 1 and 3 of the local view-projection matrix. */
+/* Tiles whose pixel centres may see the sphere (cx cy cz, R): TX0..TX1 x TY0..TY1, OK = 0
+ * if none. */
+#define TILE_RANGE(R, TX0, TX1, TY0, TY1, OK) do {                                         \
+    float xlo = VV_BIG, xhi = -VV_BIG, ylo = VV_BIG, yhi = -VV_BIG;                       \
+    int all = 0;                                                                          \
+    for (int q = 0; q < 8; ++q) {                                                         \
+        const float px = cx + ((q & 1) ? (R) : -(R)), py = cy + ((q & 2) ? (R) : -(R));   \
+        const float pz = cz + ((q & 4) ? (R) : -(R));                                     \
+        const float X = C[8] * px + C[9] * py + C[10] * pz + C[11];                       \
+        const float Y = C[12] * px + C[13] * py + C[14] * pz + C[15];                     \
+        const float W = C[16] * px + C[17] * py + C[18] * pz + C[19];                     \
+        if (!(W > 1e-6f)) { all = 1; break; }                                             \
+        const float iw = 1.0f / W;                                                        \
+        xlo = fmin(xlo, X * iw); xhi = fmax(xhi, X * iw);                                 \
+        ylo = fmin(ylo, Y * iw); yhi = fmax(yhi, Y * iw);                                 \
+    }                                                                                     \
+    OK = 1; TX0 = 0; TX1 = ntx - 1; TY0 = 0; TY1 = nty - 1;                               \
+    if (!all) {  /* pixel i's centre has NDC x = 2 (i + 0.5) / w - 1 */                   \
+        const float i0 = ceil(0.5f * (xlo + 1.0f) * w - 0.5f);                            \
+        const float i1 = floor(0.5f * (xhi + 1.0f) * w - 0.5f);                           \
+        const float j0 = ceil(0.5f * (ylo + 1.0f) * h - 0.5f);                            \
+        const float j1 = floor(0.5f * (yhi + 1.0f) * h - 0.5f);                           \
+        if (i1 < 0.0f || j1 < 0.0f || i0 > (float)(w - 1) || j0 > (float)(h - 1) ||       \
+            i0 > i1 || j0 > j1) OK = 0;                                                   \
+        TX0 = i0 > 0.0f ? (int)i0 / 4 : 0;                                                \
+        TY0 = j0 > 0.0f ? (int)j0 / 4 : 0;                                                \
+        TX1 = i1 < (float)(w - 1) ? (int)i1 / 4 : ntx - 1;                                \
+        TY1 = j1 < (float)(h - 1) ? (int)j1 / 4 : nty - 1;                                \
+    }                                                                                     \
+} while (0)
+
+/* The segment's bounding sphere, its view depth z and its inflated radius R (see above). */
+#define CULL_SPHERE()                                                                     \
+    const float16 S = segs[k];                                                            \
+    const float hs = 0.5f * S.s6;                                                         \
+    const float cx = S.s0 + hs * S.s3, cy = S.s1 + hs * S.s4, cz = S.s2 + hs * S.s5;      \
+    const float z = C[0] * cx + C[1] * cy + C[2] * cz + C[3];                             \
+    const float R0 = hs + S.s7;                                                           \
+    const float zf = z + R0 > 0.0f ? z + R0 : 0.0f;                                       \
+    const float b1 = BAND * (C[5] + C[6] * C[4] * zf);                                    \
+    const float R = R0 + BAND * (C[5] + C[6] * C[4] * (zf + b1));                         \
+    const int ntx = (w + 3) / 4, nty = (h + 3) / 4;                                       \
+    const float tz = z - R > 0.0f ? z - R : 0.0f;                                         \
+    const int tv = as_int(tz)  /* non-negative floats order like their bits */
+
 __kernel void tile_cull(__global const float16* segs, const int nseg, __constant float* C,
                         const int w, const int h, const float BAND, __global int* tile_t)
 {
     const int k = get_global_id(0);
     if (k >= nseg) return;
-    const float16 S = segs[k];
-    const float hs = 0.5f * S.s6;
-    const float cx = S.s0 + hs * S.s3, cy = S.s1 + hs * S.s4, cz = S.s2 + hs * S.s5;
-    const float z = C[0] * cx + C[1] * cy + C[2] * cz + C[3];
-    const float R0 = hs + S.s7;
-    float zf = z + R0;
-    zf = zf > 0.0f ? zf : 0.0f;
-    const float b1 = BAND * (C[5] + C[6] * C[4] * zf);
-    const float b = BAND * (C[5] + C[6] * C[4] * (zf + b1));
-    const float R = R0 + b;
+    CULL_SPHERE();
     if (z + R < 0.0f) return;  /* behind the near plane */
-    const int ntx = (w + 3) / 4, nty = (h + 3) / 4;
-    int tx0 = 0, tx1 = ntx - 1, ty0 = 0, ty1 = nty - 1;
-    float xlo = VV_BIG, xhi = -VV_BIG, ylo = VV_BIG, yhi = -VV_BIG;
-    int all = 0;
-    for (int q = 0; q < 8; ++q) {
-        const float px = cx + ((q & 1) ? R : -R), py = cy + ((q & 2) ? R : -R);
-        const float pz = cz + ((q & 4) ? R : -R);
-        const float X = C[8] * px + C[9] * py + C[10] * pz + C[11];
-        const float Y = C[12] * px + C[13] * py + C[14] * pz + C[15];
-        const float W = C[16] * px + C[17] * py + C[18] * pz + C[19];
-        if (!(W > 1e-6f)) { all = 1; break; }
-        const float iw = 1.0f / W;
-        xlo = fmin(xlo, X * iw); xhi = fmax(xhi, X * iw);
-        ylo = fmin(ylo, Y * iw); yhi = fmax(yhi, Y * iw);
-    }
-    if (!all) {
-        /* pixel i's centre has NDC x = 2 (i + 0.5) / w - 1 */
-        const float i0 = ceil(0.5f * (xlo + 1.0f) * w - 0.5f);
-        const float i1 = floor(0.5f * (xhi + 1.0f) * w - 0.5f);
-        const float j0 = ceil(0.5f * (ylo + 1.0f) * h - 0.5f);
-        const float j1 = floor(0.5f * (yhi + 1.0f) * h - 0.5f);
-        if (i1 < 0.0f || j1 < 0.0f || i0 > (float)(w - 1) || j0 > (float)(h - 1) ||
-            i0 > i1 || j0 > j1) return;
-        tx0 = i0 > 0.0f ? (int)i0 / 4 : 0;
-        ty0 = j0 > 0.0f ? (int)j0 / 4 : 0;
-        tx1 = i1 < (float)(w - 1) ? (int)i1 / 4 : ntx - 1;
-        ty1 = j1 < (float)(h - 1) ? (int)j1 / 4 : nty - 1;
-    }
-    float t = z - R;
-    t = t > 0.0f ? t : 0.0f;
-    const int v = as_int(t);  /* non-negative floats order like their bits */
+    int tx0, tx1, ty0, ty1, ok;
+    TILE_RANGE(R, tx0, tx1, ty0, ty1, ok);
+    if (!ok) return;
     for (int ty = ty0; ty <= ty1; ++ty)
         for (int tx = tx0; tx <= tx1; ++tx)
-            atomic_min(tile_t + tx + ntx * ty, v);
+            atomic_min(tile_t + tx + ntx * ty, tv);
+}
+
+/* tile_cull, and the tiles' segment bins for the ray-casting kernel (Tracer kernel "cast"):
+ * every tile under the inflated sphere gets the segment in its bin (bins[CAP tile + n],
+ * n = atomic count, entries past CAP are counted but not stored: such a tile falls back to
+ * sphere tracing), as k where the bare sphere (no band) also covers the tile and as ~k
+ * (negative) where only the band does (those matter for dmin / contour_dmin only). */
+__kernel void tile_bin(__global const float16* segs, const int nseg, __constant float* C,
+                       const int w, const int h, const float BAND, __global int* tile_t,
+                       const int CAP, __global int* count, __global int* bins)
+{
+    const int k = get_global_id(0);
+    if (k >= nseg) return;
+    CULL_SPHERE();
+    if (z + R < 0.0f) return;
+    int tx0, tx1, ty0, ty1, ok, bx0, bx1, by0, by1, bok;
+    TILE_RANGE(R, tx0, tx1, ty0, ty1, ok);
+    if (!ok) return;
+    TILE_RANGE(R0, bx0, bx1, by0, by1, bok);
+    for (int ty = ty0; ty <= ty1; ++ty)
+        for (int tx = tx0; tx <= tx1; ++tx) {
+            const int tile = tx + ntx * ty;
+            atomic_min(tile_t + tile, tv);
+            const int n = atomic_inc(count + tile);
+            const int bare = bok & (tx >= bx0) & (tx <= bx1) & (ty >= by0) & (ty <= by1);
+            if (n < CAP) bins[CAP * tile + n] = bare ? k : ~k;
+        }
 }
