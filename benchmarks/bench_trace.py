@@ -6,10 +6,12 @@ wall time with the read-back of depth, segment and normal; in the same run VTK r
 tubes of the same tree (absolute radii, off screen, same size: ``plotter.render()`` +
 screenshot). The machine's speed drifts (shared CPUs): every row also times a fixed
 float16 arithmetic reference kernel between the frames (median), and prints each kernel
-time as a ratio to it. Several tracer kernels are timed in the same run (default: the old
-``tile`` and the new ``grid``). Prints a table and writes ``benchmarks/results/bench_trace.json``.
+time as a ratio to it. Several tracer kernels are timed in the same run (default: the
+hybrid sphere tracer ``grid`` and the default ``cast``, exact ray casting of per-tile bins;
+their kernel time includes the per-frame binning / culling pass). Prints a table and writes
+``benchmarks/results/bench_trace.json``.
 
-    python benchmarks/bench_trace.py [--frames 10] [--sizes 512 1024] [--kernel tile grid]
+    python benchmarks/bench_trace.py [--frames 10] [--sizes 512 1024] [--kernel grid cast]
 """
 
 from __future__ import annotations
@@ -117,8 +119,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--sizes", type=int, nargs="+", default=[512, 1024])
-    ap.add_argument("--kernel", nargs="+", default=["tile", "grid"],
-                    choices=["grid4", "grid3", "grid2", "grid", "tile", "pixel"])
+    ap.add_argument("--kernel", nargs="+", default=["grid", "cast"],
+                    choices=["cast", "grid4", "grid3", "grid2", "grid", "tile", "pixel"])
     ap.add_argument("--no-vtk", action="store_true")
     args = ap.parse_args(argv)
     rows = []
