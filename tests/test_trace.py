@@ -313,12 +313,18 @@ def test_tile_culling_is_conservative(small, parallel):
     assert np.median(np.abs(ra["t"][both] - rb["t"][both])) < 1e-3
 
 
-def test_cast_bins_overflow_to_sphere_tracing(small):
+@pytest.mark.parametrize("parallel", [False, True])
+def test_cast_bins_overflow_to_sphere_tracing(small, parallel):
     """Kernel "cast": tiles whose bin overflows are sphere traced, and the picture does not
-    change (up to silhouette pixels) whatever the capacity."""
+    change (up to silhouette pixels) whatever the capacity, in both projections."""
+    import dataclasses
+
     _, sdf = small
     size = (96, 80)
     cam = default_camera(sdf.bounds, size, azimuth=20, zoom=1.5)
+    if parallel:
+        cam = dataclasses.replace(cam, parallel_projection=True,
+                                  parallel_scale=0.3 * (sdf.bounds[1] - sdf.bounds[0]))
     full = Tracer(sdf, size, kernel="cast")
     tiny = Tracer(sdf, size, kernel="cast", bin_capacity=2)
     full.run(cam)
