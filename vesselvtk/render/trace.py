@@ -386,8 +386,9 @@ class Tracer:
             ntiles = (-(-w // 4)) * (-(-h // 4))
             self._cull = rt.kernel(rt.program("trace_grid.cl", list(sdf._options())),
                                    "tile_bin" if kernel == "cast" else "tile_cull")
-            self._tile_t = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
-            if kernel == "cast":
+            if kernel != "cast":
+                self._tile_t = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
+            else:
                 self._bin_count = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
                 self._bins = cl.Buffer(rt.context, mf.READ_WRITE,
                                        4 * ntiles * self.bin_capacity)
@@ -434,17 +435,19 @@ class Tracer:
         if self.cull_band is not None:
             self._cull_host[:] = cull_coefficients(cam, sdf.origin)
             cu = cl.enqueue_copy(q, self._cull_buf, self._cull_host, is_blocking=False)
-            fills = [cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
-                                            self._tile_t.size)]
             nseg = sdf.n_segments
             cargs = [sdf.segments_buf, np.int32(nseg), self._cull_buf, np.int32(w),
-                     np.int32(h), np.float32(self.cull_band), self._tile_t]
-            targs = [self._tile_t]
+                     np.int32(h), np.float32(self.cull_band)]
             if self.kernel_name == "cast":
-                fills.append(cl.enqueue_fill_buffer(q, self._bin_count, np.int32(0), 0,
-                                                    self._bin_count.size))
+                fills = [cl.enqueue_fill_buffer(q, self._bin_count, np.int32(0), 0,
+                                                self._bin_count.size)]
                 cargs += [np.int32(self.bin_capacity), self._bin_count, self._bins]
-                targs += [self._bin_count, self._bins]
+                targs = [self._bin_count, self._bins]
+            else:
+                fills = [cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
+                                                self._tile_t.size)]
+                cargs += [self._tile_t]
+                targs = [self._tile_t]
             ec = self._cull(q, (-(-nseg // 64) * 64,), None, *cargs, wait_for=[cu] + fills)
             self.last_event = self._kernel(q, gsize, None, *args, *targs,
                                            wait_for=[up, ec])

@@ -416,8 +416,7 @@ __kernel void trace_pixel(TRACE_ARGS)
  * tile_t[tile] (no inflated segment sphere is met before it) and a tile left at VV_BIG meets
  * none, so its rays do not march at all. */
 #if defined(VV_CAST)
-#define CULL_ARGS , __global const float* tile_t, __global const int* bin_count,            \
-    __global const int* bins
+#define CULL_ARGS , __global const int* bin_count, __global const int* bins
 #elif defined(VV_CULL)
 #define CULL_ARGS , __global const float* tile_t
 #else
@@ -495,7 +494,7 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
     SLAB(OX, DX, bx) SLAB(OY, DY, by) SLAB(OZ, DZ, bz)
 #undef SLAB
     T1 = T1 < cam[28] ? T1 : (float16)(cam[28]);
-#if defined(VV_CULL) && !defined(VV_QPASS)
+#if defined(VV_CULL) && !defined(VV_QPASS) && !defined(VV_CAST)
     {
         const float tt = tile_t[gx + ((w + 3) >> 2) * gy];
         T0 = T0 > tt ? T0 : (float16)(tt);

@@ -196,18 +196,20 @@ __kernel void tile_cull(__global const float16* segs, const int nseg, __constant
             atomic_min(tile_t + tx + ntx * ty, tv);
 }
 
-/* tile_cull, and the tiles' segment bins for the ray-casting kernel (Tracer kernel "cast"):
- * every tile under the inflated sphere gets the segment in its bin (bins[CAP tile + n],
+/* The tiles' segment bins for the ray-casting kernel (Tracer kernel "cast"; its tiles that
+ * overflow are sphere traced from the box entry, without tile_t): every tile under the
+ * inflated sphere gets the segment in its bin (bins[CAP tile + n],
  * n = atomic count, entries past CAP are counted but not stored: such a tile falls back to
  * sphere tracing), as k where the bare sphere (no band) also covers the tile and as ~k
  * (negative) where only the band does (those matter for dmin / contour_dmin only). */
 __kernel void tile_bin(__global const float16* segs, const int nseg, __constant float* C,
-                       const int w, const int h, const float BAND, __global int* tile_t,
+                       const int w, const int h, const float BAND,
                        const int CAP, __global int* count, __global int* bins)
 {
     const int k = get_global_id(0);
     if (k >= nseg) return;
     CULL_SPHERE();
+    (void)tv;
     if (z + R < 0.0f) return;
     int tx0, tx1, ty0, ty1, ok, bx0, bx1, by0, by1, bok;
     TILE_RANGE(R, tx0, tx1, ty0, ty1, ok);
@@ -216,7 +218,6 @@ __kernel void tile_bin(__global const float16* segs, const int nseg, __constant 
     for (int ty = ty0; ty <= ty1; ++ty)
         for (int tx = tx0; tx <= tx1; ++tx) {
             const int tile = tx + ntx * ty;
-            atomic_min(tile_t + tile, tv);
             const int n = atomic_inc(count + tile);
             const int bare = bok & (tx >= bx0) & (tx <= bx1) & (ty >= by0) & (ty <= by1);
             if (n < CAP) bins[CAP * tile + n] = bare ? k : ~k;
