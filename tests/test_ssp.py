@@ -396,8 +396,9 @@ def test_device_shading_matches_numpy():
         U = np.asarray(img.point_data["U"]).reshape(seg.shape)
         V = np.asarray(img.point_data["V"]).reshape(seg.shape)
         lum = ref[..., :3].astype(float).mean(-1)[::-1] / 255.0
+        guide = np.asarray(img.point_data["guide"]).reshape(*seg.shape, 2)
         ink = pattern_ink(U, V, np.clip(lum, 0, 1), style=style,
-                          where=(seg >= 0) & (seg % 2 == 0))
+                          where=(seg >= 0) & (seg % 2 == 0), guide=guide)
         ref = apply_pattern(ref, ink)
         d = np.abs(ref.astype(int) - fp.rgba().astype(int))
         assert (d > 2).mean() < 1e-3, style
@@ -417,3 +418,19 @@ def test_render_cli_pattern(tmp_path):
     assert out.is_file() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["render", str(src), "-o", str(tmp_path / "y.png"), "--size", "32",
                  "--pattern", "grid", "--pattern-where", "radius~1"]) != 0
+
+
+def test_pattern_gradient_is_sign_aligned():
+    """Where the guide's sign flips, the solver stores the conjugate phase (U -> -U); the
+    pattern's cell size must not see a fold there (pitfall P5)."""
+    from vesselvtk.render.patterns import _grad
+
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:40, 0:48].astype(float)
+    U = (xx + 0.3 * yy) / 16.0
+    sign = np.where(rng.random(U.shape) < 0.3, -1.0, 1.0)
+    guide = np.stack([np.ones_like(U), 0.3 * np.ones_like(U)], -1) * sign[..., None]
+    stored = (sign * U) % 1.0
+    want = np.hypot(1 / 16.0, 0.3 / 16.0)
+    assert np.allclose(_grad(stored, guide), want, atol=1e-9)
+    assert np.abs(_grad(stored) - want).max() > 0.05     # without the guide: broken at folds

@@ -27,7 +27,7 @@ def synthetic(out, size=320):
     lam = np.abs(np.nan_to_num(g["normal"]) @ view)
     b = np.where(g["mask"], 0.1 + 0.85 * lam, 1.0)
     for style in ("grid", "stipple", "hatch"):
-        ink = pattern_ink(U, V, b, style=style, where=g["mask"])
+        ink = pattern_ink(U, V, b, style=style, where=g["mask"], guide=g["guide"])
         base = np.where(g["mask"][..., None], np.array([0.95, 0.9, 0.85]), 1.0)
         save(out / f"ssp_{style}_cylinders.png", base * (1 - ink[..., None]))
 

@@ -389,7 +389,8 @@ class FramePipeline:
         style = -1 if not self.pattern else self.STYLES[self.pattern]
         ev["shade+pattern"] = [self._kshade(
             q, (w, h), None, tb["segment"], tb["normal"], tb["dmin"], tb["dmin_t"], self._cam,
-            self._col, i32(self._ncol), self._where, self.ssp.uv_buffer, i32(w), i32(h), ph[0],
+            self._col, i32(self._ncol), self._where, self.ssp.uv_buffer, self.guide.field,
+            i32(w), i32(h), ph[0],
             f32(self.silhouette), i32(style), pat[0], b["rgba"], wait_for=[up])]
         self._prev_cam = cam
         self.camera = cam

@@ -5,7 +5,8 @@ Graphical Models 73, 2011) drawn per pixel, as the seed paper (Lichtenberg et al
 section 5) uses its (U, V) from sections 3.6-3.7 (:mod:`vesselvtk.render.ssp`):
 
 * distance to the nearest grid line in pixels: ``dU = |fract(U + 1/2) - 1/2| / |grad U|`` with
-  ``grad U`` from wrapped central differences (periods per pixel); likewise ``dV``;
+  ``grad U`` from wrapped one-sided differences, sign-aligned by the guide (periods per
+  pixel); likewise ``dV``;
 * cell size ``c = 1 / sqrt(|grad U| |grad V|)`` pixels, target brightness ``b`` in [0, 1];
 * stipple: a dot of radius ``r = c sqrt((1 - b) / pi)`` at each grid intersection (dot area =
   darkness); once dots would touch (``r > c / 2``) cross-hatching of width ``c (1 - sqrt b)``;
@@ -32,24 +33,41 @@ def _smoothstep(e0, e1, x):
     return t * t * (3.0 - 2.0 * t)
 
 
-def _grad(F):
-    """|grad F| in periods per pixel from wrapped central (one-sided at borders) differences."""
+def _grad(F, guide=None):
+    """|grad F| in periods per pixel from wrapped differences: the smaller one-sided one
+    inside, the one there is at borders. With ``guide`` ((H, W, 2), the guiding field the
+    parameterization used), a neighbour whose guide points against the pixel's counts as -F
+    (its phase is conjugated, pitfall P5), so fold lines of the sign do not break it."""
     F = np.asarray(F, np.float64)
+    G = None if guide is None else np.asarray(guide, np.float64)
+
+    def diffs(axis):
+        lo = (slice(None), slice(None, -1)) if axis == 1 else (slice(None, -1), slice(None))
+        hi = (slice(None), slice(1, None)) if axis == 1 else (slice(1, None), slice(None))
+        if G is None:
+            fwd = F[hi] - F[lo]   # F[i+1] - F[i], seen from i
+            bwd = fwd             # F[i+1] - F[i], seen from i + 1
+        else:
+            flip = np.einsum("ijc,ijc->ij", G[hi], G[lo]) < 0
+            fwd = np.where(flip, -F[hi], F[hi]) - F[lo]
+            bwd = F[hi] - np.where(flip, -F[lo], F[lo])
+        return (fwd + 0.5) % 1.0 - 0.5, (bwd + 0.5) % 1.0 - 0.5
+
     gx = np.zeros_like(F)
     gy = np.zeros_like(F)
     if F.shape[1] > 1:
-        d = (F[:, 1:] - F[:, :-1] + 0.5) % 1.0 - 0.5
-        gx[:, 1:-1] = np.where(np.abs(d[:, 1:]) < np.abs(d[:, :-1]), d[:, 1:], d[:, :-1])
-        gx[:, 0], gx[:, -1] = d[:, 0], d[:, -1]
+        f, b = diffs(1)  # f[:, i]: forward difference at i; b[:, i]: backward one at i + 1
+        gx[:, 1:-1] = np.where(np.abs(f[:, 1:]) < np.abs(b[:, :-1]), f[:, 1:], b[:, :-1])
+        gx[:, 0], gx[:, -1] = f[:, 0], b[:, -1]
     if F.shape[0] > 1:
-        d = (F[1:, :] - F[:-1, :] + 0.5) % 1.0 - 0.5
-        gy[1:-1, :] = np.where(np.abs(d[1:, :]) < np.abs(d[:-1, :]), d[1:, :], d[:-1, :])
-        gy[0, :], gy[-1, :] = d[0, :], d[-1, :]
+        f, b = diffs(0)
+        gy[1:-1, :] = np.where(np.abs(f[1:, :]) < np.abs(b[:-1, :]), f[1:, :], b[:-1, :])
+        gy[0, :], gy[-1, :] = f[0, :], b[-1, :]
     return np.hypot(gx, gy)
 
 
 def pattern_ink(U, V, brightness=0.5, *, style="stipple", where=None, line_width=1.0,
-                cross_below=0.5, min_cell=3.0):
+                cross_below=0.5, min_cell=3.0, guide=None):
     """Ink coverage in [0, 1] of a grid, stipple or hatch pattern from (U, V).
 
     Son et al. 2011 structure-grid primitives per pixel (see the module documentation), on the
@@ -71,6 +89,11 @@ def pattern_ink(U, V, brightness=0.5, *, style="stipple", where=None, line_width
         Hatching: brightness below which the second line set is added.
     min_cell : float, default: 3.0
         Cells smaller than this many pixels fade out (their pattern would alias).
+    guide : (H, W, 2) array_like, optional
+        The guiding field the parameterization used: where two neighbours' guides point
+        against each other, the neighbour's U, V count negated in the gradients (its phase
+        was conjugated, pitfall P5). Without it a fold line of the guide's sign gets wrong
+        cell sizes on about 1 % of a tree's pixels.
 
     Returns
     -------
@@ -91,8 +114,8 @@ def pattern_ink(U, V, brightness=0.5, *, style="stipple", where=None, line_width
     U = np.asarray(U, np.float64)
     V = np.asarray(V, np.float64)
     b = np.clip(np.broadcast_to(np.asarray(brightness, np.float64), U.shape), 0.0, 1.0)
-    gu = np.maximum(_grad(U), 1e-6)
-    gv = np.maximum(_grad(V), 1e-6)
+    gu = np.maximum(_grad(U, guide), 1e-6)
+    gv = np.maximum(_grad(V, guide), 1e-6)
     du = np.abs((U + 0.5) % 1.0 - 0.5) / gu
     dv = np.abs((V + 0.5) % 1.0 - 0.5) / gv
     c = 1.0 / np.sqrt(gu * gv)

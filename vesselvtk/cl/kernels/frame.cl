@@ -70,10 +70,14 @@ __kernel void bg_unproject(__global const float* full, __global const int* seg,
     STORE3(nrm, i, n);
 }
 
-/* |grad F| (periods per pixel) from wrapped differences, the smaller one-sided one inside */
+/* |grad F| (periods per pixel) from wrapped differences, the smaller one-sided one inside;
+ * a neighbour whose guide (GD, 2 floats a pixel) points against the pixel's counts as -F
+ * (its phase was conjugated, P5). k: index into F, g: the pixel's index. */
 #define WRAP(d) ((d) - __builtin_floorf((d) + 0.5f))
-#define GRAD1(F, k0, km, kp, has_m, has_p, out) {                                          \
-    const float _dp = WRAP(F[kp] - F[k0]), _dm = WRAP(F[k0] - F[km]);                      \
+#define ALIGNED(F, k, g) ((GD[2 * (g)] * g0x + GD[2 * (g) + 1] * g0y) < 0.0f ? -F[k] : F[k])
+#define GRAD1(F, k0, km, kp, gm, gp, has_m, has_p, out) {                                  \
+    const float _dp = WRAP(ALIGNED(F, kp, gp) - F[k0]);                                    \
+    const float _dm = WRAP(F[k0] - ALIGNED(F, km, gm));                                    \
     const float _ap = _dp < 0.0f ? -_dp : _dp, _am = _dm < 0.0f ? -_dm : _dm;              \
     (out) = (has_m && has_p) ? (_ap < _am ? _dp : _dm) : (has_p ? _dp : (has_m ? _dm : 0.0f)); }
 
@@ -86,6 +90,7 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
                     __global const float* dmin, __global const float* dmin_t,
                     __global const float* CAM, __global const float* COL, const int NCOL,
                     __global const uchar* WHERE, __global const float* UV,
+                    __global const float* GD,
                     const int W, const int H, const float4 PH, const float SIL,
                     const int STYLE, const float4 PAT, __global uchar4* out)
 {
@@ -124,10 +129,12 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
         float gux, guy, gvx, gvy;
         const int k0 = 2 * i, kl = 2 * (xl + W * y), kr = 2 * (xr + W * y);
         const int kd = 2 * (x + W * yd), ku = 2 * (x + W * yu);
-        GRAD1(U, k0, kl, kr, x > 0, x + 1 < W, gux);
-        GRAD1(U, k0, kd, ku, y > 0, y + 1 < H, guy);
-        GRAD1(U, k0 + 1, kl + 1, kr + 1, x > 0, x + 1 < W, gvx);
-        GRAD1(U, k0 + 1, kd + 1, ku + 1, y > 0, y + 1 < H, gvy);
+        const float g0x = GD[2 * i], g0y = GD[2 * i + 1];
+        const int pl = xl + W * y, pr = xr + W * y, pd = x + W * yd, pu = x + W * yu;
+        GRAD1(U, k0, kl, kr, pl, pr, x > 0, x + 1 < W, gux);
+        GRAD1(U, k0, kd, ku, pd, pu, y > 0, y + 1 < H, guy);
+        GRAD1(U, k0 + 1, kl + 1, kr + 1, pl, pr, x > 0, x + 1 < W, gvx);
+        GRAD1(U, k0 + 1, kd + 1, ku + 1, pd, pu, y > 0, y + 1 < H, gvy);
         float gu = __builtin_sqrtf(gux * gux + guy * guy), gv = __builtin_sqrtf(gvx * gvx + gvy * gvy);
         gu = gu > 1e-6f ? gu : 1e-6f;
         gv = gv > 1e-6f ? gv : 1e-6f;
