@@ -361,3 +361,15 @@ def test_cast_dmin_is_the_closest_approach(small):
     ts = np.linspace(0, 600, 12001)
     true = np.array([exact_sdf(tree, o[k] + ts[:, None] * d[k])[0].min() for k in range(50)])
     assert np.abs(g["dmin"][idx] - true).max() < 0.02
+
+
+def test_cast_camera_inside_a_vessel():
+    """Kernel "cast": rays that start inside a vessel (the near plane cuts it) hit at once,
+    as the sphere tracer's negative distance does, instead of seeing through its wall."""
+    tree = vv.VesselTree([[-50, 0, 0], [50, 0, 0]], [5.0, 5.0], [-1, 0])
+    sdf = vv.SkeletonSDF(tree, resolution=64)
+    cam = Camera(position=(0, 0, 2), focal_point=(0, 0, -10), view_up=(0, 1, 0),
+                 clipping_range=(0.5, 300), size=(32, 32))
+    g = trace(sdf, cam, size=(32, 32), kernel="cast")
+    assert np.all(g.point_data["mask"] == 1)
+    assert np.allclose(g.point_data["t"], 0.0)

@@ -552,6 +552,9 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
             const int16 live = active;
             float16 th = (float16)(VV_BIG);
             int16 B = (int16)(-1);
+            /* the rays' first points (in the box, past the near plane): a ray starting
+             * inside a vessel (near plane or box face cutting it) hits at once there */
+            const float16 P0X = OX + T0 * DX, P0Y = OY + T0 * DY, P0Z = OZ + T0 * DZ;
             for (int k = 0; k < nb; ++k) {
                 const int e = bin[k];
                 if (e < 0) continue;  /* band only */
@@ -559,6 +562,20 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
                 const float hs = 0.5f * S.s6;
                 const float cx = S.s0 + hs * S.s3, cy = S.s1 + hs * S.s4;
                 const float cz = S.s2 + hs * S.s5;
+                {
+                    const float16 ux = P0X - cx, uy = P0Y - cy, uz = P0Z - cz;
+                    const float R0 = hs + S.s7;
+                    int anyin;
+                    ANY16(live & (ux * ux + uy * uy + uz * uz <= R0 * R0), anyin);
+                    if (anyin) {
+                        float16 d0;
+                        SC_DIST(float16, int16, VV_SQRT16, S, P0X, P0Y, P0Z, d0);
+                        const int16 in = live & (d0 < 0.0f) & ((T0 < th) | ((T0 == th) &
+                                                                  ((int16)(e) < B)));
+                        th = in ? T0 : th;
+                        B = in ? (int16)(e) : B;
+                    }
+                }
                 /* shift each ray's origin to its point nearest the segment's centre */
                 const float16 tc = (cx - OX) * DX + (cy - OY) * DY + (cz - OZ) * DZ;
                 const float16 ax = OX + tc * DX - S.s0, ay = OY + tc * DY - S.s1;
