@@ -32,6 +32,8 @@ _LAZY = {
     "SkeletonSDF": "vesselvtk.sdf",
     "VolumeTooLargeError": "vesselvtk.sdf",
     "samples": "vesselvtk.samples",
+    "analysis": "vesselvtk.analysis",
+    "at_risk": "vesselvtk.analysis",
     "convolution_surface": "vesselvtk.convolution",
     "pull_push": "vesselvtk.render.pyramid",
     "trace": "vesselvtk.render.trace",
@@ -48,7 +50,7 @@ _LAZY = {
     "compare_surface": "vesselvtk.compare",
 }
 
-_MODULES = {"samples"}  # names that are modules, not objects inside them
+_MODULES = {"samples", "analysis"}  # names that are modules, not objects inside them
 
 __all__ = ["TreeError", "VesselTree", "NodeKind", "ReducedTree", "__version__", *_LAZY]
 

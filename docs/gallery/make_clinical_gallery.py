@@ -3,8 +3,8 @@
 python docs/gallery/make_clinical_gallery.py [OUT.png]
 
 Traces the shipped 1000-edge liver sample through the device frame pipeline (S3-S5) with
-the camera framing a 90 mm box around the largest sample tumour; edges closer than 15 mm to
-the tumour's surface (its sphere of radius r: distance to the centre < r + 15) carry the
+the camera framing a 90 mm box around the largest sample tumour; edges whose vessel wall is
+closer than 15 mm to the tumour's mesh (:func:`vesselvtk.analysis.at_risk`) carry the
 stipple pattern, the rest stays plain, all coloured by the
 layout's HSV colours (the same as the 2D view). The tumours (translucent, the largest dark
 red) and the access path are VTK meshes composited by depth
@@ -16,7 +16,8 @@ import sys
 import numpy as np
 
 import vesselvtk as vv
-from vesselvtk.render.cli_pattern import edge_selection, screen_period
+from vesselvtk.analysis import at_risk
+from vesselvtk.render.cli_pattern import screen_period
 from vesselvtk.render.composite import composite_meshes
 from vesselvtk.render.frame import FramePipeline
 from vesselvtk.render.shading import edge_colors
@@ -31,7 +32,10 @@ sdf = vv.SkeletonSDF(tree, resolution=192)
 box = np.ravel(np.column_stack([centre - radius - 25.0, centre + radius + 25.0]))
 size = (640, 640)
 cam = default_camera(box, size, elevation=20.0)
-near = edge_selection(tree, f"distance<{radius + 15.0:.3f}", centre)
+scene = vv.samples.liver_scene(0)
+tumours, liver = scene["tumours"], scene["liver"]
+risk = at_risk(tree, surfaces=tumours[:1], margin=15.0)
+near = np.asarray(risk["at_risk"], bool)
 fp = FramePipeline(sdf, size=size, pattern="stipple", pattern_where=near,
                    colors=edge_colors(tree, "layout"), silhouette=1.5,
                    period=screen_period(cam, tree, min_pixels=7.0))
@@ -39,13 +43,11 @@ img = fp.render(cam)
 mask = np.asarray(img.point_data["mask"]).reshape(size[1], size[0]) > 0
 # the pipeline's depth is filled in the background by pull-push (S4): keep the vessels' only
 depth = np.where(mask, np.asarray(img.point_data["depth"]).reshape(size[1], size[0]), 1.0)
-scene = vv.samples.liver_scene(0)
-tumours, liver = scene["tumours"], scene["liver"]
 meshes = [(tumours[0], "#b22222", 0.55), *[(t, "#e9967a", 0.55) for t in tumours[1:]],
           (scene["access_path"].tube(radius=1.0), "black", 1.0)]
 rgba = composite_meshes(fp.rgba(), depth, cam, meshes)
 import matplotlib.image  # noqa: E402
 
 matplotlib.image.imsave(out, rgba)
-print(f"wrote {out}: {int(near.sum())} edges within 15 mm of the tumour (centre "
-      f"{centre.round(1)}, radius {radius:.1f} mm)")
+print(f"wrote {out}: {int(near.sum())} edges with the wall within 15 mm of the tumour "
+      f"(nearest {float(np.min(risk['surface'])):.1f} mm)")

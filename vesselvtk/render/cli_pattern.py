@@ -2,9 +2,12 @@
 
 Renders through :class:`vesselvtk.render.frame.FramePipeline` (S3-S5 of Lichtenberg et al.,
 VCBM 2019, and the Son et al. 2011 structure-grid patterns of its section 5). The pattern is
-drawn where a per-edge condition holds, e.g. ``radius<1.0``, ``strahler>2`` or
-``distance<15`` (distance of the edge to the point given by ``--point X Y Z``, as the paper's
-"closer than 15 mm to the tumour" regions).
+drawn where a per-edge condition holds, e.g. ``radius<1.0``, ``strahler>2``,
+``distance<15`` (distance of the edge to the point given by ``--point X Y Z``),
+``surface<15`` (distance of the vessel wall to the nearest ``--surface FILE``, a tumour mesh:
+the paper's "closer than 15 mm to the tumour" regions) or ``path<5`` (distance of the vessel
+wall to the access path ``--path FILE`` of radius ``--path-radius``; see
+:mod:`vesselvtk.analysis`).
 
 Examples
 --------
@@ -22,7 +25,7 @@ import numpy as np
 __all__ = ["parse_where", "edge_values", "edge_selection", "render_pattern_png", "screen_period",
            "ARRAYS"]
 
-ARRAYS = ("radius", "strahler", "distance")
+ARRAYS = ("radius", "strahler", "distance", "surface", "path")
 _WHERE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>)\s*([-+0-9.eE]+)\s*$")
 
 
@@ -40,9 +43,11 @@ def parse_where(text):
     return m.group(1), m.group(2), value
 
 
-def edge_values(tree, name, point=None):
+def edge_values(tree, name, point=None, *, surfaces=(), path=None, path_radius=0.0):
     """Per-edge scalar (row ``e`` = edge ``parents[e] -> e``): ``radius`` (child node),
-    ``strahler``, ``distance`` (shortest distance from ``point`` to the edge's segment)."""
+    ``strahler``, ``distance`` (shortest distance from ``point`` to the edge's segment),
+    ``surface`` (vessel wall to the nearest of ``surfaces``, meshes or file names) or
+    ``path`` (vessel wall to the polyline ``path`` of radius ``path_radius``)."""
     if name == "radius":
         return np.asarray(tree.radii, float)
     if name == "strahler":
@@ -58,16 +63,27 @@ def edge_values(tree, name, point=None):
         L2 = np.einsum("ij,ij->i", d, d)
         t = np.clip(np.einsum("ij,ij->i", x, d) / np.where(L2 > 0, L2, 1), 0, 1)
         return np.linalg.norm(x - t[:, None] * d, axis=1)
+    if name == "surface":
+        if not surfaces:
+            raise ValueError("--pattern-where surface<...> needs --surface FILE")
+        from ..analysis import surface_distance
+        return np.min([surface_distance(tree, f) for f in surfaces], axis=0)
+    if name == "path":
+        if path is None:
+            raise ValueError("--pattern-where path<...> needs --path FILE")
+        from ..analysis import path_distance
+        return path_distance(tree, path, path_radius)
     raise ValueError(f"unknown per-edge array {name!r}; use one of {ARRAYS}")
 
 
-def edge_selection(tree, where, point=None):
-    """(N,) bool per edge id from a ``"ARRAY<VALUE"`` condition (``None``: all edges)."""
+def edge_selection(tree, where, point=None, **context):
+    """(N,) bool per edge id from a ``"ARRAY<VALUE"`` condition (``None``: all edges);
+    ``context``: the ``surfaces``, ``path`` and ``path_radius`` of :func:`edge_values`."""
     n = len(tree.parents)
     if where is None:
         return np.ones(n, bool)
     name, op, value = parse_where(where)
-    v = edge_values(tree, name, point)
+    v = edge_values(tree, name, point, **context)
     return {"<": v < value, ">": v > value, "<=": v <= value, ">=": v >= value}[op]
 
 
@@ -103,7 +119,8 @@ def render_pattern_png(sdf, out, *, pattern="stipple", where=None, point=None, s
                        azimuth=0.0, elevation=0.0, zoom=1.0, colors=None, silhouette=1.5,
                        period=None):
     """Render one frame with a pattern through :class:`~vesselvtk.render.frame.FramePipeline`
-    and write it as a PNG; returns the (H, W, 4) uint8 image. The camera is the one
+    and write it as a PNG; returns the (H, W, 4) uint8 image. ``where``: a condition for
+    :func:`edge_selection`, or already a bool per edge. The camera is the one
     ``vesselvtk render`` uses without a pattern; ``period`` (world units) defaults to
     :func:`screen_period`."""
     import pyvista as pv
@@ -111,7 +128,8 @@ def render_pattern_png(sdf, out, *, pattern="stipple", where=None, point=None, s
     from .frame import FramePipeline
     from .view3d import default_camera
 
-    sel = edge_selection(sdf.tree, where, point)
+    sel = edge_selection(sdf.tree, where, point) if where is None or isinstance(where, str) \
+        else np.asarray(where, bool)
     camera = default_camera(sdf.tree.surface_bounds, (size, size), azimuth=azimuth,
                             elevation=elevation, zoom=zoom)
     if period is None:

@@ -83,21 +83,24 @@ def cmd_render(args):
     if pattern is not None:
         from .cli_pattern import edge_selection
         try:
-            edge_selection(tree, where, getattr(args, "point", None))
+            selected = edge_selection(tree, where, getattr(args, "point", None),
+                                      surfaces=getattr(args, "surface", None) or (),
+                                      path=getattr(args, "path", None),
+                                      path_radius=getattr(args, "path_radius", 0.0))
         except ValueError as err:
             raise _usage_error(str(err)) from err
     sdf = SkeletonSDF(tree, resolution=args.resolution, device=args.device)
     if pattern is not None:
         from .cli_pattern import render_pattern_png
         from .shading import edge_colors
-        render_pattern_png(sdf, out, pattern=pattern, where=where,
-                           point=getattr(args, "point", None), size=args.size,
+        render_pattern_png(sdf, out, pattern=pattern, where=selected, size=args.size,
                            azimuth=args.azimuth, elevation=args.elevation, zoom=args.zoom,
                            colors=edge_colors(tree, args.color_by),
                            silhouette=args.silhouette or 1.5,
                            period=getattr(args, "period", None))
         print(f"wrote {out} ({args.size} x {args.size}, {tree.n_edges} edges, "
-              f"pattern {pattern}{'' if where is None else ' where ' + where})")
+              f"pattern {pattern}{'' if where is None else ' where ' + where}: "
+              f"{int(selected.sum())} edges)")
         return 0
     render_png(sdf, out, size=args.size, azimuth=args.azimuth, elevation=args.elevation,
                zoom=args.zoom, color_by=args.color_by, silhouette=args.silhouette,
@@ -139,13 +142,21 @@ def add_render_command(subparsers):
                         "parameterization (paper sections 3.6-3.7, 5; FramePipeline)")
     p.add_argument("--pattern-where", default=None, metavar="ARRAY<VALUE",
                    help="draw the pattern only on edges where a per-edge array (radius, "
-                        "strahler, or distance to --point) is below / above a value, "
-                        "e.g. 'radius<1.0' or 'distance<15'")
+                        "strahler, distance to --point, surface: wall distance to the "
+                        "--surface meshes, path: to the --path) is below / above a value, "
+                        "e.g. 'radius<1.0', 'distance<15' or 'surface<15'")
     p.add_argument("--period", type=float, default=None, metavar="L",
                    help="pattern period in data units (default: at least 8 pixels, and four "
                         "periods around a vessel of median radius)")
     p.add_argument("--point", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
                    help="the point of --pattern-where distance<...>")
+    p.add_argument("--surface", action="append", default=None, metavar="FILE",
+                   help="a surface mesh (e.g. a tumour; repeat for several) for "
+                        "--pattern-where surface<...>")
+    p.add_argument("--path", default=None, metavar="FILE",
+                   help="an access path polyline for --pattern-where path<...>")
+    p.add_argument("--path-radius", type=float, default=0.0, metavar="R",
+                   help="the needle radius of --path (0)")
     p.add_argument("--resolution", type=int, default=128, help="SDF voxels along the longest "
                    "axis (128)")
     p.add_argument("--device", default=None, help="OpenCL device (see `vesselvtk info "

@@ -1,0 +1,124 @@
+"""Distances from the vessel walls to tumours and access paths (vesselvtk.analysis), against
+closed forms (a sphere: the sphere-cone distance of its centre minus its radius) and brute
+force; the sample liver scene."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import vesselvtk as vv
+from vesselvtk.analysis import at_risk, path_distance, surface_distance
+from vesselvtk.geometry import sphere_cone_distance
+
+
+@pytest.fixture(scope="module")
+def tree():
+    return vv.samples.liver_tree(n_edges=100)
+
+
+def _edge_ends(tree):
+    p = np.asarray(tree.points, float)
+    par = np.asarray(tree.parents)
+    src = np.where(par >= 0, par, np.arange(len(par)))
+    return p[src], p, np.asarray(tree.radii, float)[src], np.asarray(tree.radii, float)
+
+
+def test_surface_distance_to_a_sphere_is_exact(tree):
+    a, b, ra, rb = _edge_ends(tree)
+    c = np.asarray(tree.points, float).mean(0)
+    R = 12.0
+    ball = pv.Sphere(radius=R, center=c, theta_resolution=180, phi_resolution=180)
+    d = surface_distance(tree, ball, step=0.1)
+    exact = np.array([sphere_cone_distance([c], a[e], b[e], ra[e], rb[e])[0]
+                      for e in range(len(a))]) - R
+    out = exact > 0  # vessels outside the ball: the wall-to-wall distance
+    assert out.sum() > 50
+    tess = R * (1 - np.cos(np.pi / 180))  # facets lie inside the sphere by at most this
+    assert np.all(d[out] >= exact[out] - 1e-9)
+    assert np.all(d[out] <= exact[out] + 0.1 + tess + 1e-6)
+    inside = exact < -0.5
+    assert np.all(d[inside] < 0)  # a vessel reaching into the tumour: negative
+
+
+def test_path_distance_matches_brute_force(tree):
+    rng = np.random.default_rng(2)
+    pts = np.asarray(tree.points, float)
+    path = np.array([pts[5] + [0, 0, 80], pts[5] + rng.normal(size=3) * 5, pts[40]])
+    d = path_distance(tree, path, radius=1.0, step=0.05)
+    a, b, ra, rb = _edge_ends(tree)
+    s = np.linspace(0, 1, 400)
+    q = np.concatenate([path[k] + s[:, None] * (path[k + 1] - path[k]) for k in range(2)])
+    brute = np.array([sphere_cone_distance(q, a[e], b[e], ra[e], rb[e]).min()
+                      for e in range(len(a))]) - 1.0
+    far = brute > 0.5
+    assert np.all(np.abs(d[far] - brute[far]) < 0.15)
+    assert d[40] < 0 and brute[40] < 0  # the path ends inside the vessel of node 40
+
+
+def test_at_risk_on_the_liver_scene(tmp_path):
+    scene = vv.samples.liver_scene()
+    tree = scene["tree"]
+    files = []
+    for k, m in enumerate(scene["tumours"]):
+        f = tmp_path / f"tumour{k}.vtp"
+        m.save(f)
+        files.append(f)
+    t = at_risk(tree, surfaces=files, path=scene["access_path"], path_radius=1.0)
+    assert set(t.keys()) >= {"edge", "surface_0", "surface", "path", "at_risk"}
+    assert len(t["edge"]) == len(tree.parents)
+    # the scene's tumours keep 4 mm from every centreline and have vessels 5-15 mm away
+    assert 4.0 - 5.0 - 1e-6 < t["surface"].min() < 15.0   # wall distance: minus radii <= 5
+    assert 0 < t["at_risk"].sum() < len(tree.parents)
+    np.testing.assert_allclose(t["surface"], np.minimum.reduce(
+        [t[f"surface_{k}"] for k in range(len(files))]))
+
+
+def test_bad_inputs_are_named(tree, tmp_path):
+    with pytest.raises(ValueError, match="empty"):
+        surface_distance(tree, pv.PolyData())
+    bad = tmp_path / "nothing.vtp"
+    bad.write_text("not a vtp file")
+    with pytest.raises(ValueError, match="nothing.vtp"):
+        surface_distance(tree, bad)
+    with pytest.raises(ValueError, match=r"\(M, 3\)"):
+        path_distance(tree, [[0, 0], [1, 1]])
+    with pytest.raises(ValueError, match="non-finite"):
+        path_distance(tree, [[0, 0, 0], [np.nan, 0, 0]])
+    with pytest.raises(ValueError, match="step"):
+        surface_distance(tree, pv.Sphere(), step=0)
+
+
+def test_render_cli_surface_and_path(tmp_path, capsys):
+    from vesselvtk.cli import main
+
+    scene = vv.samples.liver_scene()
+    tree = vv.samples.liver_tree(n_edges=80)
+    src = tmp_path / "tree.vtp"
+    vv.write_tree(tree, src)
+    tum = tmp_path / "tumour.vtp"
+    scene["tumours"][0].save(tum)
+    path = tmp_path / "path.vtp"
+    scene["access_path"].save(path)
+    out = tmp_path / "x.png"
+    rc = main(["render", str(src), "-o", str(out), "--size", "48", "--resolution", "40",
+               "--pattern", "stipple", "--pattern-where", "surface<40", "--surface", str(tum)])
+    assert rc in (0, None) and out.read_bytes()[:4] == b"\x89PNG"
+    n = int(capsys.readouterr().out.split(": ")[-1].split()[0])
+    expect = int((surface_distance(tree, tum) < 40).sum())
+    assert n == expect and 0 < n < len(tree.parents)
+    rc = main(["render", str(src), "-o", str(tmp_path / "y.png"), "--size", "32",
+               "--resolution", "32", "--pattern", "grid", "--pattern-where", "path<30",
+               "--path", str(path), "--path-radius", "1"])
+    assert rc in (0, None)
+    # a condition without its input, and an unreadable mesh: clear errors, no picture
+    assert main(["render", str(src), "-o", str(tmp_path / "z.png"), "--pattern", "grid",
+                 "--pattern-where", "surface<5"]) != 0
+    assert "needs --surface" in capsys.readouterr().err
+    bad = tmp_path / "bad.vtp"
+    bad.write_text("no")
+    assert main(["render", str(src), "-o", str(tmp_path / "z.png"), "--pattern", "grid",
+                 "--pattern-where", "surface<5", "--surface", str(bad)]) != 0
+    assert "bad.vtp" in capsys.readouterr().err
+    assert not (tmp_path / "z.png").exists()
