@@ -120,7 +120,7 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--sizes", type=int, nargs="+", default=[512, 1024])
     ap.add_argument("--kernel", nargs="+", default=["grid", "cast"],
-                    choices=["cast", "grid4", "grid3", "grid2", "grid", "tile", "pixel"])
+                    choices=["cast", "grid", "tile", "pixel"])
     ap.add_argument("--no-vtk", action="store_true")
     args = ap.parse_args(argv)
     rows = []

@@ -15,7 +15,7 @@ from vesselvtk.render.trace import Tracer, trace
 from vesselvtk.render.trace_reference import trace_reference
 from vesselvtk.render.view3d import default_camera
 
-KERNELS = ["pixel", "tile", "grid", "grid2", "grid3", "grid4", "cast"]
+KERNELS = ["pixel", "tile", "grid", "cast"]
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +82,7 @@ def test_trace_matches_reference(small, kernel, view):
     assert np.all(g.point_data["depth"][~mask] == 1.0)
 
 
-@pytest.mark.parametrize("kernel", ["tile", "grid", "grid2", "grid3", "grid4", "cast"])
+@pytest.mark.parametrize("kernel", ["tile", "grid", "cast"])
 def test_pixel_and_tile_kernels_agree(small, kernel):
     _, sdf = small
     cam = default_camera(sdf.bounds, (96, 80), azimuth=20, zoom=1.5)
@@ -232,30 +232,26 @@ def test_render_command(tmp_path):
         args.func(args)
 
 
-@pytest.mark.parametrize("fk", [2, 1])
-def test_fine_grid_exact_bound_is_lower_bound(small, fk):
-    """Kernel grid2's / grid4's far-field bound (exact centre distances up to a cap) never
-    exceeds the float64 exact distance at the fine cell centres (every cell: the listed
-    ones hold the exact minimum), and is tighter than grid's."""
+def test_fine_grid_bound_is_lower_bound(small):
+    """Kernel grid's far-field bound at the fine cell centres never exceeds the float64 exact
+    distance there (the listed cells hold the exact minimum of their list)."""
     from vesselvtk.geometry import exact_sdf
     from vesselvtk.render.trace import FineGrid
 
     tree, sdf = small
     diag = float(np.linalg.norm(sdf.spacing))
-    g0, g1 = FineGrid(sdf, fk=fk), FineGrid(sdf, 8.0 * diag, fk=fk)
-    nfx, nfy, nfz = g1.dims
+    g = FineGrid(sdf)
+    nfx, nfy, nfz = g.dims
     rng = np.random.default_rng(3)
     sel = rng.choice(nfx * nfy * nfz, 3000, replace=False)
     fz, r = np.divmod(sel, nfx * nfy)
     fy, fx = np.divmod(r, nfx)
-    c = (fk * np.column_stack([fx, fy, fz]) + 0.5 * (fk - 1)) * np.asarray(sdf.spacing) \
-        + sdf.origin
+    c = (2 * np.column_stack([fx, fy, fz]) + 0.5) * np.asarray(sdf.spacing) + sdf.origin
     ex = np.asarray(exact_sdf(tree, c)[0], np.float64).ravel()
-    empty = g1.lengths[sel] == 0
-    assert np.all(g1.bound[sel][empty] <= ex[empty])
-    assert np.all(g1.bound[sel] <= ex + 1e-4 * diag)
-    assert np.all(g1.bound >= g0.bound)
-    assert g1.bound.mean() > g0.bound.mean()
+    assert np.all(g.bound[sel] <= ex + 1e-4 * diag)
+    listed = g.lengths[sel] > 0
+    assert listed.sum() > 50
+    np.testing.assert_allclose(g.bound[sel][listed], ex[listed], atol=1e-4 * diag + 1e-5)
 
 
 @pytest.mark.parametrize("parallel", [False, True])

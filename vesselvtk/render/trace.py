@@ -41,42 +41,33 @@ _FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float
            ("dmin_t", np.float32, 1), ("contour_dmin", np.float32, 1),
            ("contour_t", np.float32, 1), ("steps", np.int32, 1))
 _BIG = 1.0e38
-_KERNELS = ("cast", "grid4", "grid3", "grid2", "grid", "tile", "pixel")
+_KERNELS = ("cast", "grid", "tile", "pixel")
 GRID_NEAR = 0.5  # kernel "grid": exact steps where the cell bound is below this many |h|
-GRID2_CAP = 8.0  # kernel "grid2": exact distances at empty fine cell centres up to this many |h|
-GRID2_OMEGA = 1.3  # kernel "grid2": over-relaxation of the steps (1: off)
-GRID3_QCUT = (16, 6)  # kernel "grid3": hand-off after >= 16 iterations once <= 6 lanes march
-GRID3_CHUNK_ITEMS = 64
-CULL_BAND = 8.0  # kernels grid/grid2: per-tile culling keeps dmin exact below 8 px footprints
+CULL_BAND = 8.0  # kernels cast/grid: per-tile culling keeps dmin exact below 8 px footprints
 _BIG_F32 = 3.0e38  # VV_BIG
-BIN_CAPACITY = 128  # kernel "cast": segments per 4x4 tile bin (a fuller tile is sphere traced)  # kernel "grid3": work-items of the queue pass (chunks fetched dynamically)
+BIN_CAPACITY = 128  # kernel "cast": segments per 4x4 tile bin (a fuller tile is sphere traced)
 
 
 class FineGrid:
     """The tracer's own cell lists, built once per SDF on the device (``kernels/
     trace_grid.cl``): cells of 2^3 voxels listing every segment within ``TF = T - |h|`` of
     the cell centre (``T`` the SDF's list threshold, ``|h|`` the voxel diagonal), sorted by
-    that distance, as ``int2`` (segment index, float bits of the distance). With
-    ``exact_cap > 0`` the bound of the cells without a list is raised to
-    ``min(exact_cap, exact distance at the centre)`` (less a float32 margin)."""
+    that distance, as ``int2`` (segment index, float bits of the distance)."""
 
-    def __init__(self, sdf, exact_cap=0.0, fk=2):
+    def __init__(self, sdf):
         import pyopencl as cl
 
-        if fk not in (1, 2):
-            raise ValueError(f"fk must be 1 or 2, got {fk}")
         rt = sdf.runtime
         ctx, q = rt.context, rt.queue
-        self.fk = fk
-        prg = rt.program("trace_grid.cl", list(sdf._options()) + [f"-DFK={fk}"])
+        self.fk = fk = 2
+        prg = rt.program("trace_grid.cl", list(sdf._options()))
         ncx, ncy, ncz = sdf.cell_dims
         m = 4 // fk
         self.dims = (m * ncx, m * ncy, m * ncz)
         nf = int(np.prod(self.dims))
         diag = float(np.sqrt(np.sum(np.asarray(sdf.spacing) ** 2)))
-        # rounding margin: the fine centre lies |h| (fk 2) or 1.5 |h| (fk 1) from the coarse
-        # one (float32 |h|)
-        off = 1.0 if fk == 2 else 1.5
+        # rounding margin: the fine centre lies |h| from the coarse one (float32 |h|)
+        off = 1.0
         self.threshold = float(sdf.list_threshold) - off * diag * (1 + 1e-5) - 1e-5 * diag
         hx, hy, hz = (np.float32(v) for v in sdf.spacing)
         common = [sdf.segments_buf, sdf.cell_offsets_buf, sdf.cell_lists_buf, np.int32(ncx),
@@ -92,9 +83,6 @@ class FineGrid:
         cl.enqueue_copy(q, counts, cnt)
         cl.enqueue_copy(q, dmin, dmb)
         self.bound = self._bound(sdf, dmin, diag)
-        self.exact_cap = 0.0
-        if exact_cap > 0:
-            self._exact_bound(sdf, prg, float(exact_cap), diag, counts > 0)
         self.bound_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self.bound)
         off = np.zeros(nf + 1, np.uint32)
         np.cumsum(counts, out=off[1:])
@@ -104,28 +92,6 @@ class FineGrid:
         self.lists_buf = cl.Buffer(ctx, mf.READ_WRITE, 8 * max(self.n_entries, 1))
         rt.kernel(prg, "fine_fill")(q, gs, None, *common, self.offsets_buf, self.lists_buf)
         q.finish()
-
-    def _exact_bound(self, sdf, prg, cap, diag, listed):
-        """Raise the bound of the cells without a list to the exact distance at their
-        centre, capped at ``cap`` (``fine_exact``: brute force over the segments whose
-        boxes come within ``cap`` of a row of 16 centres), less a float32 margin."""
-        import pyopencl as cl
-
-        rt = sdf.runtime
-        nfx, nfy, nfz = self.dims
-        out = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE, 4 * nfx * nfy * nfz)
-        hx, hy, hz = (np.float32(v) for v in sdf.spacing)
-        rt.kernel(prg, "fine_exact")(rt.queue, (-(-nfx // 16), nfy, nfz), None,
-                                     sdf.segments_buf, np.int32(sdf.n_segments),
-                                     *(np.int32(v) for v in self.dims), hx, hy, hz,
-                                     np.float32(cap), out)
-        ex = np.empty(nfx * nfy * nfz, np.float32)
-        cl.enqueue_copy(rt.queue, ex, out)
-        ex = ex.astype(np.float64) * (1 - 1e-5) - 1e-4 * diag
-        b = self.bound.astype(np.float64)
-        nb = np.where(listed, b, np.maximum(b, ex))
-        self.bound = nb.astype(np.float32)
-        self.exact_cap = cap
 
     def _bound(self, sdf, dmin, diag):
         """Lower bound of the distance at every fine cell centre: the list's minimum where
@@ -153,15 +119,14 @@ _GRIDS: dict = {}
 _EXTRA_OPTIONS: list = []  # build options for experiments (benchmarks)
 
 
-def fine_grid(sdf, exact_cap=0.0, fk=2) -> FineGrid:
-    """The (cached) :class:`FineGrid` of ``sdf`` (``exact_cap``, ``fk``: see
-    :class:`FineGrid`)."""
-    key = (id(sdf), float(exact_cap), int(fk))
+def fine_grid(sdf) -> FineGrid:
+    """The (cached) :class:`FineGrid` of ``sdf``."""
+    key = id(sdf)
     g = _GRIDS.get(key)
     if g is None or g[0] is not sdf:
         if len(_GRIDS) > 8:
             _GRIDS.clear()
-        g = _GRIDS[key] = (sdf, FineGrid(sdf, exact_cap, fk))
+        g = _GRIDS[key] = (sdf, FineGrid(sdf))
     return g[1]
 
 
@@ -262,7 +227,7 @@ class Tracer:
         (``FB - |p - c'|``, see :class:`FineGrid`) below which they are used; default
         ``GRID_NEAR`` = 0.5 voxel diagonals (measured fastest; any value is correct, every
         step being a proven lower bound).
-    kernel : {"cast", "grid", "grid2", "grid3", "grid4", "tile", "pixel"}, default "cast"
+    kernel : {"cast", "grid", "tile", "pixel"}, default "cast"
         ``"cast"``: per frame, the segments are binned onto the 4x4 pixel tiles (their
         bounding spheres, inflated by ``cull_band`` pixels, projected: ``tile_bin`` in
         ``kernels/trace_grid.cl``); each tile then intersects its 16 rays exactly with the
@@ -277,19 +242,11 @@ class Tracer:
         tile per work-item as the 16 lanes of ``float16`` vectors, exact steps on the SDF's
         4^3-voxel cell lists; ``"grid"``: the same tiles, exact steps on the tracer's own
         2^3-voxel lists sorted by distance (:class:`FineGrid`), each stopped early;
-        ``"grid2"``: ``"grid"`` with exact distances at the empty fine cell centres up to
-        ``GRID2_CAP`` voxel diagonals as the far-field bound (brute force once per SDF,
-        ``fine_exact``) and over-relaxed steps (``GRID2_OMEGA``, Keinert et al. 2014,
-        each checked by the overlap of the two empty balls): 20-25 % fewer lock-step
-        iterations, but about the same time (the exact list evaluations dominate).
-        ``"grid3"``: ``"grid2"`` with a straggler hand-off (once <= ``GRID3_QCUT[1]`` lanes
-        of a tile march after ``GRID3_QCUT[0]`` iterations, their state goes to a queue that
-        a second launch marches 16 rays at a time): measured no faster, since a queued
-        chunk's lanes lie in different fine cells and each cell costs a list pass.
-        ``"grid4"``: ``"grid2"`` on 1-voxel fine cells (``FineGrid(fk=1)``: tighter
-        early exit and far bound, more cells per tile): within a few % of ``"grid2"``.
+        Measured without gain and removed: over-relaxed steps, exact far bounds at empty
+        cells, a queue of straggler rays for a second pass, 1-voxel cells (the exact list
+        evaluations near grazing rays dominate sphere tracing; see ``kernel="cast"``).
     cull_band : float or None, default ``CULL_BAND`` (8 pixels)
-        Kernels ``cast`` / ``grid`` / ``grid2``: per-frame tile culling (``tile_cull`` in
+        Kernels ``cast`` / ``grid``: per-frame tile culling (``tile_cull`` in
         ``kernels/trace_grid.cl``). The bounding sphere of every segment, inflated by this
         many pixel footprints, is projected onto the 4x4 tiles; a tile's rays start at the
         nearest view depth of the spheres over it, and a tile under none is not marched
@@ -339,7 +296,7 @@ class Tracer:
         self.eps = float(eps)
         self.max_steps = int(max_steps)
         diag = float(np.sqrt(np.sum(np.asarray(sdf.spacing) ** 2)))
-        grids = ("cast", "grid", "grid2", "grid3", "grid4")
+        grids = ("cast", "grid")
         if kernel in grids and not self.hybrid:
             kernel = "tile"  # trilinear-only tracing: the volume's kernel
         default = (GRID_NEAR if kernel in grids else 1.5) * diag
@@ -347,14 +304,9 @@ class Tracer:
         self.kernel_name = kernel
         sdf.finish()
         rt = self.runtime = sdf.runtime
-        relaxed = ("grid2", "grid3", "grid4")
-        fk = 1 if kernel == "grid4" else 2
-        self.grid = fine_grid(sdf, GRID2_CAP * diag if kernel in relaxed else 0.0, fk)
-        opts = list(sdf._options()) + (["-DVV_GRID", f"-DFK={fk}"] if kernel in grids else [])
-        if kernel in relaxed and GRID2_OMEGA != 1.0:
-            opts += ["-DVV_RELAX", f"-DOMEGA={GRID2_OMEGA!r}f"]
-        self.cull_band = None if cull_band is None or kernel not in ("cast", "grid", "grid2") \
-            else float(cull_band)
+        self.grid = fine_grid(sdf)
+        opts = list(sdf._options()) + (["-DVV_GRID"] if kernel in grids else [])
+        self.cull_band = None if cull_band is None or kernel not in grids else float(cull_band)
         if kernel == "cast" and self.cull_band is None:
             raise ValueError("kernel 'cast' needs cull_band (its bins come from the culling)")
         self.bin_capacity = int(bin_capacity) if kernel == "cast" else 0
@@ -364,25 +316,13 @@ class Tracer:
             if self.bin_capacity < 1:
                 raise ValueError(f"bin_capacity must be >= 1, got {bin_capacity}")
             opts += ["-DVV_CAST", f"-DVV_BIN_CAP={self.bin_capacity}"]
-        if kernel == "grid3":
-            opts += ["-DVV_QUEUE", f"-DVV_QCUT_IT={int(GRID3_QCUT[0])}",
-                     f"-DVV_QCUT_K={int(GRID3_QCUT[1])}"]
-        opts += (
-            ["-DVV_TRACE_STATS"] if debug_stats else []) + list(_EXTRA_OPTIONS)
+        opts += (["-DVV_TRACE_STATS"] if debug_stats else []) + list(_EXTRA_OPTIONS)
         self.program = rt.program("trace.cl", opts)
         self._kernel = rt.kernel(self.program, "trace_pixel" if kernel == "pixel" else "trace_tile")
         w, h = self.size
         n = w * h
         mf = cl.mem_flags
-        self._qkernel = None
-        if kernel == "grid3":
-            self._qkernel = rt.kernel(rt.program("trace.cl", opts + ["-DVV_QPASS"]),
-                                      "trace_tile")
-            self._qcount = cl.Buffer(rt.context, mf.READ_WRITE, 4 * 8)
-            self._qstate = cl.Buffer(rt.context, mf.READ_WRITE, 64 * n)
-            self._qzero = np.zeros(8, np.int32)
         if self.cull_band is not None:
-            w, h = self.size
             ntiles = (-(-w // 4)) * (-(-h // 4))
             self._cull = rt.kernel(rt.program("trace_grid.cl", list(sdf._options())),
                                    "tile_bin" if kernel == "cast" else "tile_cull")
@@ -453,30 +393,9 @@ class Tracer:
                                            wait_for=[up, ec])
             self._events = (ec, self.last_event)
             return self.last_event
-        if self._qkernel is None:
-            self.last_event = self._kernel(q, gsize, None, *args, wait_for=[up])
-            self._events = (self.last_event,)
-            return self.last_event
-        # grid3: the tiles, then the queue pass over their stragglers (same arguments + queue)
-        z = cl.enqueue_copy(q, self._qcount, self._qzero, is_blocking=False)
-        qargs = args + [self._qcount, self._qstate]
-        e1 = self._kernel(q, gsize, None, *qargs, wait_for=[up, z])
-        n = GRID3_CHUNK_ITEMS
-        self.last_event = self._qkernel(q, (n,), (1,), *qargs, wait_for=[e1])
-        self._events = (e1, self.last_event)
+        self.last_event = self._kernel(q, gsize, None, *args, wait_for=[up])
+        self._events = (self.last_event,)
         return self.last_event
-
-    def queue_stats(self):
-        """Kernel ``grid3``: (queued rays, chunks fetched + work-items, and with
-        ``debug_stats`` the queue pass's iterations, near iterations, list passes, segment
-        evaluations summed over chunks) of the last frame."""
-        import pyopencl as cl
-
-        if self._qkernel is None:
-            return None
-        a = np.empty(8, np.int32)
-        cl.enqueue_copy(self.runtime.queue, a, self._qcount, wait_for=[self.last_event])
-        return tuple(int(v) for v in a[:6])
 
     def read(self, names=None) -> dict:
         """The G-buffer arrays as numpy arrays (``(h*w,)`` or ``(h*w, 3)``), after the last
@@ -574,7 +493,7 @@ def trace(sdf, camera, size=(512, 512), *, hybrid=True, eps=0.2, max_steps=256,
     max_steps : int, default 256
     hybrid_threshold : float, optional
         See :class:`Tracer`.
-    kernel : {"cast", "grid", "grid2", "grid3", "grid4", "tile", "pixel"}, default "cast"
+    kernel : {"cast", "grid", "tile", "pixel"}, default "cast"
         See :class:`Tracer`.
 
     Returns

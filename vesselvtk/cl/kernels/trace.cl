@@ -41,9 +41,7 @@
 #define VV_FLOOR1(v) floor(v)
 #endif
 
-#ifndef FK
 #define FK 2  /* fine cell edge in voxels (trace_grid.cl) */
-#endif
 #define FK_C (0.5f * (FK - 1))
 #define FK_I (1.0f / FK)
 #define VV_MIN(a, b) ((a) < (b) ? (a) : (b))
@@ -392,26 +390,6 @@ __kernel void trace_pixel(TRACE_ARGS)
  * lane has seen its own cell. A lane whose exact distance drops below eps stops; after the
  * loop each stopped lane is refined (Newton, scalar) and, on a near miss, finishes its
  * march with the scalar code of trace_pixel. */
-#ifdef VV_QUEUE
-#ifdef VV_POCL
-#define VV_ATOMIC_ADD(p, v) __atomic_fetch_add((p), (v), __ATOMIC_RELAXED)
-#else
-#define VV_ATOMIC_ADD(p, v) atomic_add((p), (v))
-#endif
-#define SUM16I(V, OUT) do {                                                               \
-    const int8 s8_ = (V).lo + (V).hi; const int4 s4_ = s8_.lo + s8_.hi;                   \
-    const int2 s2_ = s4_.lo + s4_.hi; OUT = s2_.x + s2_.y;                                \
-} while (0)
-#ifndef VV_QCUT_IT
-#define VV_QCUT_IT 16
-#endif
-#ifndef VV_QCUT_K
-#define VV_QCUT_K 6
-#endif
-#define QUEUE_ARGS , __global int* qcount, __global float16* qstate
-#else
-#define QUEUE_ARGS
-#endif
 /* With -DVV_CULL: per-tile ray start from tile_cull (trace_grid.cl): a tile's rays start at
  * tile_t[tile] (no inflated segment sphere is met before it) and a tile left at VV_BIG meets
  * none, so its rays do not march at all. */
@@ -423,40 +401,11 @@ __kernel void trace_pixel(TRACE_ARGS)
 #define CULL_ARGS
 #endif
 
-/* With -DVV_QUEUE (kernel "grid3"): straggler hand-off. Once at most VV_QCUT_K lanes of a
- * tile are still marching (after at least VV_QCUT_IT lock-step iterations), the tile stops;
- * its unfinished lanes' march state (pixel, t, t1, dmin ... steps, relaxation state) goes to
- * a queue (qstate, one float16 per ray, qcount[0] its length). A second launch of the same
- * kernel built with -DVV_QPASS takes 16 queued rays per chunk (chunks fetched dynamically,
- * qcount[1]) and marches them in lock-step to the end with exactly the same steps, so the
- * lanes of a tile are refilled with other tiles' stragglers. */
-__kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
+__kernel void trace_tile(TRACE_ARGS CULL_ARGS)
 {
-#ifdef VV_QPASS
-    const int qn = qcount[0];
-    for (;;) {
-    const int chunk = VV_ATOMIC_ADD(qcount + 1, 1);
-    const int qb = 16 * chunk;
-    if (qb >= qn) break;
-    const int i0 = 0, j0 = 0;
-    float qa[256] __attribute__((aligned(64)));
-    int qi[16] __attribute__((aligned(64))), qj[16] __attribute__((aligned(64)));
-    const int qm = qn - qb < 16 ? qn - qb : 16;
-    for (int l = 0; l < 16; ++l) {
-        const float16 e = l < qm ? qstate[qb + l] : (float16)(0.0f);
-        *(float16*)(qa + 16 * l) = e;
-        const int pix = as_int(e.s0);
-        qj[l] = pix / w; qi[l] = pix - w * qj[l];
-    }
-#define QF(K) ((float16)(qa[K], qa[16 + K], qa[32 + K], qa[48 + K], qa[64 + K], qa[80 + K],  \
-    qa[96 + K], qa[112 + K], qa[128 + K], qa[144 + K], qa[160 + K], qa[176 + K],          \
-    qa[192 + K], qa[208 + K], qa[224 + K], qa[240 + K]))
-    const float16 PI = VV_CVT_F16(*(int16*)qi), PJ = VV_CVT_F16(*(int16*)qj);
-#else
     const int gx = get_global_id(0), gy = get_global_id(1);
     const int i0 = 4 * gx, j0 = 4 * gy;
     if (i0 >= w || j0 >= h) return;
-#endif
     const float iw = 1.0f / (float)w, ih = 1.0f / (float)h;
     const float ihx = 1.0f / hx, ihy = 1.0f / hy, ihz = 1.0f / hz;
     const float mx = (float)(nx - 1), my = (float)(ny - 1), mz = (float)(nz - 1);
@@ -466,13 +415,8 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
                                  0.f, 1.f, 2.f, 3.f, 0.f, 1.f, 2.f, 3.f);
     const float16 LJ = (float16)(0.f, 0.f, 0.f, 0.f, 1.f, 1.f, 1.f, 1.f,
                                  2.f, 2.f, 2.f, 2.f, 3.f, 3.f, 3.f, 3.f);
-#ifdef VV_QPASS
-    const float16 X = 2.0f * (PI + 0.5f) * iw - 1.0f;
-    const float16 Y = 2.0f * (PJ + 0.5f) * ih - 1.0f;
-#else
     const float16 X = 2.0f * (LI + ((float)i0 + 0.5f)) * iw - 1.0f;
     const float16 Y = 2.0f * (LJ + ((float)j0 + 0.5f)) * ih - 1.0f;
-#endif
     const float16 OX = cam[0] + X * cam[3] + Y * cam[6];
     const float16 OY = cam[1] + X * cam[4] + Y * cam[7];
     const float16 OZ = cam[2] + X * cam[5] + Y * cam[8];
@@ -494,31 +438,12 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
     SLAB(OX, DX, bx) SLAB(OY, DY, by) SLAB(OZ, DZ, bz)
 #undef SLAB
     T1 = T1 < cam[28] ? T1 : (float16)(cam[28]);
-#if defined(VV_CULL) && !defined(VV_QPASS) && !defined(VV_CAST)
+#if defined(VV_CULL) && !defined(VV_CAST)
     {
         const float tt = tile_t[gx + ((w + 3) >> 2) * gy];
         T0 = T0 > tt ? T0 : (float16)(tt);
     }
 #endif
-#ifdef VV_RELAX
-#ifndef OMEGA
-#define OMEGA 1.6f
-#endif
-#endif
-#ifdef VV_QPASS
-    const int16 LN = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    const int16 inimg = LN < qm;
-    int16 active = inimg;
-    float16 t = QF(1);
-    T1 = QF(2);
-    float16 dmin = QF(3), tmin = QF(4), cmin = QF(5), ctmin = QF(6), prev = QF(7);
-    float16 tprev = QF(8);
-    int16 hitv = (int16)(0), bkv = (int16)(-1), stepsv = as_int16(QF(9));
-#ifdef VV_RELAX
-    float16 tback = QF(10), rprev = QF(11), sprev = QF(12);
-    int16 rlx = as_int16(QF(13));
-#endif
-#else
     const int16 inimg = (VV_CVT_I16(LI) + i0 < w) & (VV_CVT_I16(LJ) + j0 < h);
     int16 active = inimg & (T0 <= T1);
     float16 t = T0;
@@ -526,11 +451,6 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
     float16 cmin = (float16)(VV_BIG), ctmin = (float16)(VV_BIG);
     float16 prev = (float16)(VV_BIG), tprev = (float16)(0.0f);
     int16 hitv = (int16)(0), bkv = (int16)(-1), stepsv = (int16)(0);
-#ifdef VV_RELAX
-    float16 tback = t, rprev = (float16)(0.0f), sprev = (float16)(0.0f);
-    int16 rlx = (int16)(0);
-#endif
-#endif
     const float16 EPS0 = (float16)(EPSR * cam[26]), EPS1 = (float16)(EPSR * cam[27]);
     const int sy = nx, sz = nx * ny;
     int st_it = 0, st_near = 0, st_list = 0, st_seg = 0;
@@ -643,19 +563,9 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
     }
 #endif
     for (int it = 0; it < max_steps && !casted; ++it) {
-#ifdef VV_QPASS
-        active = active & (stepsv < max_steps);
-#endif
         int any;
         ANY16(active, any);
         if (!any) break;
-#if defined(VV_QUEUE) && !defined(VV_QPASS)
-        if (it >= VV_QCUT_IT) {
-            int nact;
-            SUM16I(active, nact);
-            if (-nact <= VV_QCUT_K) break;
-        }
-#endif
         VV_STAT(st_it += 1);
         stepsv -= active;  /* active lanes are -1 */
         const float16 px = OX + t * DX, py = OY + t * DY, pz = OZ + t * DZ;
@@ -825,45 +735,19 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
             }
         }
 #endif
-#ifdef VV_RELAX
-        /* over-relaxed step (Keinert et al. 2014): the last step, of length sprev > rprev
-         * from the point tback with safe radius rprev, is proven empty only if the two
-         * empty balls overlap (sprev <= rprev + step); otherwise the lane goes back to
-         * tback + rprev (inside the old ball) and steps plainly from there */
-        const int16 fail = active & rlx & (sprev > rprev + step);
-        stop = stop & ~fail;
         const int16 go = active & ~stop;
-        const int16 ok = go & ~fail;
-#else
-        const int16 go = active & ~stop;
-        const int16 ok = go;
-#endif
         /* silhouettes and the contour rule on the lanes that keep going */
-        const int16 lower = ok & (step < dmin);
+        const int16 lower = go & (step < dmin);
         dmin = lower ? step : dmin;
         tmin = lower ? t : tmin;
-        const int16 cup = ok & ((step > prev) | ~exact) & (prev < cmin);
+        const int16 cup = go & ((step > prev) | ~exact) & (prev < cmin);
         cmin = cup ? prev : cmin;
         ctmin = cup ? tprev : ctmin;
-        prev = ok ? (exact ? step : (float16)(VV_BIG)) : prev;
-        tprev = ok ? t : tprev;
+        prev = go ? (exact ? step : (float16)(VV_BIG)) : prev;
+        tprev = go ? t : tprev;
         hitv |= stop;
-#ifdef VV_RELAX
-        {
-            const float16 rs = OMEGA * step;
-            const int16 canr = (step > eps) & (t + rs <= T1);
-            const float16 adv = canr ? rs : (step > eps ? step : eps);
-            const float16 tn = fail ? tback + rprev : t + adv;
-            tback = ok ? t : tback;
-            rprev = ok ? step : rprev;
-            sprev = ok ? adv : sprev;
-            rlx = ok & canr;
-            t = go ? tn : t;
-        }
-#else
         const float16 adv = step > eps ? step : eps;
         t = go ? t + adv : t;
-#endif
         active = go & (t <= T1);
     }
     /* per lane: refine stopped lanes, finish near misses with the scalar march, write */
@@ -873,37 +757,6 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
     *(float16*)acm = cmin; *(float16*)actm = ctmin; *(float16*)apv = prev;
     *(float16*)atp = tprev;
     *(int16*)ahit = hitv; *(int16*)abk = bkv; *(int16*)ast = stepsv; *(int16*)ain = inimg;
-#if defined(VV_QUEUE) && !defined(VV_QPASS)
-    /* hand the unfinished lanes over to the queue pass */
-    int aq[16] __attribute__((aligned(64)));
-    *(int16*)aq = active;
-    {
-        int nq;
-        SUM16I(active, nq);
-        nq = -nq;
-        if (nq > 0) {
-            int qb = VV_ATOMIC_ADD(qcount, nq);
-#ifdef VV_RELAX
-            float ab[16] __attribute__((aligned(64))), arp[16] __attribute__((aligned(64)));
-            float asp[16] __attribute__((aligned(64)));
-            int arl[16] __attribute__((aligned(64)));
-            *(float16*)ab = tback; *(float16*)arp = rprev; *(float16*)asp = sprev;
-            *(int16*)arl = rlx;
-#endif
-            for (int l = 0; l < 16; ++l) {
-                if (!aq[l]) continue;
-                float16 e = (float16)(0.0f);
-                e.s0 = as_float(i0 + (l & 3) + w * (j0 + (l >> 2)));
-                e.s1 = at[l]; e.s2 = at1[l]; e.s3 = adm[l]; e.s4 = atm[l]; e.s5 = acm[l];
-                e.s6 = actm[l]; e.s7 = apv[l]; e.s8 = atp[l]; e.s9 = as_float(ast[l]);
-#ifdef VV_RELAX
-                e.sa = ab[l]; e.sb = arp[l]; e.sc = asp[l]; e.sd = as_float(arl[l]);
-#endif
-                qstate[qb++] = e;
-            }
-        }
-    }
-#endif
     /* the tile's outputs, written below as full rows (float4 stores) */
     float b_o_depth[16], b_o_t[16], b_o_dmin[16], b_o_tmin[16], b_o_cmin[16], b_o_ctmin[16];
     float b_o_pos[48], b_o_nrm[48];
@@ -913,14 +766,7 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
                             b_##A[3 * l + 2] = (Z); } while (0)
     for (int l = 0; l < 16; ++l) {
         if (!ain[l]) continue;
-#if defined(VV_QUEUE) && !defined(VV_QPASS)
-        if (aq[l]) continue;
-#endif
-#ifdef VV_QPASS
-        const int i = qi[l], j = qj[l];
-#else
         const int i = i0 + (l & 3), j = j0 + (l >> 2);
-#endif
         float ox = 0.0f, oy = 0.0f, oz = 0.0f, dx = 0.0f, dy = 0.0f, dz = 0.0f;
         float t = at[l], t1 = at1[l];
         float dmin = adm[l], tmin = atm[l], cmin = acm[l], ctmin = actm[l];
@@ -944,23 +790,6 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
     }
 #undef W1
 #undef W3
-#ifdef VV_QPASS
-#ifdef VV_TRACE_STATS
-    VV_ATOMIC_ADD(qcount + 2, st_it); VV_ATOMIC_ADD(qcount + 3, st_near);
-    VV_ATOMIC_ADD(qcount + 4, st_list); VV_ATOMIC_ADD(qcount + 5, st_seg);
-#endif
-    for (int l = 0; l < qm; ++l) {
-        const int p = qi[l] + w * qj[l];
-        o_depth[p] = b_o_depth[l]; o_t[p] = b_o_t[l]; o_seg[p] = b_o_seg[l];
-        o_dmin[p] = b_o_dmin[l]; o_tmin[p] = b_o_tmin[l]; o_cmin[p] = b_o_cmin[l];
-        o_ctmin[p] = b_o_ctmin[l]; o_steps[p] = b_o_steps[l];
-        for (int q = 0; q < 3; ++q) {
-            o_pos[3 * p + q] = b_o_pos[3 * l + q]; o_nrm[3 * p + q] = b_o_nrm[3 * l + q];
-        }
-    }
-    }  /* next chunk */
-#undef QF
-#else
 #ifdef VV_TRACE_STATS
     b_o_ctmin[0] = (float)st_it; b_o_ctmin[1] = (float)st_near;
     b_o_ctmin[2] = (float)st_list; b_o_ctmin[3] = (float)st_seg;
@@ -996,5 +825,4 @@ __kernel void trace_tile(TRACE_ARGS QUEUE_ARGS CULL_ARGS)
             }
         }
     }
-#endif
 }
