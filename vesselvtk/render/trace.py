@@ -205,7 +205,8 @@ def cull_coefficients(cam: Camera, origin) -> np.ndarray:
 
 
 class Tracer:
-    """Device-resident hybrid sphere tracer: output buffers allocated once, re-used per
+    """Device-resident tracer (exact ray casting, or hybrid sphere tracing): output buffers
+    allocated once, re-used per
     frame; a frame uploads only the camera (128 bytes).
 
     Parameters
