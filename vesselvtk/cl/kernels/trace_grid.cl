@@ -86,6 +86,14 @@ __kernel void fine_fill(__global const float16* segs, __global const uint* offse
  * C: [0..3] view-depth row (local coordinates, 0 on the near plane), [4] KEDGE,
  * [5] FP0, [6] FP1 (the tracer's pixel footprint FP0 + FP1 t), [8..11] [12..15] [16..19]
  * rows 0, 1 and 3 of the local view-projection matrix. */
+#ifdef VV_POCL
+#define TG_CEIL(v) __builtin_ceilf(v)
+#define TG_FLOOR(v) __builtin_floorf(v)
+#else
+#define TG_CEIL(v) ceil(v)
+#define TG_FLOOR(v) floor(v)
+#endif
+
 /* Tiles whose pixel centres may see the sphere (cx cy cz, R): TX0..TX1 x TY0..TY1, OK = 0
  * if none. */
 #define TILE_RANGE(R, TX0, TX1, TY0, TY1, OK) do {                                         \
@@ -99,15 +107,16 @@ __kernel void fine_fill(__global const float16* segs, __global const uint* offse
         const float W = C[16] * px + C[17] * py + C[18] * pz + C[19];                     \
         if (!(W > 1e-6f)) { all = 1; break; }                                             \
         const float iw = 1.0f / W;                                                        \
-        xlo = fmin(xlo, X * iw); xhi = fmax(xhi, X * iw);                                 \
-        ylo = fmin(ylo, Y * iw); yhi = fmax(yhi, Y * iw);                                 \
+        const float xn = X * iw, yn = Y * iw;  /* (no fmin/fmax: out-of-line in PoCL) */  \
+        xlo = xn < xlo ? xn : xlo; xhi = xn > xhi ? xn : xhi;                             \
+        ylo = yn < ylo ? yn : ylo; yhi = yn > yhi ? yn : yhi;                             \
     }                                                                                     \
     OK = 1; TX0 = 0; TX1 = ntx - 1; TY0 = 0; TY1 = nty - 1;                               \
     if (!all) {  /* pixel i's centre has NDC x = 2 (i + 0.5) / w - 1 */                   \
-        const float i0 = ceil(0.5f * (xlo + 1.0f) * w - 0.5f);                            \
-        const float i1 = floor(0.5f * (xhi + 1.0f) * w - 0.5f);                           \
-        const float j0 = ceil(0.5f * (ylo + 1.0f) * h - 0.5f);                            \
-        const float j1 = floor(0.5f * (yhi + 1.0f) * h - 0.5f);                           \
+        const float i0 = TG_CEIL(0.5f * (xlo + 1.0f) * w - 0.5f);                            \
+        const float i1 = TG_FLOOR(0.5f * (xhi + 1.0f) * w - 0.5f);                           \
+        const float j0 = TG_CEIL(0.5f * (ylo + 1.0f) * h - 0.5f);                            \
+        const float j1 = TG_FLOOR(0.5f * (yhi + 1.0f) * h - 0.5f);                           \
         if (i1 < 0.0f || j1 < 0.0f || i0 > (float)(w - 1) || j0 > (float)(h - 1) ||       \
             i0 > i1 || j0 > j1) OK = 0;                                                   \
         TX0 = i0 > 0.0f ? (int)i0 / 4 : 0;                                                \
