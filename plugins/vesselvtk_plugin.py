@@ -25,7 +25,7 @@ centerlines open with ParaView's own readers and go through the filters below, w
 merge VMTK's overlapping centerlines), "Vessel SDF" (the signed distance volume: point
 arrays ``sdf`` and ``segment``), "Vessel Surface" (its zero level set), "Vessel Layout"
 (the 2D graph of Algorithm 1, linear or radial, with the HSV colours), "Vessel Risk" (input
-0 the tree, input 1 a tumour surface: per-edge cell arrays ``surface_distance`` and
+0 the tree, input 1 a tumour surface: per-edge cell arrays ``surface`` (wall distance) and
 ``at_risk`` within a margin).
 """
 
@@ -227,8 +227,8 @@ class VesselLayout(VTKPythonAlgorithmBase):
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
 class VesselRisk(VTKPythonAlgorithmBase):
-    """The tree with per-edge cell arrays ``surface_distance`` (vessel wall to the surface of
-    input 1, e.g. a tumour; negative inside it) and ``at_risk`` (closer than Margin)."""
+    """The tree with per-edge cell arrays ``surface`` (vessel wall to the surface of input 1,
+    e.g. a tumour; negative inside it) and ``at_risk`` (closer than Margin)."""
 
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=2, nOutputPorts=1,
@@ -243,19 +243,14 @@ class VesselRisk(VTKPythonAlgorithmBase):
             self.Modified()
 
     def RequestData(self, request, inInfo, outInfo):
-        import numpy as np
         from vtkmodules.vtkCommonDataModel import vtkPolyData
 
-        from vesselvtk.analysis import surface_distance
+        from vesselvtk.analysis import risk_polydata
 
         tree = _tree(_input(self, inInfo, 0))
         surface = _input(self, inInfo, 1)
         if surface is None or surface.GetNumberOfPoints() == 0:
             raise RuntimeError("Vessel Risk: the surface (input 1) is empty")
-        d = surface_distance(tree, surface)
-        poly = tree.to_polydata()
-        seg = np.asarray(poly.cell_data["segment"])
-        poly.cell_data["surface_distance"] = d[seg]
-        poly.cell_data["at_risk"] = (d[seg] < self._margin).astype(np.uint8)
+        poly = risk_polydata(tree, surfaces=[surface], margin=self._margin)
         vtkPolyData.GetData(outInfo, 0).ShallowCopy(poly)
         return 1

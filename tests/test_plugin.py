@@ -82,7 +82,7 @@ def test_reader_and_filters_in_a_vtk_pipeline(vp, swc):
     from vesselvtk.analysis import surface_distance
     d = surface_distance(tree, ball)
     seg = np.asarray(out.cell_data["segment"])
-    np.testing.assert_allclose(out.cell_data["surface_distance"], d[seg])
+    np.testing.assert_allclose(out.cell_data["surface"], d[seg])
     assert np.array_equal(out.cell_data["at_risk"] > 0, d[seg] < 5.0)
 
 

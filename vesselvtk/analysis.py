@@ -12,14 +12,15 @@ reaches into X. Rows follow the per-edge convention of the package: row ``e`` is
   ``vtkImplicitPolyDataDistance`` (negative inside a closed, consistently oriented mesh);
 * :func:`path_distance`: to an access path (a polyline) thickened by a needle radius;
 * :func:`at_risk`: both, as a ``pyvista.Table`` with a boolean ``at_risk`` column, for the
-  seed paper's "closer than 15 mm" regions (Lichtenberg et al., VCBM 2019, section 5).
+  seed paper's "closer than 15 mm" regions (Lichtenberg et al., VCBM 2019, section 5);
+  :func:`risk_polydata`: the same as cell data of the tree's lines.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["surface_distance", "path_distance", "at_risk"]
+__all__ = ["surface_distance", "path_distance", "at_risk", "risk_polydata"]
 
 #: Default axis sampling step of the distances (data units, mm for the samples).
 DEFAULT_STEP = 0.25
@@ -209,3 +210,26 @@ def at_risk(tree, *, surfaces=(), path=None, path_radius=0.0, margin=15.0,
     table["path"] = pd
     table["at_risk"] = (surf < margin) | (pd < path_margin)
     return table
+
+
+def risk_polydata(tree, **kwargs):
+    """The tree as lines (:meth:`VesselTree.to_polydata`) with :func:`at_risk`'s columns
+    ``surface``, ``path`` and ``at_risk`` (uint8) as cell data, one value a line.
+
+    Examples
+    --------
+    >>> import pyvista as pv, vesselvtk as vv
+    >>> from vesselvtk.analysis import risk_polydata
+    >>> tree = vv.VesselTree([[0, 0, 0], [10, 0, 0], [10, -30, 0]], [1, 1, 1], [-1, 0, 1])
+    >>> poly = risk_polydata(tree, surfaces=[pv.Sphere(radius=2.0, center=(5, 8, 0))],
+    ...                      margin=6)
+    >>> poly.cell_data["at_risk"].tolist()
+    [1, 0]
+    """
+    table = at_risk(tree, **kwargs)
+    poly = tree.to_polydata()
+    seg = np.asarray(poly.cell_data["segment"])
+    for name in ("surface", "path"):
+        poly.cell_data[name] = np.asarray(table[name])[seg]
+    poly.cell_data["at_risk"] = np.asarray(table["at_risk"])[seg].astype(np.uint8)
+    return poly

@@ -15,6 +15,9 @@ Examples
 >>> graph = line.vessel.layout()
 >>> sorted(set(graph.cell_data["segment"].tolist()))
 [1, 2]
+>>> line.vessel.risk(surfaces=[pv.Sphere(radius=1.0, center=(20, 10, 0))], margin=5.0
+...                  ).cell_data["at_risk"].tolist()
+[0, 1]
 """
 
 from __future__ import annotations
@@ -50,6 +53,13 @@ class VesselAccessor:
         from .sdf import SkeletonSDF
 
         return SkeletonSDF(self.tree(radius=radius), resolution, **kwargs).volume
+
+    def risk(self, *, surfaces=(), path=None, radius=None, **kwargs):
+        """The tree's lines with per-edge ``surface`` / ``path`` wall distances and
+        ``at_risk`` as cell data (:func:`vesselvtk.analysis.risk_polydata`)."""
+        from .analysis import risk_polydata
+
+        return risk_polydata(self.tree(radius=radius), surfaces=surfaces, path=path, **kwargs)
 
 
 if hasattr(pv, "register_dataset_accessor"):  # pyvista >= 0.48; imported once per process
