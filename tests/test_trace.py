@@ -310,9 +310,9 @@ def test_tile_culling_is_conservative(small, parallel):
 
 
 @pytest.mark.parametrize("parallel", [False, True])
-def test_cast_bins_overflow_to_sphere_tracing(small, parallel):
-    """Kernel "cast": tiles whose bin overflows are sphere traced, and the picture does not
-    change (up to silhouette pixels) whatever the capacity, in both projections."""
+def test_cast_full_bins_go_to_sphere_tracing(small, parallel):
+    """Kernel "cast": tiles with more than bin_max segments are sphere traced, and the picture
+    does not change (up to silhouette pixels) whatever the limit, in both projections."""
     import dataclasses
 
     _, sdf = small
@@ -322,7 +322,7 @@ def test_cast_bins_overflow_to_sphere_tracing(small, parallel):
         cam = dataclasses.replace(cam, parallel_projection=True,
                                   parallel_scale=0.3 * (sdf.bounds[1] - sdf.bounds[0]))
     full = Tracer(sdf, size, kernel="cast")
-    tiny = Tracer(sdf, size, kernel="cast", bin_capacity=2)
+    tiny = Tracer(sdf, size, kernel="cast", bin_max=2)
     full.run(cam)
     tiny.run(cam)
     a, b = full.read(), tiny.read()
@@ -331,7 +331,7 @@ def test_cast_bins_overflow_to_sphere_tracing(small, parallel):
     both = ma & mb
     assert np.median(np.abs(a["t"][both] - b["t"][both])) < 1e-3
     # the overflowing tiles did march (steps count iterations there, bin sizes elsewhere)
-    assert b["steps"][mb].mean() > 3 and tiny.bin_capacity == 2
+    assert b["steps"][mb].mean() > 3 and tiny.bin_max == 2
     with pytest.raises(ValueError, match="cull_band"):
         Tracer(sdf, size, kernel="cast", cull_band=None)
 

@@ -45,7 +45,8 @@ _KERNELS = ("cast", "grid", "tile", "pixel")
 GRID_NEAR = 0.5  # kernel "grid": exact steps where the cell bound is below this many |h|
 CULL_BAND = 8.0  # kernels cast/grid: per-tile culling keeps dmin exact below 8 px footprints
 _BIG_F32 = 3.0e38  # VV_BIG
-BIN_CAPACITY = 128  # kernel "cast": segments per 4x4 tile bin (a fuller tile is sphere traced)
+BIN_MAX = 4096  # kernel "cast": a 4x4 tile with more segments is sphere traced instead
+BIN_BYTES_LIMIT = 1 << 30  # kernel "cast": at most 1 GiB of tile bins
 
 
 class FineGrid:
@@ -230,14 +231,14 @@ class Tracer:
         step being a proven lower bound).
     kernel : {"cast", "grid", "tile", "pixel"}, default "cast"
         ``"cast"``: per frame, the segments are binned onto the 4x4 pixel tiles (their
-        bounding spheres, inflated by ``cull_band`` pixels, projected: ``tile_bin`` in
-        ``kernels/trace_grid.cl``); each tile then intersects its 16 rays exactly with the
-        round cones of its bin (``SC_RAY`` in ``kernels/sphere_cone.h``: the first hit is
+        bounding spheres, inflated by ``cull_band`` pixels, projected: ``tile_count``,
+        ``bin_scan``, ``tile_fill`` in ``kernels/trace_grid.cl``); each tile then
+        intersects its 16 rays exactly with the round cones of its bin (``SC_RAY`` in ``kernels/sphere_cone.h``: the first hit is
         the least first intersection, no stepping, no hit tolerance) and takes ``dmin`` /
         ``contour_dmin`` from each segment's closest approach (the ray point nearest its
         axis; on hit rays only where that segment is nearer than the hit segment, so a
         local minimum of the union distance before the hit, the inner-contour rule). A tile
-        whose bin holds more than ``bin_capacity`` segments is sphere traced as ``"grid"``.
+        whose bin holds more than ``bin_max`` segments is sphere traced as ``"grid"``.
         The other kernels sphere trace (the hybrid rule of the seed, section 3.2):
         ``"pixel"``: one pixel per work-item (the simple version); ``"tile"``: a 4x4 pixel
         tile per work-item as the 16 lanes of ``float16`` vectors, exact steps on the SDF's
@@ -254,9 +255,9 @@ class Tracer:
         (background). Hits are unchanged; ``dmin`` / ``contour_dmin`` stay exact where they
         are below the band (enough for silhouettes and the depth shadows' default
         ``shadow_a`` = 8 px). ``None``: no culling (not with ``cast``).
-    bin_capacity : int, default ``BIN_CAPACITY`` (128)
-        Kernel ``cast``: segments stored per tile (device memory ``4 * bin_capacity`` bytes
-        a tile: 8 MB at 512^2, 32 MB at 1024^2).
+    bin_max : int, default ``BIN_MAX`` (4096)
+        Kernel ``cast``: a tile whose bin holds more segments is sphere traced instead. The
+        bins themselves are exact (counted, scanned, filled each frame; 4 bytes an entry).
     debug_stats : bool, default False
         Profiling build: per 4x4 tile, lanes 0-3 of ``contour_t`` receive the tile's
         iterations, iterations with exact steps, list passes and segment evaluations.
@@ -282,7 +283,7 @@ class Tracer:
 
     def __init__(self, sdf, size=(512, 512), *, hybrid=True, eps=0.2, max_steps=256,
                  hybrid_threshold=None, kernel="cast", cull_band=CULL_BAND,
-                 bin_capacity=BIN_CAPACITY, debug_stats=False):
+                 bin_max=BIN_MAX, debug_stats=False):
         import pyopencl as cl
 
         self.sdf = sdf
@@ -310,13 +311,13 @@ class Tracer:
         self.cull_band = None if cull_band is None or kernel not in grids else float(cull_band)
         if kernel == "cast" and self.cull_band is None:
             raise ValueError("kernel 'cast' needs cull_band (its bins come from the culling)")
-        self.bin_capacity = int(bin_capacity) if kernel == "cast" else 0
+        self.bin_max = int(bin_max) if kernel == "cast" else 0
         if self.cull_band is not None:
             opts += ["-DVV_CULL"]
         if kernel == "cast":
-            if self.bin_capacity < 1:
-                raise ValueError(f"bin_capacity must be >= 1, got {bin_capacity}")
-            opts += ["-DVV_CAST", f"-DVV_BIN_CAP={self.bin_capacity}"]
+            if self.bin_max < 0:
+                raise ValueError(f"bin_max must be >= 0, got {bin_max}")
+            opts += ["-DVV_CAST", f"-DVV_BIN_MAX={self.bin_max}"]
         opts += (["-DVV_TRACE_STATS"] if debug_stats else []) + list(_EXTRA_OPTIONS)
         self.program = rt.program("trace.cl", opts)
         self._kernel = rt.kernel(self.program, "trace_pixel" if kernel == "pixel" else "trace_tile")
@@ -325,14 +326,20 @@ class Tracer:
         mf = cl.mem_flags
         if self.cull_band is not None:
             ntiles = (-(-w // 4)) * (-(-h // 4))
-            self._cull = rt.kernel(rt.program("trace_grid.cl", list(sdf._options())),
-                                   "tile_bin" if kernel == "cast" else "tile_cull")
+            prg = rt.program("trace_grid.cl", list(sdf._options()))
+            self._ntiles = ntiles
             if kernel != "cast":
+                self._cull = rt.kernel(prg, "tile_cull")
                 self._tile_t = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
             else:
+                self._kcount, self._kscan, self._kfill = (
+                    rt.kernel(prg, k) for k in ("tile_count", "bin_scan", "tile_fill"))
                 self._bin_count = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
-                self._bins = cl.Buffer(rt.context, mf.READ_WRITE,
-                                       4 * ntiles * self.bin_capacity)
+                self._bin_offsets = cl.Buffer(rt.context, mf.READ_WRITE, 4 * (ntiles + 1))
+                self._bin_cursor = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
+                self._bins = None
+                self._bins_len = 0
+                self._total = np.zeros(1, np.int32)
             self._cull_host = np.zeros(20, np.float32)
             self._cull_buf = cl.Buffer(rt.context, mf.READ_ONLY, 20 * 4)
         self._events = ()
@@ -377,26 +384,47 @@ class Tracer:
             self._cull_host[:] = cull_coefficients(cam, sdf.origin)
             cu = cl.enqueue_copy(q, self._cull_buf, self._cull_host, is_blocking=False)
             nseg = sdf.n_segments
+            gseg = (-(-nseg // 64) * 64,)
             cargs = [sdf.segments_buf, np.int32(nseg), self._cull_buf, np.int32(w),
                      np.int32(h), np.float32(self.cull_band)]
             if self.kernel_name == "cast":
-                fills = [cl.enqueue_fill_buffer(q, self._bin_count, np.int32(0), 0,
-                                                self._bin_count.size)]
-                cargs += [np.int32(self.bin_capacity), self._bin_count, self._bins]
-                targs = [self._bin_count, self._bins]
+                ev = self._bin(q, gseg, cargs, cu)
+                targs = [self._bin_offsets, self._bins]
             else:
-                fills = [cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
-                                                self._tile_t.size)]
-                cargs += [self._tile_t]
+                fill = cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
+                                              self._tile_t.size)
+                ev = [self._cull(q, gseg, None, *cargs, self._tile_t, wait_for=[cu, fill])]
                 targs = [self._tile_t]
-            ec = self._cull(q, (-(-nseg // 64) * 64,), None, *cargs, wait_for=[cu] + fills)
             self.last_event = self._kernel(q, gsize, None, *args, *targs,
-                                           wait_for=[up, ec])
-            self._events = (ec, self.last_event)
+                                           wait_for=[up, ev[-1]])
+            self._events = (*ev, self.last_event)
             return self.last_event
         self.last_event = self._kernel(q, gsize, None, *args, wait_for=[up])
         self._events = (self.last_event,)
         return self.last_event
+
+    def _bin(self, q, gseg, cargs, after):
+        """Kernel "cast": count, scan and fill the tiles' bins (exact; the bin buffer grows
+        to the frame's number of entries, read back after the scan)."""
+        import pyopencl as cl
+
+        z = cl.enqueue_fill_buffer(q, self._bin_count, np.int32(0), 0, self._bin_count.size)
+        e1 = self._kcount(q, gseg, None, *cargs, self._bin_count, wait_for=[after, z])
+        e2 = self._kscan(q, (1,), (1,), self._bin_count, np.int32(self._ntiles),
+                         self._bin_offsets, self._bin_cursor, wait_for=[e1])
+        cl.enqueue_copy(q, self._total, self._bin_offsets, src_offset=4 * self._ntiles,
+                        wait_for=[e2])  # blocking: the size of the bins
+        total = int(self._total[0])
+        if total * 4 > BIN_BYTES_LIMIT:
+            raise MemoryError(f"kernel 'cast': {total} tile bin entries ({total * 4 / 2**20:.0f}"
+                              f" MiB) exceed {BIN_BYTES_LIMIT / 2**20:.0f} MiB; use a smaller "
+                              f"cull_band or kernel='grid'")
+        if self._bins is None or total > self._bins_len:
+            self._bins_len = max(int(total * 1.25), 1024)
+            self._bins = cl.Buffer(self.runtime.context, cl.mem_flags.READ_WRITE,
+                                   4 * self._bins_len)
+        e3 = self._kfill(q, gseg, None, *cargs, self._bin_cursor, self._bins, wait_for=[e2])
+        return [e1, e2, e3]
 
     def read(self, names=None) -> dict:
         """The G-buffer arrays as numpy arrays (``(h*w,)`` or ``(h*w, 3)``), after the last

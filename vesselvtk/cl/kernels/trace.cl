@@ -394,7 +394,7 @@ __kernel void trace_pixel(TRACE_ARGS)
  * tile_t[tile] (no inflated segment sphere is met before it) and a tile left at VV_BIG meets
  * none, so its rays do not march at all. */
 #if defined(VV_CAST)
-#define CULL_ARGS , __global const int* bin_count, __global const int* bins
+#define CULL_ARGS , __global const int* bin_offsets, __global const int* bins
 #elif defined(VV_CULL)
 #define CULL_ARGS , __global const float* tile_t
 #else
@@ -456,19 +456,20 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
     int st_it = 0, st_near = 0, st_list = 0, st_seg = 0;
     int casted = 0;
 #ifdef VV_CAST
-    /* Ray casting of the tile's bin (tile_bin, trace_grid.cl): the exact first hit is the
+    /* Ray casting of the tile's bin (tile_fill, trace_grid.cl): the exact first hit is the
      * least first intersection (SC_RAY) over the bin's segments whose bare bounding sphere
      * covers the tile (every segment a ray of the tile can hit is among them). Then, over the
      * whole bin (band included), each segment's closest approach: the ray point nearest to
      * its axis (clamped to the ray's span before the hit), where its exact distance gives
      * dmin (missed rays: the silhouettes) and, on hit rays, contour_dmin where the segment
      * is nearer than the hit segment there (a local minimum of the union distance before
-     * the hit: the inner-contour rule). A tile whose bin overflowed is sphere traced. */
+     * the hit: the inner-contour rule). A tile with more than VV_BIN_MAX segments is sphere
+     * traced instead. */
     {
         const int tile = gx + ((w + 3) >> 2) * gy;
-        const int nb = bin_count[tile];
-        if (nb <= VV_BIN_CAP) {
-            __global const int* bin = bins + VV_BIN_CAP * tile;
+        const int nb = bin_offsets[tile + 1] - bin_offsets[tile];
+        if (nb <= VV_BIN_MAX) {
+            __global const int* bin = bins + bin_offsets[tile];
             const int16 live = active;
             float16 th = (float16)(VV_BIG);
             int16 B = (int16)(-1);

@@ -155,15 +155,45 @@ __kernel void tile_cull(__global const float16* segs, const int nseg, __constant
             atomic_min(tile_t + tx + ntx * ty, tv);
 }
 
-/* The tiles' segment bins for the ray-casting kernel (Tracer kernel "cast"; its tiles that
- * overflow are sphere traced from the box entry, without tile_t): every tile under the
- * inflated sphere gets the segment in its bin (bins[CAP tile + n],
- * n = atomic count, entries past CAP are counted but not stored: such a tile falls back to
- * sphere tracing), as k where the bare sphere (no band) also covers the tile and as ~k
- * (negative) where only the band does (those matter for dmin / contour_dmin only). */
-__kernel void tile_bin(__global const float16* segs, const int nseg, __constant float* C,
-                       const int w, const int h, const float BAND,
-                       const int CAP, __global int* count, __global int* bins)
+/* The tiles' segment bins for the ray-casting kernel (Tracer kernel "cast"), exact and in
+ * three passes: tile_count counts the segments whose inflated sphere covers each tile (one
+ * atomic a tile and segment), bin_scan turns the counts into offsets (bins of tile t are
+ * bins[offsets[t] .. offsets[t + 1]]) and cursors, tile_fill stores each segment there, as
+ * k where its bare sphere (no band) also covers the tile and as ~k (negative) where only the
+ * band does (those matter for dmin / contour_dmin only). The order inside a bin follows
+ * the atomics; the tracer breaks ties by segment index, so pictures do not depend on it. */
+__kernel void tile_count(__global const float16* segs, const int nseg, __constant float* C,
+                         const int w, const int h, const float BAND, __global int* count)
+{
+    const int k = get_global_id(0);
+    if (k >= nseg) return;
+    CULL_SPHERE();
+    (void)tv;
+    if (z + R < 0.0f) return;
+    int tx0, tx1, ty0, ty1, ok;
+    TILE_RANGE(R, tx0, tx1, ty0, ty1, ok);
+    if (!ok) return;
+    for (int ty = ty0; ty <= ty1; ++ty)
+        for (int tx = tx0; tx <= tx1; ++tx)
+            atomic_inc(count + tx + ntx * ty);
+}
+
+/* One work-item: offsets (ntiles + 1, offsets[ntiles] = all entries) and cursors. */
+__kernel void bin_scan(__global const int* count, const int ntiles, __global int* offsets,
+                       __global int* cursor)
+{
+    int s = 0;
+    for (int t = 0; t < ntiles; ++t) {
+        offsets[t] = s;
+        cursor[t] = s;
+        s += count[t];
+    }
+    offsets[ntiles] = s;
+}
+
+__kernel void tile_fill(__global const float16* segs, const int nseg, __constant float* C,
+                        const int w, const int h, const float BAND, __global int* cursor,
+                        __global int* bins)
 {
     const int k = get_global_id(0);
     if (k >= nseg) return;
@@ -176,9 +206,8 @@ __kernel void tile_bin(__global const float16* segs, const int nseg, __constant 
     TILE_RANGE(R0, bx0, bx1, by0, by1, bok);
     for (int ty = ty0; ty <= ty1; ++ty)
         for (int tx = tx0; tx <= tx1; ++tx) {
-            const int tile = tx + ntx * ty;
-            const int n = atomic_inc(count + tile);
+            const int slot = atomic_inc(cursor + tx + ntx * ty);
             const int bare = bok & (tx >= bx0) & (tx <= bx1) & (ty >= by0) & (ty <= by1);
-            if (n < CAP) bins[CAP * tile + n] = bare ? k : ~k;
+            bins[slot] = bare ? k : ~k;
         }
 }
