@@ -45,7 +45,7 @@ _KERNELS = ("cast", "grid", "tile", "pixel")
 GRID_NEAR = 0.5  # kernel "grid": exact steps where the cell bound is below this many |h|
 CULL_BAND = 8.0  # kernels cast/grid: per-tile culling keeps dmin exact below 8 px footprints
 _BIG_F32 = 3.0e38  # VV_BIG
-BIN_MAX = 4096  # kernel "cast": a 4x4 tile with more segments is sphere traced instead
+BIN_MAX = 256  # kernel "cast": a 4x4 tile with more segments is sphere traced instead
 BIN_BYTES_LIMIT = 1 << 30  # kernel "cast": at most 1 GiB of tile bins
 
 
@@ -255,7 +255,7 @@ class Tracer:
         (background). Hits are unchanged; ``dmin`` / ``contour_dmin`` stay exact where they
         are below the band (enough for silhouettes and the depth shadows' default
         ``shadow_a`` = 8 px). ``None``: no culling (not with ``cast``).
-    bin_max : int, default ``BIN_MAX`` (4096)
+    bin_max : int, default ``BIN_MAX`` (256)
         Kernel ``cast``: a tile whose bin holds more segments is sphere traced instead. The
         bins themselves are exact (counted, scanned, filled each frame; 4 bytes an entry).
     debug_stats : bool, default False
