@@ -8,8 +8,7 @@ screenshot). The machine's speed drifts (shared CPUs): every row also times a fi
 float16 arithmetic reference kernel between the frames (median), and prints each kernel
 time as a ratio to it. Several tracer kernels are timed in the same run (default: the
 hybrid sphere tracer ``grid`` and the default ``cast``, exact ray casting of per-tile bins;
-their kernel time includes the per-frame binning / culling pass), alternating frame by frame.
-Prints a table and writes
+their kernel time includes the per-frame binning / culling pass). Prints a table and writes
 ``benchmarks/results/bench_trace.json``.
 
     python benchmarks/bench_trace.py [--frames 10] [--sizes 512 1024] [--kernel grid cast]
@@ -99,26 +98,21 @@ class Reference:
         self.ms.append(1e-6 * (ev.profile.end - ev.profile.start))
 
 
-def bench_trace(sdf, size, frames, kernels, ref=None):
-    """Median kernel and wall ms (and hit pixels) per kernel, the kernels alternating frame
-    by frame so that the machine's drift hits them alike."""
-    trs = {k: Tracer(sdf, (size, size), kernel=k) for k in kernels}
-    kern = {k: [] for k in kernels}
-    wall = {k: [] for k in kernels}
-    hits = {}
-    for f in range(frames + 1):
-        cam = default_camera(sdf.tree.surface_bounds, (size, size), azimuth=6 * f, zoom=1.5)
-        for k, tr in trs.items():
-            if ref is not None:
-                ref()
-            t0 = time.perf_counter()
-            tr.run(cam)
-            a = tr.read(["depth", "segment", "normal"])
-            wall[k].append(1e3 * (time.perf_counter() - t0))
-            kern[k].append(tr.kernel_ms)
-            hits[k] = int((a["segment"] >= 0).sum())
-    return {k: (float(np.median(kern[k][1:])), float(np.median(wall[k][1:])), hits[k])
-            for k in kernels}
+def bench_trace(sdf, size, frames, kernel, ref=None):
+    tr = Tracer(sdf, (size, size), kernel=kernel)
+    kern, wall = [], []
+    hits = 0
+    for k in range(frames + 1):
+        if ref is not None:
+            ref()
+        cam = default_camera(sdf.tree.surface_bounds, (size, size), azimuth=6 * k, zoom=1.5)
+        t0 = time.perf_counter()
+        tr.run(cam)
+        a = tr.read(["depth", "segment", "normal"])
+        wall.append(1e3 * (time.perf_counter() - t0))
+        kern.append(tr.kernel_ms)
+        hits = int((a["segment"] >= 0).sum())
+    return float(np.median(kern[1:])), float(np.median(wall[1:])), hits
 
 
 def main(argv=None):
@@ -140,8 +134,10 @@ def main(argv=None):
             ref = Reference(sdf.runtime)
         mesh = None if args.no_vtk else tube_mesh(tree)
         for size in args.sizes:
+            res = {}
             ref.ms = []
-            res = bench_trace(sdf, size, args.frames, args.kernel, ref)
+            for kernel in args.kernel:
+                res[kernel] = bench_trace(sdf, size, args.frames, kernel, ref)
             r = float(np.median(ref.ms))
             v = None if mesh is None else bench_vtk(mesh, tree.surface_bounds, size, args.frames)
             vs = "-" if v is None else f"{v:.1f}"
