@@ -113,10 +113,10 @@ __kernel void fine_fill(__global const float16* segs, __global const uint* offse
     }                                                                                     \
     OK = 1; TX0 = 0; TX1 = ntx - 1; TY0 = 0; TY1 = nty - 1;                               \
     if (!all) {  /* pixel i's centre has NDC x = 2 (i + 0.5) / w - 1 */                   \
-        const float i0 = TG_CEIL(0.5f * (xlo + 1.0f) * w - 0.5f);                            \
-        const float i1 = TG_FLOOR(0.5f * (xhi + 1.0f) * w - 0.5f);                           \
-        const float j0 = TG_CEIL(0.5f * (ylo + 1.0f) * h - 0.5f);                            \
-        const float j1 = TG_FLOOR(0.5f * (yhi + 1.0f) * h - 0.5f);                           \
+        const float i0 = TG_CEIL(0.5f * (xlo + 1.0f) * w - 0.5f);                         \
+        const float i1 = TG_FLOOR(0.5f * (xhi + 1.0f) * w - 0.5f);                        \
+        const float j0 = TG_CEIL(0.5f * (ylo + 1.0f) * h - 0.5f);                         \
+        const float j1 = TG_FLOOR(0.5f * (yhi + 1.0f) * h - 0.5f);                        \
         if (i1 < 0.0f || j1 < 0.0f || i0 > (float)(w - 1) || j0 > (float)(h - 1) ||       \
             i0 > i1 || j0 > j1) OK = 0;                                                   \
         TX0 = i0 > 0.0f ? (int)i0 / 4 : 0;                                                \
