@@ -122,3 +122,36 @@ def test_render_cli_surface_and_path(tmp_path, capsys):
                  "--pattern-where", "surface<5", "--surface", str(bad)]) != 0
     assert "bad.vtp" in capsys.readouterr().err
     assert not (tmp_path / "z.png").exists()
+
+
+def test_risk_command(tmp_path, capsys):
+    from vesselvtk.cli import main
+
+    scene = vv.samples.liver_scene()
+    tree = scene["tree"]
+    src = tmp_path / "tree.swc"
+    vv.write_tree(tree, src)
+    tum = tmp_path / "t.vtp"
+    scene["tumours"][0].save(tum)
+    path = tmp_path / "p.vtp"
+    scene["access_path"].save(path)
+    csv = tmp_path / "risk.csv"
+    assert main(["risk", str(src), "--surface", str(tum), "--path", str(path),
+                 "--path-radius", "1", "-o", str(csv)]) == 0
+    out = capsys.readouterr().out
+    expect = at_risk(tree, surfaces=[tum], path=scene["access_path"], path_radius=1.0)
+    edge = np.asarray(expect["parent"]) >= 0
+    n = int((np.asarray(expect["at_risk"]) & edge).sum())
+    assert out.startswith(f"{n} of {tree.n_edges} edges at risk")
+    rows = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert rows.shape == (len(tree.parents), len(expect.keys()))
+    np.testing.assert_allclose(rows[:, list(expect.keys()).index("surface")],
+                               np.asarray(expect["surface"]), rtol=1e-5)
+    vtp = tmp_path / "risk.vtp"
+    assert main(["risk", str(src), "--surface", str(tum), "-o", str(vtp)]) == 0
+    assert "at_risk" in pv.read(vtp).cell_data
+    # bad input: no surface nor path, a missing file, the input as output
+    assert main(["risk", str(src)]) == 2
+    assert main(["risk", str(src), "--surface", str(tmp_path / "none.vtp")]) == 2
+    assert main(["risk", str(src), "--surface", str(tum), "-o", str(src)]) == 2
+    assert "refusing to overwrite" in capsys.readouterr().err

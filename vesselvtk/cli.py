@@ -11,6 +11,7 @@ Examples
    $ vesselvtk info sample_trees/liver_portal.swc
    $ vesselvtk layout sample_trees/liver_portal.swc -o layout.png --radial
    $ vesselvtk sdf sample_trees/liver_portal.swc -o liver.vti --resolution 128
+   $ vesselvtk risk sample_trees/liver_portal.swc --surface tumour.vtp -o risk.csv
    $ vesselvtk demo -o demo.png
 """
 
@@ -163,6 +164,52 @@ def cmd_compare(args):
     return 0
 
 
+def cmd_risk(args):
+    import numpy as np
+
+    from .analysis import at_risk, risk_polydata
+
+    if not args.surface and args.path is None:
+        raise UsageError("risk needs --surface FILE (a tumour; repeatable) and/or --path FILE")
+    for f in (args.surface or []) + ([args.path] if args.path else []):
+        if not Path(f).exists():
+            raise UsageError(f"{f}: no such file")
+    if args.output is not None:
+        _check_output(args.file, args.output, {".csv", ".vtp"})
+    if args.margin < 0 or args.path_margin < 0 or args.path_radius < 0:
+        raise UsageError("--margin, --path-margin and --path-radius must be >= 0")
+    tree = _read(args.file, args)
+    kw = dict(surfaces=args.surface or [], path=args.path, path_radius=args.path_radius,
+              margin=args.margin, path_margin=args.path_margin)
+    table = at_risk(tree, **kw)
+    edge = np.asarray(table["parent"]) >= 0  # the root's row is its sphere, inside edge 1's
+    risk = np.asarray(table["at_risk"], bool) & edge
+    surf = np.where(edge, np.asarray(table["surface"]), np.inf)
+    path = np.where(edge, np.asarray(table["path"]), np.inf)
+    rules = ([f"{args.margin:g} of a surface"] if args.surface else []) + \
+        ([f"{args.path_margin:g} of the path"] if args.path else [])
+    what = (["surface"] if args.surface else []) + (["path"] if args.path else [])
+    col = {"surface": surf, "path": path}
+    print(f"{int(risk.sum())} of {int(edge.sum())} edges at risk (wall within "
+          f"{' or '.join(rules)}); nearest: "
+          + ", ".join(f"{k} {col[k].min():.2f}" for k in what))
+    order = np.argsort(np.minimum(surf - args.margin, path - args.path_margin))
+    for e in order[:min(args.top, int(risk.sum()))]:
+        print(f"  edge {e} (parent node {int(table['parent'][e])}, radius "
+              f"{float(table['radius'][e]):.2f}): "
+              + ", ".join(f"{k} {col[k][e]:.2f}" for k in what))
+    if args.output is not None:
+        if Path(args.output).suffix.lower() == ".vtp":
+            risk_polydata(tree, **kw).save(args.output)
+        else:
+            cols = [k for k in table.keys()]
+            data = np.column_stack([np.asarray(table[k], float) for k in cols])
+            np.savetxt(args.output, data, delimiter=",", header=",".join(cols), comments="",
+                       fmt="%.6g")
+        print(f"wrote {args.output}")
+    return 0
+
+
 def cmd_demo(args):
     from . import read_tree
     from .samples import sample_path
@@ -236,6 +283,22 @@ def build_parser() -> argparse.ArgumentParser:
     from .render.cli_render import add_render_command
 
     add_render_command(sub)
+
+    p = add("risk", cmd_risk,
+            "vessels whose wall comes within a margin of tumours or an access path")
+    p.add_argument("file")
+    p.add_argument("--surface", action="append", metavar="FILE",
+                   help="a surface mesh, e.g. a tumour (repeat for several)")
+    p.add_argument("--path", metavar="FILE", help="the access path (a polyline file)")
+    p.add_argument("--path-radius", type=float, default=0.0, metavar="R",
+                   help="the needle radius (0)")
+    p.add_argument("--margin", type=float, default=15.0, help="risk distance to a surface (15)")
+    p.add_argument("--path-margin", type=float, default=5.0,
+                   help="risk distance to the path (5)")
+    p.add_argument("--top", type=int, default=10, help="list this many nearest edges (10)")
+    p.add_argument("-o", "--output", help="OUT.csv (the per-edge table) or OUT.vtp (the tree "
+                   "with cell data surface, path, at_risk)")
+    p.add_argument("--largest", action="store_true", help="keep the largest tree of a forest")
 
     p = add("demo", cmd_demo,
             "the shipped liver sample: traced 3D view beside its 2D layout, as one PNG")
