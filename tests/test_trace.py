@@ -205,6 +205,23 @@ def test_traced_view_updates_on_camera_change():
     view.close()
 
 
+def test_traced_view_device_shading_matches_numpy():
+    """The interactive view shades on the device (frame.cl) unless contours or depth
+    shadows are asked for; the picture equals shading.shade of the same G-buffer."""
+    from vesselvtk.render.shading import shade
+    from vesselvtk.render.view3d import TracedView
+
+    tree = vv.samples.liver_tree(n_edges=120)
+    view = TracedView(tree, size=(96, 80), off_screen=True, resolution=64, silhouette=2.0)
+    rgba = view.update()
+    assert view._shader is not None
+    ref = shade(view._tracer.gbuffer(), view.colors, background=(255, 255, 255, 0),
+                silhouette=2.0)
+    d = np.abs(rgba.astype(int) - ref.astype(int)).max(-1)
+    assert (d > 2).mean() < 1e-3
+    view.close()
+
+
 def test_render_command(tmp_path):
     import argparse
 

@@ -173,6 +173,90 @@ def orbit_camera(sdf_or_bounds, size=(512, 512), *, azimuth=0.0, elevation=20.0,
                                                    dist + 1.2 * rad), size=tuple(size))
 
 
+class DeviceShade:
+    """Blinn-Phong headlight shading, silhouettes and (optionally) a pattern of a tracer's
+    G-buffer on the device (``shade`` in ``kernels/frame.cl``; the numpy references are
+    :func:`vesselvtk.render.shading.shade` and :func:`vesselvtk.render.patterns.pattern_ink`).
+
+    ``run`` enqueues one frame into :attr:`rgba_buffer` (uchar4, row 0 at the bottom).
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.render.frame import DeviceShade
+    >>> from vesselvtk.render.trace import Tracer
+    >>> sdf = vv.SkeletonSDF(vv.samples.liver_tree(n_edges=50), resolution=48)
+    >>> tr = Tracer(sdf, (64, 48)); cam = orbit_camera(sdf, (64, 48)); ev = tr.run(cam)
+    >>> sh = DeviceShade(sdf.runtime, (64, 48)); ev = sh.run(tr.buffers, cam, sdf.origin)
+    >>> sh.rgba().shape
+    (48, 64, 4)
+    """
+
+    PHONG = (0.25, 0.7, 0.35, 32.0)  # ambient, diffuse, specular, shininess (shading.shade)
+
+    def __init__(self, runtime, size, colors=None):
+        import pyopencl as cl
+
+        self.rt = runtime
+        self.size = (int(size[0]), int(size[1]))
+        self._k = cl.Kernel(runtime.program("frame.cl"), "shade")
+        ctx, mf = runtime.context, cl.mem_flags
+        w, h = self.size
+        self.rgba_buffer = cl.Buffer(ctx, mf.READ_WRITE, 4 * w * h)
+        self._cam_host = np.zeros(32, np.float32)
+        self._cam = cl.Buffer(ctx, mf.READ_ONLY, 128)
+        self._dummy = cl.Buffer(ctx, mf.READ_ONLY, 16)
+        self.set_colors(colors)
+
+    def set_colors(self, colors=None):
+        """RGB per edge id in [0, 1] (uploaded once; ``None``: the default light red)."""
+        import pyopencl as cl
+
+        if colors is None:
+            col = np.zeros((1, 3), np.float32)
+            self._ncol = 0
+        else:
+            col = np.ascontiguousarray(np.clip(np.asarray(colors, float), 0, 1), np.float32)
+            self._ncol = len(col)
+        self._col = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                              hostbuf=col.reshape(-1))
+
+    def run(self, gbuffer, camera, origin, *, silhouette=1.5, style=-1, where=None, uv=None,
+            guide=None, pattern=(1.0, 0.5, 3.0), wait_for=None):
+        """Enqueue the shading of ``gbuffer`` (the tracer's device buffers ``segment``,
+        ``normal``, ``dmin``, ``dmin_t``) for ``camera``; ``style`` 0 grid, 1 stipple,
+        2 hatch with the ``where`` (uchar per edge), ``uv`` and ``guide`` buffers and
+        ``pattern`` = (line width, cross-hatching below, minimum cell); -1 none."""
+        import pyopencl as cl
+
+        from .trace import camera_coefficients
+
+        q = self.rt.queue
+        w, h = self.size
+        self._cam_host[:] = camera_coefficients(camera, origin)
+        up = cl.enqueue_copy(q, self._cam, self._cam_host, is_blocking=False)
+        ph = np.zeros(1, cl.cltypes.float4)
+        ph[0]["x"], ph[0]["y"], ph[0]["z"], ph[0]["w"] = self.PHONG
+        pat = np.zeros(1, cl.cltypes.float4)
+        pat[0]["x"], pat[0]["y"], pat[0]["z"] = pattern
+        d = self._dummy
+        return self._k(q, (w, h), None, gbuffer["segment"], gbuffer["normal"], gbuffer["dmin"],
+                       gbuffer["dmin_t"], self._cam, self._col, np.int32(self._ncol),
+                       where if where is not None else d, uv if uv is not None else d,
+                       guide if guide is not None else d, np.int32(w), np.int32(h), ph[0],
+                       np.float32(silhouette), np.int32(style), pat[0], self.rgba_buffer,
+                       wait_for=[up] + list(wait_for or []))
+
+    def rgba(self):
+        """The last frame (H, W, 4) uint8, row 0 at the **top** (for PNG)."""
+        import pyopencl as cl
+
+        w, h = self.size
+        a = np.empty((h, w, 4), np.uint8)
+        cl.enqueue_copy(self.rt.queue, a, self.rgba_buffer)
+        return a[::-1].copy()
+
+
 class FramePipeline:
     """S3-S5 plus shading for a camera, device-resident, with frame coherence (seed sections
     3.2-3.7 and 5).
@@ -282,20 +366,18 @@ class FramePipeline:
         prg = self.rt.program("frame.cl")
         self._kprep = cl.Kernel(prg, "bg_prep")
         self._kunp = cl.Kernel(prg, "bg_unproject")
-        self._kshade = cl.Kernel(prg, "shade")
         ctx, mf = self.rt.context, cl.mem_flags
         n = w * h
 
         def buf(nbytes):
             return cl.Buffer(ctx, mf.READ_WRITE, max(int(nbytes), 16))
 
+        self.shader = DeviceShade(self.rt, self.size, colors)
         self.buffers = {"full_depth": buf(4 * n), "weight": buf(4 * n), "mask": buf(4 * n),
-                        "position": buf(12 * n), "normal": buf(12 * n), "rgba": buf(4 * n)}
-        self._cam_host = np.zeros(32, np.float32)
-        self._cam = buf(128)
+                        "position": buf(12 * n), "normal": buf(12 * n),
+                        "rgba": self.shader.rgba_buffer}
         nseg = len(tree.parents) if tree is not None else int(getattr(sdf, "n_segments", 1)) + 1
         self.n_edges = max(nseg, 1)
-        self.set_colors(colors)
         self.pattern_where = None
         self.set_pattern_where(pattern_where)
         self._prev_cam = None
@@ -305,16 +387,7 @@ class FramePipeline:
     # -- per-edge tables ----------------------------------------------------------------------
     def set_colors(self, colors=None):
         """RGB per edge id (uploaded once; ``None``: the default light red)."""
-        import pyopencl as cl
-
-        if colors is None:
-            col = np.zeros((1, 3), np.float32)
-            self._ncol = 0
-        else:
-            col = np.ascontiguousarray(np.clip(np.asarray(colors, float), 0, 1), np.float32)
-            self._ncol = len(col)
-        self._col = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                              hostbuf=col.reshape(-1))
+        self.shader.set_colors(colors)
 
     def set_pattern_where(self, where=None):
         """Where the pattern is drawn: a callable ``f(segment_ids)`` or an (N,) bool array per
@@ -380,18 +453,11 @@ class FramePipeline:
                                      previous=bool(previous) and self._prev_cam is not None,
                                      lp=self.lp, static=static, wait=False))
         # shading + pattern
-        self._cam_host[:] = camera_coefficients(cam, self.origin)
-        up = cl.enqueue_copy(q, self._cam, self._cam_host, is_blocking=False)
-        ph = np.zeros(1, cl.cltypes.float4)
-        ph[0]["x"], ph[0]["y"], ph[0]["z"], ph[0]["w"] = 0.25, 0.7, 0.35, 32.0
-        pat = np.zeros(1, cl.cltypes.float4)
-        pat[0]["x"], pat[0]["y"], pat[0]["z"] = self.line_width, self.cross_below, self.min_cell
         style = -1 if not self.pattern else self.STYLES[self.pattern]
-        ev["shade+pattern"] = [self._kshade(
-            q, (w, h), None, tb["segment"], tb["normal"], tb["dmin"], tb["dmin_t"], self._cam,
-            self._col, i32(self._ncol), self._where, self.ssp.uv_buffer, self.guide.field,
-            i32(w), i32(h), ph[0],
-            f32(self.silhouette), i32(style), pat[0], b["rgba"], wait_for=[up])]
+        ev["shade+pattern"] = [self.shader.run(
+            tb, cam, self.origin, silhouette=self.silhouette, style=style, where=self._where,
+            uv=self.ssp.uv_buffer, guide=self.guide.field,
+            pattern=(self.line_width, self.cross_below, self.min_cell))]
         self._prev_cam = cam
         self.camera = cam
         self.events = ev

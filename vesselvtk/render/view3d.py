@@ -221,6 +221,7 @@ class TracedView:
         self._actor.SetMapper(mapper)
         pl.renderer.AddViewProp(self._actor)
         self._tracer = None
+        self._shader = None
         self._state = None
         self.frames = 0
         self.last_ms = 0.0
@@ -252,8 +253,17 @@ class TracedView:
         pl.renderer.ResetCameraClippingRange(*bounds)
         cam = Camera.from_vtk(pl.renderer.GetActiveCamera(), size)
         self._tracer.run(cam)
-        rgba = shade(self._tracer.gbuffer(), self.colors,
-                     background=(255, 255, 255, 0), **self.options)
+        if self.options["contours"] or self.options["depth_shadows"]:
+            rgba = shade(self._tracer.gbuffer(), self.colors,
+                         background=(255, 255, 255, 0), **self.options)
+        else:  # the same shading on the device (frame.cl), without the G-buffer read-back
+            from .frame import DeviceShade
+
+            if self._shader is None or self._shader.size != size:
+                self._shader = DeviceShade(self.sdf.runtime, size, self.colors)
+            self._shader.run(self._tracer.buffers, cam, self.sdf.origin,
+                             silhouette=self.options["silhouette"] or 0.0)
+            rgba = self._shader.rgba()
         self._image.point_data["rgba"] = rgba[::-1].reshape(-1, 4)
         self._image.Modified()
         self._state = self._camera_state()
@@ -270,6 +280,7 @@ class TracedView:
         self.plotter.renderer.RemoveObserver(self._obs)
         self.plotter.close()
         self._tracer = None
+        self._shader = None
 
 
 def show(tree_or_sdf, size=512, **kwargs):
