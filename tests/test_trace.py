@@ -205,20 +205,23 @@ def test_traced_view_updates_on_camera_change():
     view.close()
 
 
-def test_traced_view_device_shading_matches_numpy():
-    """The interactive view shades on the device (frame.cl) unless contours or depth
-    shadows are asked for; the picture equals shading.shade of the same G-buffer."""
+@pytest.mark.parametrize("opts", [dict(silhouette=2.0),
+                                  dict(silhouette=1.5, contours=True, depth_shadows=True)])
+def test_traced_view_device_shading_matches_numpy(opts):
+    """The interactive view shades on the device (frame.cl); the picture equals
+    shading.shade of the same G-buffer, silhouettes, contours and depth shadows included."""
     from vesselvtk.render.shading import shade
     from vesselvtk.render.view3d import TracedView
 
     tree = vv.samples.liver_tree(n_edges=120)
-    view = TracedView(tree, size=(96, 80), off_screen=True, resolution=64, silhouette=2.0)
+    view = TracedView(tree, size=(96, 80), off_screen=True, resolution=64, zoom=1.5, **opts)
     rgba = view.update()
-    assert view._shader is not None
-    ref = shade(view._tracer.gbuffer(), view.colors, background=(255, 255, 255, 0),
-                silhouette=2.0)
+    ref = shade(view._tracer.gbuffer(), view.colors, background=(255, 255, 255, 0), **opts)
     d = np.abs(rgba.astype(int) - ref.astype(int)).max(-1)
     assert (d > 2).mean() < 1e-3
+    if opts.get("contours"):  # the options do something
+        plain = shade(view._tracer.gbuffer(), view.colors, background=(255, 255, 255, 0))
+        assert (np.abs(plain.astype(int) - ref.astype(int)).max(-1) > 2).mean() > 0.005
     view.close()
 
 

@@ -221,12 +221,15 @@ class DeviceShade:
         self._col = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                               hostbuf=col.reshape(-1))
 
-    def run(self, gbuffer, camera, origin, *, silhouette=1.5, style=-1, where=None, uv=None,
-            guide=None, pattern=(1.0, 0.5, 3.0), wait_for=None):
-        """Enqueue the shading of ``gbuffer`` (the tracer's device buffers ``segment``,
-        ``normal``, ``dmin``, ``dmin_t``) for ``camera``; ``style`` 0 grid, 1 stipple,
-        2 hatch with the ``where`` (uchar per edge), ``uv`` and ``guide`` buffers and
-        ``pattern`` = (line width, cross-hatching below, minimum cell); -1 none."""
+    def run(self, gbuffer, camera, origin, *, silhouette=1.5, contours=None,
+            depth_shadows=False, shadow_m=0.1, shadow_a=8.0, shadow_strength=0.55,
+            style=-1, where=None, uv=None, guide=None, pattern=(1.0, 0.5, 3.0),
+            wait_for=None):
+        """Enqueue the shading of ``gbuffer`` (the tracer's device buffers) for ``camera``:
+        ``silhouette``, ``contours`` (width in px, ``True`` for the silhouette's or 1.5) and
+        the depth shadows as in :func:`vesselvtk.render.shading.shade`; ``style`` 0 grid,
+        1 stipple, 2 hatch with the ``where`` (uchar per edge), ``uv`` and ``guide``
+        buffers and ``pattern`` = (line width, cross-hatching below, minimum cell); -1 none."""
         import pyopencl as cl
 
         from .trace import camera_coefficients
@@ -239,12 +242,19 @@ class DeviceShade:
         ph[0]["x"], ph[0]["y"], ph[0]["z"], ph[0]["w"] = self.PHONG
         pat = np.zeros(1, cl.cltypes.float4)
         pat[0]["x"], pat[0]["y"], pat[0]["z"] = pattern
+        cs = np.zeros(1, cl.cltypes.float4)
+        if contours is True:
+            contours = silhouette or 1.5
+        cs[0]["x"] = float(contours or 0.0)
+        cs[0]["y"], cs[0]["z"] = shadow_m, shadow_a if depth_shadows else 0.0
+        cs[0]["w"] = shadow_strength
         d = self._dummy
         return self._k(q, (w, h), None, gbuffer["segment"], gbuffer["normal"], gbuffer["dmin"],
                        gbuffer["dmin_t"], self._cam, self._col, np.int32(self._ncol),
                        where if where is not None else d, uv if uv is not None else d,
                        guide if guide is not None else d, np.int32(w), np.int32(h), ph[0],
-                       np.float32(silhouette), np.int32(style), pat[0], self.rgba_buffer,
+                       np.float32(silhouette), np.int32(style), pat[0], gbuffer["t"],
+                       gbuffer["contour_dmin"], gbuffer["contour_t"], cs[0], self.rgba_buffer,
                        wait_for=[up] + list(wait_for or []))
 
     def rgba(self):

@@ -253,17 +253,16 @@ class TracedView:
         pl.renderer.ResetCameraClippingRange(*bounds)
         cam = Camera.from_vtk(pl.renderer.GetActiveCamera(), size)
         self._tracer.run(cam)
-        if self.options["contours"] or self.options["depth_shadows"]:
-            rgba = shade(self._tracer.gbuffer(), self.colors,
-                         background=(255, 255, 255, 0), **self.options)
-        else:  # the same shading on the device (frame.cl), without the G-buffer read-back
-            from .frame import DeviceShade
+        # shading.shade's picture, computed on the device (frame.cl) from the tracer's buffers
+        from .frame import DeviceShade
 
-            if self._shader is None or self._shader.size != size:
-                self._shader = DeviceShade(self.sdf.runtime, size, self.colors)
-            self._shader.run(self._tracer.buffers, cam, self.sdf.origin,
-                             silhouette=self.options["silhouette"] or 0.0)
-            rgba = self._shader.rgba()
+        if self._shader is None or self._shader.size != size:
+            self._shader = DeviceShade(self.sdf.runtime, size, self.colors)
+        opt = self.options
+        self._shader.run(self._tracer.buffers, cam, self.sdf.origin,
+                         silhouette=opt["silhouette"] or 0.0, contours=opt["contours"],
+                         depth_shadows=opt["depth_shadows"])
+        rgba = self._shader.rgba()
         self._image.point_data["rgba"] = rgba[::-1].reshape(-1, 4)
         self._image.Modified()
         self._state = self._camera_state()

@@ -81,8 +81,11 @@ __kernel void bg_unproject(__global const float* full, __global const int* seg,
     const float _ap = _dp < 0.0f ? -_dp : _dp, _am = _dm < 0.0f ? -_dm : _dm;              \
     (out) = (has_m && has_p) ? (_ap < _am ? _dp : _dm) : (has_p ? _dp : (has_m ? _dm : 0.0f)); }
 
-/* Shading + pattern, one pixel: Blinn-Phong headlight (shading.shade), silhouette on missed
- * rays with dmin < d_s (pixel footprint at dmin_t), then the pattern ink (patterns.pattern_ink,
+/* Shading + pattern, one pixel: Blinn-Phong headlight (shading.shade); on hit rays depth
+ * shadows (contour_dmin < min(m |t - contour_t|, a footprints), CS = (contour width px,
+ * m, a px (0: off), strength)) and inner contours (contour_dmin < CS.x footprints, black);
+ * silhouette on missed rays with dmin < d_s (pixel footprint at dmin_t), then the pattern
+ * ink (patterns.pattern_ink,
  * STYLE 0 grid, 1 stipple, 2 hatch, -1 none) where the pixel is foreground and its edge is
  * selected (WHERE[segment] != 0), composited in black. Output RGBA, row 0 at the bottom.
  * CAM: the tracer's 32 camera coefficients (rays, footprint). COL: RGB per edge (NCOL edges). */
@@ -92,7 +95,9 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
                     __global const uchar* WHERE, __global const float* UV,
                     __global const float* GD,
                     const int W, const int H, const float4 PH, const float SIL,
-                    const int STYLE, const float4 PAT, __global uchar4* out)
+                    const int STYLE, const float4 PAT, __global const float* tt,
+                    __global const float* cmin, __global const float* ctmin, const float4 CS,
+                    __global uchar4* out)
 {
     const int x = get_global_id(0), y = get_global_id(1);
     const int i = x + W * y;
@@ -115,6 +120,16 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
         const float3 rgb = base * (PH.x + PH.y * ndl) + PH.z * sp;
         c = (float4)(CLAMP01(rgb.x) * 255.0f, CLAMP01(rgb.y) * 255.0f, CLAMP01(rgb.z) * 255.0f,
                      255.0f);
+        const float cd = cmin[i], ct = ctmin[i];
+        if (cd < 1e37f) {
+            const float fp = CAM[26] + CAM[27] * ct;
+            const float dsh = tt[i] - ct;
+            const float lim = CS.y * (dsh < 0.0f ? -dsh : dsh);
+            const float lim2 = CS.z * fp;
+            if (CS.z > 0.0f && cd < (lim < lim2 ? lim : lim2))  /* depth shadows */
+                c.xyz *= 1.0f - CS.w;
+            if (CS.x > 0.0f && cd < CS.x * fp) c.xyz = (float3)(0.0f);  /* inner contours */
+        }
     } else if (SIL > 0.0f) {
         const float dm = dmin[i];
         const float wd = SIL * (CAM[26] + CAM[27] * dmin_t[i]);
