@@ -340,6 +340,8 @@ class FramePipeline:
         self.sdf = sdf
         self.size = (int(size[0]), int(size[1]))
         w, h = self.size
+        # dmin is only read for the silhouettes: bin the segments with that band only
+        trace_kw.setdefault("cull_band", max(2.0, float(silhouette) + 1.0))
         self.tracer = Tracer(sdf, self.size, **trace_kw)
         self.rt = self.tracer.runtime
         self.queue = self.rt.queue

@@ -246,7 +246,11 @@ class TracedView:
         t0 = time.perf_counter()
         size = tuple(int(v) for v in pl.window_size)
         if self._tracer is None or self._tracer.size != size:
-            self._tracer = Tracer(self.sdf, size)
+            opt = self.options  # dmin / contour_dmin are read up to these widths only
+            band = max(2.0, (opt["silhouette"] or 0.0) + 1.0,
+                       (opt["silhouette"] or 1.5) + 1.0 if opt["contours"] else 0.0,
+                       8.0 if opt["depth_shadows"] else 0.0)
+            self._tracer = Tracer(self.sdf, size, cull_band=band)
             if self._image.dimensions[:2] != size:
                 self._image.dimensions = (size[0], size[1], 1)
         bounds = self.sdf.tree.surface_bounds
