@@ -69,7 +69,7 @@ def bench_pipeline(size, frames):
 
     tree = vv.samples.liver_tree(n_edges=1000)
     sdf = vv.SkeletonSDF(tree, resolution=128)
-    fp = FramePipeline(sdf, size=(size, size))
+    fp = FramePipeline(sdf, size=(size, size), lp=3)  # the paper's Table 1 setting
     times, refs = [], []
     for f in range(frames + 1):
         refs.append(reference_ms())

@@ -356,6 +356,72 @@ def test_coherence_under_rotation(scene):
     assert scratch[1] > 2.0 * coh[1]
 
 
+def _phase_at(F, g, x, y, gd):
+    """F (U or V) at continuous pixel positions: bilinear mean of the unit phases of the four
+    neighbours, each sign-aligned (P5) to the guide ``gd`` of the tracked point."""
+    H, W = F.shape
+    x0 = np.clip(np.floor(x).astype(int), 0, W - 2)
+    y0 = np.clip(np.floor(y).astype(int), 0, H - 2)
+    fx, fy = np.clip(x - x0, 0, 1), np.clip(y - y0, 0, 1)
+    z = 0
+    for dx, dy, wgt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)),
+                        (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
+        xx, yy = x0 + dx, y0 + dy
+        sgn = np.where(np.einsum("ij,ij->i", g["guide"][yy, xx], gd) < 0, -1.0, 1.0)
+        z = z + np.where(g["mask"][yy, xx], wgt, 0.0) * np.exp(2j * np.pi * sgn * F[yy, xx])
+    return np.angle(z) / (2 * np.pi) % 1.0
+
+
+def _rotate_liver(tree, sdf, previous, size=(384, 384), frames=30):
+    """FramePipeline (default l_p "auto") turning 1 degree a frame; per-frame median change
+    of U and V at surface points tracked from frame 0 (projected exactly, phases
+    interpolated), guide signs aligned between frames."""
+    from vesselvtk.render.cli_pattern import screen_period
+    from vesselvtk.render.frame import FramePipeline
+    from vesselvtk.render.view3d import default_camera as view_camera
+
+    W, H = size
+    cam0 = view_camera(tree.surface_bounds, size, elevation=20, zoom=2.0)
+    fp = FramePipeline(sdf, size=size, period=screen_period(cam0, tree))
+    pts, prev, changes = None, None, []
+    for f in range(frames + 1):
+        cam = view_camera(tree.surface_bounds, size, azimuth=f, elevation=20, zoom=2.0)
+        img = fp.render(cam, previous=previous)
+        g = {k: np.asarray(img.point_data[k]).reshape(H, W, -1)
+             for k in ("position", "normal", "guide")}
+        g["mask"] = np.asarray(img.point_data["mask"]).reshape(H, W) > 0
+        if pts is None:
+            pts = g["position"][interior(g, cam)][::7]
+        x, y, _ = cam.project(pts)
+        ix = np.clip(np.round(x).astype(int), 0, W - 1)
+        iy = np.clip(np.round(y).astype(int), 0, H - 1)
+        vis = g["mask"][iy, ix] & (np.linalg.norm(np.nan_to_num(g["position"][iy, ix]) - pts,
+                                                  axis=-1) < 0.3)
+        gd = g["guide"][iy, ix]
+        uv = np.stack([_phase_at(np.asarray(img.point_data[k]).reshape(H, W), g, x, y, gd)
+                       for k in ("U", "V")], -1)
+        if prev is not None:
+            both = vis & prev[2]
+            flip = (np.einsum("ij,ij->i", gd, prev[1]) < 0)[:, None]
+            d = circ(uv - np.where(flip, -prev[0], prev[0]))[both]
+            changes.append(np.median(d, axis=0))
+        prev = (uv, gd, vis)
+    return np.median(np.array(changes), axis=0)
+
+
+def test_coherence_liver_sample(liver_sdf):
+    """The coherence target on the real 1000-edge sample (periods of about 8 px on screen):
+    with reprojection the median change of (U, V) a frame is far below 0.05 period, without
+    it the phases are new every frame (about 0.25, the mean of a uniform phase)."""
+    tree, sdf = liver_sdf
+    coh = _rotate_liver(tree, sdf, True)
+    scratch = _rotate_liver(tree, sdf, False)
+    print(f"liver sample, per-frame median change of U, V: with reprojection {coh}, "
+          f"without {scratch}")
+    assert np.all(coh < 0.05)
+    assert np.all(scratch > 4 * coh)
+
+
 def test_static_camera_converges_then_stops(scenes):
     cam, g, per = scenes["torus"]
     s = ScreenSpaceParameterization((N, N), per)

@@ -297,7 +297,13 @@ class FramePipeline:
         Grid period (world units); default ``2 pi r / 4`` for the median edge radius ``r`` of
         ``sdf.tree`` (four periods around a median vessel).
     pattern : {"stipple", "hatch", "grid", None}, default: "stipple"
-    lp : int, default: 3
+    lp : int or "auto", default: "auto"
+        The pyramid level l_p the reprojected phases are pulled up to. ``"auto"`` follows
+        the rule of thumb 2^l_p px < one projected period (algorithms.md section 7) with a
+        factor 4 of margin, from the period's size on screen at the focal point each frame:
+        l_p = clip(floor(log2(period_px / 4)), 0, 3), the paper's 3 from 32 px up (measured
+        on the 1000-edge sample turning 1 degree a frame, 10 px periods: median change of
+        (U, V) a frame 0.066 / 0.099 period with l_p = 3, 0.045 / 0.049 with l_p = 1).
     iterations : int, default: 4
     pattern_where : callable or (N,) bool array_like, optional
         Where the pattern is drawn: ``f(segment_ids) -> bool array`` or a per-edge mask (e.g.
@@ -324,7 +330,7 @@ class FramePipeline:
 
     STYLES = {"grid": 0, "stipple": 1, "hatch": 2}
 
-    def __init__(self, sdf, size=(512, 512), *, period=None, pattern="stipple", lp=3,
+    def __init__(self, sdf, size=(512, 512), *, period=None, pattern="stipple", lp="auto",
                  iterations=4, pattern_where=None, brightness=None, colors=None,
                  silhouette=1.5, line_width=1.0, cross_below=0.5, min_cell=3.0, **trace_kw):
         import pyopencl as cl
@@ -372,7 +378,9 @@ class FramePipeline:
         self.guide = GuidingField(self.size, mask="segment", runtime=self.rt)
         self.bg = PullPush((h, w), 1, k=25, push="bspline", pull_h="mean", runtime=self.rt)
         self.pattern = pattern
-        self.lp = int(lp)
+        if lp != "auto" and not (isinstance(lp, (int, np.integer)) and 0 <= lp):
+            raise ValueError(f"lp must be 'auto' or an int >= 0, got {lp!r}")
+        self.lp = lp
         self.line_width, self.cross_below, self.min_cell = line_width, cross_below, min_cell
         self.silhouette = float(silhouette)
         prg = self.rt.program("frame.cl")
@@ -395,6 +403,17 @@ class FramePipeline:
         self._prev_cam = None
         self.timings = {}
         self.events = {}
+
+    def level_p(self, camera):
+        """The l_p of a frame: ``lp`` itself, or for ``"auto"`` the level whose pixels stay
+        under a quarter of the period on screen (at the focal point), at most 3."""
+        if self.lp != "auto":
+            return int(self.lp)
+        w, h = self.size
+        _, _, depth = camera.project([camera.focal_point])
+        a, b = camera.unproject([w / 2, w / 2 + 1], [h / 2, h / 2], [depth[0], depth[0]])
+        px = float(self.ssp.period) / max(float(np.linalg.norm(b - a)), 1e-12)
+        return int(np.clip(np.floor(np.log2(max(px / 4.0, 1.0))), 0, 3))
 
     # -- per-edge tables ----------------------------------------------------------------------
     def set_colors(self, colors=None):
@@ -463,7 +482,7 @@ class FramePipeline:
         ev["S5"] = list(self.ssp.run(b["position"], b["normal"], b["mask"], self.guide.field,
                                      view_projection=vp_local,
                                      previous=bool(previous) and self._prev_cam is not None,
-                                     lp=self.lp, static=static, wait=False))
+                                     lp=self.level_p(cam), static=static, wait=False))
         # shading + pattern
         style = -1 if not self.pattern else self.STYLES[self.pattern]
         ev["shade+pattern"] = [self.shader.run(
