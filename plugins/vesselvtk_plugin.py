@@ -60,15 +60,28 @@ def _tree(poly):
     return vv.VesselTree.from_polydata(poly)
 
 
-def _input(self, inInfo, port=0):
-    from vtkmodules.vtkCommonDataModel import vtkPolyData
+class _Algorithm(VTKPythonAlgorithmBase):
+    """What every filter here shares: property setters and the data in and out."""
 
-    return vtkPolyData.GetData(inInfo[port], 0)
+    def _set(self, name, value):
+        if getattr(self, name, None) != value:
+            setattr(self, name, value)
+            self.Modified()
+
+    @staticmethod
+    def _input(inInfo, port=0):
+        from vtkmodules.vtkCommonDataModel import vtkPolyData
+
+        return vtkPolyData.GetData(inInfo[port], 0)
+
+    def _output(self, outInfo, data):
+        self.GetOutputData(outInfo, 0).ShallowCopy(data)
+        return 1
 
 
 @smproxy.reader(name="VesselTreeReader", label="Vessel Tree Reader",
                 extensions="swc tre json", file_description="Vessel tree (vesselvtk)")
-class VesselTreeReader(VTKPythonAlgorithmBase):
+class VesselTreeReader(_Algorithm):
     """SWC, TubeTK .tre or vesselvtk JSON to polydata (one line a vessel edge, point data
     ``Radius``, cell data ``segment``), with vesselvtk's checks (a bad file raises a message
     naming its line)."""
@@ -82,26 +95,20 @@ class VesselTreeReader(VTKPythonAlgorithmBase):
     @smdomain.filelist()
     @smhint.filechooser(extensions="swc tre json", file_description="Vessel tree")
     def SetFileName(self, name):
-        if name != self._filename:
-            self._filename = name
-            self.Modified()
+        self._set("_filename", name)
 
     def RequestData(self, request, inInfo, outInfo):
-        from vtkmodules.vtkCommonDataModel import vtkPolyData
-
         import vesselvtk as vv
 
         if not self._filename:
             raise RuntimeError("Vessel Tree Reader: no file name")
-        tree = vv.read_tree(self._filename)
-        vtkPolyData.GetData(outInfo, 0).ShallowCopy(tree.to_polydata())
-        return 1
+        return self._output(outInfo, vv.read_tree(self._filename).to_polydata())
 
 
 @smproxy.filter(name="VesselSDF", label="Vessel SDF")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-class VesselSDF(VTKPythonAlgorithmBase):
+class VesselSDF(_Algorithm):
     """The exact signed distance volume of the tree (vesselvtk.SkeletonSDF, OpenCL): point
     arrays ``sdf`` (negative inside) and ``segment`` (nearest edge id)."""
 
@@ -114,19 +121,18 @@ class VesselSDF(VTKPythonAlgorithmBase):
     @smproperty.intvector(name="Resolution", default_values=128)
     @smdomain.intrange(min=8, max=512)
     def SetResolution(self, n):
-        if int(n) != self._resolution:
-            self._resolution = int(n)
-            self.Modified()
+        self._set("_resolution", int(n))
 
     def _build(self, inInfo):
         import vesselvtk as vv
 
-        tree = _tree(_input(self, inInfo))
+        tree = _tree(self._input(inInfo))
         self._volume = vv.SkeletonSDF(tree, resolution=self._resolution).volume
 
     def RequestInformation(self, request, inInfo, outInfo):
         # the grid follows the tree: bring the input up to date and build the volume here,
         # so that the output's extent, origin and spacing are known downstream
+        from vtkmodules.vtkCommonDataModel import vtkDataObject
         from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
 
         self.GetInputAlgorithm(0, 0).Update()
@@ -134,35 +140,20 @@ class VesselSDF(VTKPythonAlgorithmBase):
         v = self._volume
         info = outInfo.GetInformationObject(0)
         info.Set(sddp.WHOLE_EXTENT(), *v.GetExtent())
-        info.Set(_ORIGIN(), *v.GetOrigin())
-        info.Set(_SPACING(), *v.GetSpacing())
+        info.Set(vtkDataObject.ORIGIN(), *v.GetOrigin())
+        info.Set(vtkDataObject.SPACING(), *v.GetSpacing())
         return 1
 
     def RequestData(self, request, inInfo, outInfo):
-        from vtkmodules.vtkCommonDataModel import vtkImageData
-
         if self._volume is None:
             self._build(inInfo)
-        vtkImageData.GetData(outInfo, 0).ShallowCopy(self._volume)
-        return 1
-
-
-def _ORIGIN():
-    from vtkmodules.vtkCommonDataModel import vtkDataObject
-
-    return vtkDataObject.ORIGIN()
-
-
-def _SPACING():
-    from vtkmodules.vtkCommonDataModel import vtkDataObject
-
-    return vtkDataObject.SPACING()
+        return self._output(outInfo, self._volume)
 
 
 @smproxy.filter(name="VesselSurface", label="Vessel Surface")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-class VesselSurface(VTKPythonAlgorithmBase):
+class VesselSurface(_Algorithm):
     """The zero level set of the exact distance (SkeletonSDF.to_mesh): a closed triangle
     surface with point array ``segment``."""
 
@@ -174,24 +165,19 @@ class VesselSurface(VTKPythonAlgorithmBase):
     @smproperty.intvector(name="Resolution", default_values=128)
     @smdomain.intrange(min=8, max=512)
     def SetResolution(self, n):
-        if int(n) != self._resolution:
-            self._resolution = int(n)
-            self.Modified()
+        self._set("_resolution", int(n))
 
     def RequestData(self, request, inInfo, outInfo):
-        from vtkmodules.vtkCommonDataModel import vtkPolyData
-
         import vesselvtk as vv
 
-        sdf = vv.SkeletonSDF(_tree(_input(self, inInfo)), resolution=self._resolution)
-        vtkPolyData.GetData(outInfo, 0).ShallowCopy(sdf.to_mesh())
-        return 1
+        sdf = vv.SkeletonSDF(_tree(self._input(inInfo)), resolution=self._resolution)
+        return self._output(outInfo, sdf.to_mesh())
 
 
 @smproxy.filter(name="VesselLayout", label="Vessel Layout")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-class VesselLayout(VTKPythonAlgorithmBase):
+class VesselLayout(_Algorithm):
     """The 2D graph of the tree's branching (Algorithm 1 of the seed paper): one line a tree
     edge, cell data ``segment`` and ``rgb`` (the HSV colours that link it to the 3D view)."""
 
@@ -206,19 +192,13 @@ class VesselLayout(VTKPythonAlgorithmBase):
                         <Documentation>Radial layout (root at the centre) instead of
                         linear (root at the top).</Documentation></IntVectorProperty>""")
     def SetRadial(self, radial):
-        if int(radial) != self._radial:
-            self._radial = int(radial)
-            self.Modified()
+        self._set("_radial", int(radial))
 
     def RequestData(self, request, inInfo, outInfo):
-        from vtkmodules.vtkCommonDataModel import vtkPolyData
-
         import vesselvtk as vv
 
-        layout = vv.layout_tree(_tree(_input(self, inInfo)))
-        poly = layout.to_polydata("radial" if self._radial else "linear")
-        vtkPolyData.GetData(outInfo, 0).ShallowCopy(poly)
-        return 1
+        layout = vv.layout_tree(_tree(self._input(inInfo)))
+        return self._output(outInfo, layout.to_polydata("radial" if self._radial else "linear"))
 
 
 @smproxy.filter(name="VesselRisk", label="Vessel Risk")
@@ -226,7 +206,7 @@ class VesselLayout(VTKPythonAlgorithmBase):
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-class VesselRisk(VTKPythonAlgorithmBase):
+class VesselRisk(_Algorithm):
     """The tree with per-edge cell arrays ``surface`` (vessel wall to the surface of input 1,
     e.g. a tumour; negative inside it) and ``at_risk`` (closer than Margin)."""
 
@@ -238,19 +218,13 @@ class VesselRisk(VTKPythonAlgorithmBase):
     @smproperty.doublevector(name="Margin", default_values=15.0)
     @smdomain.doublerange(min=0.0, max=1000.0)
     def SetMargin(self, m):
-        if float(m) != self._margin:
-            self._margin = float(m)
-            self.Modified()
+        self._set("_margin", float(m))
 
     def RequestData(self, request, inInfo, outInfo):
-        from vtkmodules.vtkCommonDataModel import vtkPolyData
-
         from vesselvtk.analysis import risk_polydata
 
-        tree = _tree(_input(self, inInfo, 0))
-        surface = _input(self, inInfo, 1)
+        tree = _tree(self._input(inInfo, 0))
+        surface = self._input(inInfo, 1)
         if surface is None or surface.GetNumberOfPoints() == 0:
             raise RuntimeError("Vessel Risk: the surface (input 1) is empty")
-        poly = risk_polydata(tree, surfaces=[surface], margin=self._margin)
-        vtkPolyData.GetData(outInfo, 0).ShallowCopy(poly)
-        return 1
+        return self._output(outInfo, risk_polydata(tree, surfaces=[surface], margin=self._margin))

@@ -18,6 +18,20 @@ def tree():
     return vv.samples.liver_tree(n_edges=100)
 
 
+@pytest.fixture(scope="module")
+def scene():
+    return vv.samples.liver_scene()
+
+
+def _scene_files(scene, tmp_path, tree, name="tree.vtp"):
+    """``tree``, the scene's largest tumour and its access path written as files."""
+    src, tum, path = tmp_path / name, tmp_path / "tumour.vtp", tmp_path / "path.vtp"
+    vv.write_tree(tree, src)
+    scene["tumours"][0].save(tum)
+    scene["access_path"].save(path)
+    return src, tum, path
+
+
 def _edge_ends(tree):
     p = np.asarray(tree.points, float)
     par = np.asarray(tree.parents)
@@ -57,8 +71,7 @@ def test_path_distance_matches_brute_force(tree):
     assert d[40] < 0 and brute[40] < 0  # the path ends inside the vessel of node 40
 
 
-def test_at_risk_on_the_liver_scene(tmp_path):
-    scene = vv.samples.liver_scene()
+def test_at_risk_on_the_liver_scene(scene, tmp_path):
     tree = scene["tree"]
     files = []
     for k, m in enumerate(scene["tumours"]):
@@ -90,17 +103,11 @@ def test_bad_inputs_are_named(tree, tmp_path):
         surface_distance(tree, pv.Sphere(), step=0)
 
 
-def test_render_cli_surface_and_path(tmp_path, capsys):
+def test_render_cli_surface_and_path(scene, tmp_path, capsys):
     from vesselvtk.cli import main
 
-    scene = vv.samples.liver_scene()
     tree = vv.samples.liver_tree(n_edges=80)
-    src = tmp_path / "tree.vtp"
-    vv.write_tree(tree, src)
-    tum = tmp_path / "tumour.vtp"
-    scene["tumours"][0].save(tum)
-    path = tmp_path / "path.vtp"
-    scene["access_path"].save(path)
+    src, tum, path = _scene_files(scene, tmp_path, tree)
     out = tmp_path / "x.png"
     rc = main(["render", str(src), "-o", str(out), "--size", "48", "--resolution", "40",
                "--pattern", "stipple", "--pattern-where", "surface<40", "--surface", str(tum)])
@@ -124,17 +131,11 @@ def test_render_cli_surface_and_path(tmp_path, capsys):
     assert not (tmp_path / "z.png").exists()
 
 
-def test_risk_command(tmp_path, capsys):
+def test_risk_command(scene, tmp_path, capsys):
     from vesselvtk.cli import main
 
-    scene = vv.samples.liver_scene()
     tree = scene["tree"]
-    src = tmp_path / "tree.swc"
-    vv.write_tree(tree, src)
-    tum = tmp_path / "t.vtp"
-    scene["tumours"][0].save(tum)
-    path = tmp_path / "p.vtp"
-    scene["access_path"].save(path)
+    src, tum, path = _scene_files(scene, tmp_path, tree, "tree.swc")
     csv = tmp_path / "risk.csv"
     assert main(["risk", str(src), "--surface", str(tum), "--path", str(path),
                  "--path-radius", "1", "-o", str(csv)]) == 0

@@ -274,23 +274,30 @@ def test_fine_grid_bound_is_lower_bound(small):
     np.testing.assert_allclose(g.bound[sel][listed], ex[listed], atol=1e-4 * diag + 1e-5)
 
 
+def _view(sdf, size, parallel, scale, **kw):
+    """default_camera, or the same view in parallel projection (half-height ``scale`` times
+    the x extent of the bounds)."""
+    import dataclasses
+
+    cam = default_camera(sdf.bounds, size, **kw)
+    if parallel:
+        cam = dataclasses.replace(cam, parallel_projection=True,
+                                  parallel_scale=scale * (sdf.bounds[1] - sdf.bounds[0]))
+    return cam
+
+
 @pytest.mark.parametrize("parallel", [False, True])
 def test_tile_culling_is_conservative(small, parallel):
     """Per-tile culling (kernel "grid"): every hit lies past its tile's ray start, the rays of
     a culled tile stay farther than the band from the surface (sampled along each ray with
     the exact distance), and the culled tracer draws what the unculled one draws."""
-    import dataclasses
-
     import pyopencl as cl
 
     from vesselvtk.geometry import exact_sdf
 
     tree, sdf = small
     size = (96, 80)
-    cam = default_camera(sdf.bounds, size, azimuth=30, elevation=10, zoom=2.0)
-    if parallel:
-        cam = dataclasses.replace(cam, parallel_projection=True,
-                                  parallel_scale=0.25 * (sdf.bounds[1] - sdf.bounds[0]))
+    cam = _view(sdf, size, parallel, 0.25, azimuth=30, elevation=10, zoom=2.0)
     a = Tracer(sdf, size, kernel="grid", cull_band=None)
     b = Tracer(sdf, size, kernel="grid")
     assert b.cull_band == 8.0
@@ -333,14 +340,9 @@ def test_tile_culling_is_conservative(small, parallel):
 def test_cast_full_bins_go_to_sphere_tracing(small, parallel):
     """Kernel "cast": tiles with more than bin_max segments are sphere traced, and the picture
     does not change (up to silhouette pixels) whatever the limit, in both projections."""
-    import dataclasses
-
     _, sdf = small
     size = (96, 80)
-    cam = default_camera(sdf.bounds, size, azimuth=20, zoom=1.5)
-    if parallel:
-        cam = dataclasses.replace(cam, parallel_projection=True,
-                                  parallel_scale=0.3 * (sdf.bounds[1] - sdf.bounds[0]))
+    cam = _view(sdf, size, parallel, 0.3, azimuth=20, zoom=1.5)
     full = Tracer(sdf, size, kernel="cast")
     tiny = Tracer(sdf, size, kernel="cast", bin_max=2)
     full.run(cam)

@@ -194,6 +194,23 @@ class Camera:
         return ((ndc[:, 0] + 1.0) * 0.5 * w - 0.5, (ndc[:, 1] + 1.0) * 0.5 * h - 0.5,
                 (ndc[:, 2] + 1.0) * 0.5)
 
+    def focal_footprint(self) -> float:
+        """World size of one pixel at the focal point (one pixel step at the image centre,
+        at the focal point's depth).
+
+        Examples
+        --------
+        >>> from vesselvtk.camera import Camera
+        >>> cam = Camera(position=(0, 0, 10), focal_point=(0, 0, 0), view_angle=90.0,
+        ...              size=(20, 20))
+        >>> round(cam.focal_footprint(), 6)          # 2 * 10 * tan(45 deg) / 20
+        1.0
+        """
+        w, h = self.size
+        _, _, depth = self.project([self.focal_point])
+        a, b = self.unproject([w / 2, w / 2 + 1], [h / 2, h / 2], [depth[0], depth[0]])
+        return float(np.linalg.norm(b - a))
+
     def rays(self) -> tuple:
         """Per-pixel ray origins on the near plane and unit directions, each (h, w, 3).
 

@@ -102,7 +102,6 @@ def _wrap(poly):
 
 def _find_radius(poly, name, cells, source):
     """Per-point radius array (float64) and the name it came from."""
-    n_points = poly.n_points
     point_names = list(poly.point_data.keys())
     cell_names = list(poly.cell_data.keys())
     if name is not None:

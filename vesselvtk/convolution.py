@@ -256,7 +256,6 @@ def _bin(a, b, rc, origin, h, dims):
     concatenated ``lists`` (int32 segment indices), cells ordered by z, y, x.
     """
     ncell = np.asarray(dims) // CELL
-    cw = CELL * h
     rv = 1.5 * float(np.sqrt(np.sum(h ** 2)))
     thr = rc + rv
     la = a - origin

@@ -61,7 +61,6 @@ import weakref
 
 import numpy as np
 
-from .errors import TreeError
 from .geometry import exact_sdf, tree_segments
 
 __all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records"]
@@ -371,6 +370,16 @@ class SkeletonSDF:
             rt._vv_uint_scan = k
         return k
 
+    def exclusive_scan(self, counts, offsets, n):
+        """Enqueue the exclusive prefix sum of the first ``n`` entries of ``counts`` into
+        ``offsets`` (``pyopencl.array`` of uint32 on this SDF's queue): pyopencl.scan on a
+        GPU, one work-item on a CPU device (faster there). Returns the event."""
+        scan = self._scan_kernel()
+        if scan:
+            return scan(counts, offsets, size=n, queue=self.runtime.queue)
+        return self.runtime.kernel(self.program, "serial_scan")(
+            self.runtime.queue, (1,), (1,), counts.data, offsets.data, np.int32(n))
+
     def _build(self, rec, a, b, ra, rb):
         import pyopencl as cl
         import pyopencl.array as cla
@@ -410,12 +419,7 @@ class SkeletonSDF:
             np.int32(ncx), np.int32(ncy), hx, hy, hz, T, RB, counts.data, core,
             hitcell, hitslot, hitd, nhits)]
         offsets = cla.empty(q, ncells + 1, np.uint32)
-        scan = self._scan_kernel()
-        if scan:
-            scan_ev = scan(counts, offsets, size=ncells + 1, queue=q)
-        else:
-            scan_ev = K('serial_scan')(q, (1,), (1,), counts.data, offsets.data,
-                                      np.int32(ncells + 1))
+        scan_ev = self.exclusive_scan(counts, offsets, ncells + 1)
         ev["scan"] = [(ev["bin_count"][0], scan_ev)]
         total = np.empty(1, np.uint32)
         cl.enqueue_copy(q, total, offsets.data, src_offset=4 * ncells, wait_for=[scan_ev])

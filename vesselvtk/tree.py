@@ -550,7 +550,7 @@ class VesselTree:
         points = [self._points]
         radii = [self._radii]
         parents = self._parents.copy()
-        new_parents, new_orig = [], []
+        new_parents = []
         n = self.n_nodes
         orig_ids = list(self._original_ids)
         orig_edges = list(self._original_edges)

@@ -105,10 +105,7 @@ def screen_period(camera, tree, *, min_pixels=8.0):
     from vesselvtk.camera import Camera
 
     cam = camera if isinstance(camera, Camera) else Camera.from_vtk(camera)
-    w, h = cam.size
-    _, _, depth = cam.project([cam.focal_point])
-    a, b = cam.unproject([w / 2, w / 2 + 1], [h / 2, h / 2], [depth[0], depth[0]])
-    footprint = float(np.linalg.norm(b - a))
+    footprint = cam.focal_footprint()
     r = np.asarray(tree.radii, float)
     r = r[r > 0]
     base = 2 * np.pi * float(np.median(r)) / 4.0 if r.size else 0.0

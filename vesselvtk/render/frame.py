@@ -178,7 +178,8 @@ class DeviceShade:
     G-buffer on the device (``shade`` in ``kernels/frame.cl``; the numpy references are
     :func:`vesselvtk.render.shading.shade` and :func:`vesselvtk.render.patterns.pattern_ink`).
 
-    ``run`` enqueues one frame into :attr:`rgba_buffer` (uchar4, row 0 at the bottom).
+    ``run`` enqueues the shading of a tracer's last frame into :attr:`rgba_buffer` (uchar4,
+    row 0 at the bottom).
 
     Examples
     --------
@@ -187,7 +188,7 @@ class DeviceShade:
     >>> from vesselvtk.render.trace import Tracer
     >>> sdf = vv.SkeletonSDF(vv.samples.liver_tree(n_edges=50), resolution=48)
     >>> tr = Tracer(sdf, (64, 48)); cam = orbit_camera(sdf, (64, 48)); ev = tr.run(cam)
-    >>> sh = DeviceShade(sdf.runtime, (64, 48)); ev = sh.run(tr.buffers, cam, sdf.origin)
+    >>> sh = DeviceShade(sdf.runtime, (64, 48)); ev = sh.run(tr)
     >>> sh.rgba().shape
     (48, 64, 4)
     """
@@ -203,8 +204,6 @@ class DeviceShade:
         ctx, mf = runtime.context, cl.mem_flags
         w, h = self.size
         self.rgba_buffer = cl.Buffer(ctx, mf.READ_WRITE, 4 * w * h)
-        self._cam_host = np.zeros(32, np.float32)
-        self._cam = cl.Buffer(ctx, mf.READ_ONLY, 128)
         self._dummy = cl.Buffer(ctx, mf.READ_ONLY, 16)
         self.set_colors(colors)
 
@@ -221,23 +220,19 @@ class DeviceShade:
         self._col = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                               hostbuf=col.reshape(-1))
 
-    def run(self, gbuffer, camera, origin, *, silhouette=1.5, contours=None,
-            depth_shadows=False, shadow_m=0.1, shadow_a=8.0, shadow_strength=0.55,
-            style=-1, where=None, uv=None, guide=None, pattern=(1.0, 0.5, 3.0),
-            wait_for=None):
-        """Enqueue the shading of ``gbuffer`` (the tracer's device buffers) for ``camera``:
-        ``silhouette``, ``contours`` (width in px, ``True`` for the silhouette's or 1.5) and
-        the depth shadows as in :func:`vesselvtk.render.shading.shade`; ``style`` 0 grid,
-        1 stipple, 2 hatch with the ``where`` (uchar per edge), ``uv`` and ``guide``
-        buffers and ``pattern`` = (line width, cross-hatching below, minimum cell); -1 none."""
+    def run(self, tracer, *, silhouette=1.5, contours=None, depth_shadows=False,
+            shadow_m=0.1, shadow_a=8.0, shadow_strength=0.55, style=-1, where=None, uv=None,
+            guide=None, pattern=(1.0, 0.5, 3.0), wait_for=None):
+        """Enqueue the shading of the :class:`~vesselvtk.render.trace.Tracer`'s last frame
+        (its device buffers and camera coefficients): ``silhouette``, ``contours`` (width in
+        px, ``True`` for the silhouette's or 1.5) and the depth shadows as in
+        :func:`vesselvtk.render.shading.shade`; ``style`` 0 grid, 1 stipple, 2 hatch with
+        the ``where`` (uchar per edge), ``uv`` and ``guide`` buffers and ``pattern`` =
+        (line width, cross-hatching below, minimum cell); -1 none."""
         import pyopencl as cl
 
-        from .trace import camera_coefficients
-
-        q = self.rt.queue
+        g = tracer.buffers
         w, h = self.size
-        self._cam_host[:] = camera_coefficients(camera, origin)
-        up = cl.enqueue_copy(q, self._cam, self._cam_host, is_blocking=False)
         ph = np.zeros(1, cl.cltypes.float4)
         ph[0]["x"], ph[0]["y"], ph[0]["z"], ph[0]["w"] = self.PHONG
         pat = np.zeros(1, cl.cltypes.float4)
@@ -249,13 +244,13 @@ class DeviceShade:
         cs[0]["y"], cs[0]["z"] = shadow_m, shadow_a if depth_shadows else 0.0
         cs[0]["w"] = shadow_strength
         d = self._dummy
-        return self._k(q, (w, h), None, gbuffer["segment"], gbuffer["normal"], gbuffer["dmin"],
-                       gbuffer["dmin_t"], self._cam, self._col, np.int32(self._ncol),
+        return self._k(self.rt.queue, (w, h), None, g["segment"], g["normal"], g["dmin"],
+                       g["dmin_t"], tracer.camera_buffer, self._col, np.int32(self._ncol),
                        where if where is not None else d, uv if uv is not None else d,
                        guide if guide is not None else d, np.int32(w), np.int32(h), ph[0],
-                       np.float32(silhouette), np.int32(style), pat[0], gbuffer["t"],
-                       gbuffer["contour_dmin"], gbuffer["contour_t"], cs[0], self.rgba_buffer,
-                       wait_for=[up] + list(wait_for or []))
+                       np.float32(silhouette), np.int32(style), pat[0], g["t"],
+                       g["contour_dmin"], g["contour_t"], cs[0], self.rgba_buffer,
+                       wait_for=wait_for)
 
     def rgba(self):
         """The last frame (H, W, 4) uint8, row 0 at the **top** (for PNG)."""
@@ -409,10 +404,7 @@ class FramePipeline:
         under a quarter of the period on screen (at the focal point), at most 3."""
         if self.lp != "auto":
             return int(self.lp)
-        w, h = self.size
-        _, _, depth = camera.project([camera.focal_point])
-        a, b = camera.unproject([w / 2, w / 2 + 1], [h / 2, h / 2], [depth[0], depth[0]])
-        px = float(self.ssp.period) / max(float(np.linalg.norm(b - a)), 1e-12)
+        px = float(self.ssp.period) / max(camera.focal_footprint(), 1e-12)
         return int(np.clip(np.floor(np.log2(max(px / 4.0, 1.0))), 0, 3))
 
     # -- per-edge tables ----------------------------------------------------------------------
@@ -445,12 +437,12 @@ class FramePipeline:
         """Enqueue one frame on the device (nothing comes back); returns the events by stage."""
         import pyopencl as cl
 
-        from vesselvtk.render.trace import as_camera, camera_coefficients
+        from vesselvtk.render.trace import as_camera
 
         cam = as_camera(camera, self.size)
         w, h = self.size
         q = self.queue
-        i32, f32 = np.int32, np.float32
+        i32 = np.int32
         tb = self.tracer.buffers
         b = self.buffers
         ev = {}
@@ -486,7 +478,7 @@ class FramePipeline:
         # shading + pattern
         style = -1 if not self.pattern else self.STYLES[self.pattern]
         ev["shade+pattern"] = [self.shader.run(
-            tb, cam, self.origin, silhouette=self.silhouette, style=style, where=self._where,
+            self.tracer, silhouette=self.silhouette, style=style, where=self._where,
             uv=self.ssp.uv_buffer, guide=self.guide.field,
             pattern=(self.line_width, self.cross_below, self.min_cell))]
         self._prev_cam = cam

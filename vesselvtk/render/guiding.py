@@ -507,8 +507,6 @@ class GuidingField:
         -------
         list of pyopencl.Event
         """
-        import pyopencl as cl  # noqa: F401
-
         w, h = self.size
         cam = _camera(camera, self.size)
         P = cam.projection_matrix

@@ -183,12 +183,14 @@ def camera_coefficients(cam: Camera, origin) -> np.ndarray:
     return c.astype(np.float32)
 
 
-def cull_coefficients(cam: Camera, origin) -> np.ndarray:
+def cull_coefficients(cam: Camera, origin, coefficients=None) -> np.ndarray:
     """The 20 floats of ``tile_cull`` (``kernels/trace_grid.cl``), local coordinates: the
     view-depth row (0 on the near plane), the largest ray length per unit of view depth
     (image corners), the pixel footprint ``FP0 + FP1 t`` and rows 0, 1, 3 of the local
-    view-projection matrix."""
-    c = camera_coefficients(cam, origin).astype(np.float64)
+    view-projection matrix. ``coefficients``: the frame's :func:`camera_coefficients`, if
+    already computed."""
+    c = np.asarray(camera_coefficients(cam, origin) if coefficients is None else coefficients,
+                   np.float64)
     vp = cam.view_projection @ np.array([[1, 0, 0, origin[0]], [0, 1, 0, origin[1]],
                                          [0, 0, 1, origin[2]], [0, 0, 0, 1.0]])
     v = np.asarray(cam.focal_point, float) - np.asarray(cam.position, float)
@@ -231,8 +233,9 @@ class Tracer:
         step being a proven lower bound).
     kernel : {"cast", "grid", "tile", "pixel"}, default "cast"
         ``"cast"``: per frame, the segments are binned onto the 4x4 pixel tiles (their
-        bounding spheres, inflated by ``cull_band`` pixels, projected: ``tile_count``,
-        ``bin_scan``, ``tile_fill`` in ``kernels/trace_grid.cl``); each tile then
+        bounding spheres, inflated by ``cull_band`` pixels, projected: ``tile_count``, the
+        SDF's :meth:`~vesselvtk.SkeletonSDF.exclusive_scan`, ``tile_fill`` in
+        ``kernels/trace_grid.cl``); each tile then
         intersects its 16 rays exactly with the round cones of its bin (``SC_RAY`` in ``kernels/sphere_cone.h``: the first hit is
         the least first intersection, no stepping, no hit tolerance) and takes ``dmin`` /
         ``contour_dmin`` from each segment's closest approach (the ray point nearest its
@@ -332,14 +335,17 @@ class Tracer:
                 self._cull = rt.kernel(prg, "tile_cull")
                 self._tile_t = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
             else:
-                self._kcount, self._kscan, self._kfill = (
-                    rt.kernel(prg, k) for k in ("tile_count", "bin_scan", "tile_fill"))
-                self._bin_count = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
-                self._bin_offsets = cl.Buffer(rt.context, mf.READ_WRITE, 4 * (ntiles + 1))
-                self._bin_cursor = cl.Buffer(rt.context, mf.READ_WRITE, 4 * ntiles)
+                import pyopencl.array as cla
+
+                self._kcount = rt.kernel(prg, "tile_count")
+                self._kfill = rt.kernel(prg, "tile_fill")
+                # one count more than tiles, left 0: the exclusive scan's last offset is the
+                # number of entries
+                self._bin_count = cla.empty(rt.queue, ntiles + 1, np.uint32)
+                self._bin_offsets = cla.empty(rt.queue, ntiles + 1, np.uint32)
                 self._bins = None
                 self._bins_len = 0
-                self._total = np.zeros(1, np.int32)
+                self._total = np.zeros(1, np.uint32)
             self._cull_host = np.zeros(20, np.float32)
             self._cull_buf = cl.Buffer(rt.context, mf.READ_ONLY, 20 * 4)
         self._events = ()
@@ -348,6 +354,7 @@ class Tracer:
                         for name, dt, k in _FIELDS}
         self._cam_host = np.zeros(32, np.float32)
         self._cam_buf = cl.Buffer(rt.context, mf.READ_ONLY, 32 * 4)
+        self.camera_buffer = self._cam_buf  # the frame's camera_coefficients (shading reads it)
         self.camera = None
         self.last_event = None
 
@@ -381,7 +388,7 @@ class Tracer:
             gsize = (w, h)
         q = self.runtime.queue
         if self.cull_band is not None:
-            self._cull_host[:] = cull_coefficients(cam, sdf.origin)
+            self._cull_host[:] = cull_coefficients(cam, sdf.origin, self._cam_host)
             cu = cl.enqueue_copy(q, self._cull_buf, self._cull_host, is_blocking=False)
             nseg = sdf.n_segments
             gseg = (-(-nseg // 64) * 64,)
@@ -389,7 +396,7 @@ class Tracer:
                      np.int32(h), np.float32(self.cull_band)]
             if self.kernel_name == "cast":
                 ev = self._bin(q, gseg, cargs, cu)
-                targs = [self._bin_offsets, self._bins]
+                targs = [self._bin_offsets.data, self._bins]
             else:
                 fill = cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
                                               self._tile_t.size)
@@ -408,11 +415,11 @@ class Tracer:
         to the frame's number of entries, read back after the scan)."""
         import pyopencl as cl
 
-        z = cl.enqueue_fill_buffer(q, self._bin_count, np.int32(0), 0, self._bin_count.size)
-        e1 = self._kcount(q, gseg, None, *cargs, self._bin_count, wait_for=[after, z])
-        e2 = self._kscan(q, (1,), (1,), self._bin_count, np.int32(self._ntiles),
-                         self._bin_offsets, self._bin_cursor, wait_for=[e1])
-        cl.enqueue_copy(q, self._total, self._bin_offsets, src_offset=4 * self._ntiles,
+        cnt, off = self._bin_count, self._bin_offsets
+        z = cl.enqueue_fill_buffer(q, cnt.data, np.uint32(0), 0, cnt.nbytes)
+        e1 = self._kcount(q, gseg, None, *cargs, cnt.data, wait_for=[after, z])
+        e2 = self.sdf.exclusive_scan(cnt, off, self._ntiles + 1)
+        cl.enqueue_copy(q, self._total, off.data, src_offset=4 * self._ntiles,
                         wait_for=[e2])  # blocking: the size of the bins
         total = int(self._total[0])
         if total * 4 > BIN_BYTES_LIMIT:
@@ -423,7 +430,7 @@ class Tracer:
             self._bins_len = max(int(total * 1.25), 1024)
             self._bins = cl.Buffer(self.runtime.context, cl.mem_flags.READ_WRITE,
                                    4 * self._bins_len)
-        e3 = self._kfill(q, gseg, None, *cargs, self._bin_cursor, self._bins, wait_for=[e2])
+        e3 = self._kfill(q, gseg, None, *cargs, off.data, cnt.data, self._bins, wait_for=[e2])
         return [e1, e2, e3]
 
     def read(self, names=None) -> dict:

@@ -263,9 +263,8 @@ class TracedView:
         if self._shader is None or self._shader.size != size:
             self._shader = DeviceShade(self.sdf.runtime, size, self.colors)
         opt = self.options
-        self._shader.run(self._tracer.buffers, cam, self.sdf.origin,
-                         silhouette=opt["silhouette"] or 0.0, contours=opt["contours"],
-                         depth_shadows=opt["depth_shadows"])
+        self._shader.run(self._tracer, silhouette=opt["silhouette"] or 0.0,
+                         contours=opt["contours"], depth_shadows=opt["depth_shadows"])
         rgba = self._shader.rgba()
         self._image.point_data["rgba"] = rgba[::-1].reshape(-1, 4)
         self._image.Modified()

@@ -377,6 +377,17 @@ __kernel void trace_pixel(TRACE_ARGS)
     const int2 m2_ = m4_.lo < m4_.hi ? m4_.lo : m4_.hi;                                   \
     OUT = m2_.x < m2_.y ? m2_.x : m2_.y;                                                  \
 } while (0)
+/* Inside a loop over the cells of the lanes still PENDING: leave the loop when there are
+ * none, else C = the lowest such cell index (of an NX x NY x . grid) and CX CY CZ its
+ * coordinates. */
+#define NEXT_CELL(PENDING, CELL, NX, NY, C, CX, CY, CZ)                                  \
+    int nc_any_;                                                                          \
+    ANY16(PENDING, nc_any_);                                                              \
+    if (!nc_any_) break;                                                                  \
+    int C;                                                                                \
+    { const int16 nc_m_ = (PENDING) ? (CELL) : (int16)(0x7fffffff); MIN16I(nc_m_, C); }   \
+    const int CZ = C / ((NX) * (NY)), nc_r_ = C - CZ * (NX) * (NY);                       \
+    const int CY = nc_r_ / (NX), CX = nc_r_ - CY * (NX)
 #define GATHER16(A, I, OFF) ((float16)(A[(I).s0 + (OFF)], A[(I).s1 + (OFF)],              \
     A[(I).s2 + (OFF)], A[(I).s3 + (OFF)], A[(I).s4 + (OFF)], A[(I).s5 + (OFF)],           \
     A[(I).s6 + (OFF)], A[(I).s7 + (OFF)], A[(I).s8 + (OFF)], A[(I).s9 + (OFF)],           \
@@ -394,7 +405,7 @@ __kernel void trace_pixel(TRACE_ARGS)
  * tile_t[tile] (no inflated segment sphere is met before it) and a tile left at VV_BIG meets
  * none, so its rays do not march at all. */
 #if defined(VV_CAST)
-#define CULL_ARGS , __global const int* bin_offsets, __global const int* bins
+#define CULL_ARGS , __global const uint* bin_offsets, __global const int* bins
 #elif defined(VV_CULL)
 #define CULL_ARGS , __global const float* tile_t
 #else
@@ -467,7 +478,7 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
      * traced instead. */
     {
         const int tile = gx + ((w + 3) >> 2) * gy;
-        const int nb = bin_offsets[tile + 1] - bin_offsets[tile];
+        const int nb = (int)(bin_offsets[tile + 1] - bin_offsets[tile]);
         if (nb <= VV_BIN_MAX) {
             __global const int* bin = bins + bin_offsets[tile];
             const int16 live = active;
@@ -607,14 +618,7 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
             float16 U = (float16)(VV_BIG), R = (float16)(-VV_BIG);
             int16 B = (int16)(-1);
             for (int guard = 0; guard < 16; ++guard) {
-                int anyp;
-                ANY16(pending, anyp);
-                if (!anyp) break;
-                const int16 cm = pending ? cell : (int16)(0x7fffffff);
-                int c;
-                MIN16I(cm, c);
-                const int cz_ = c / (nfx * nfy), rem = c - cz_ * nfx * nfy;
-                const int cy_ = rem / nfx, cx_ = rem - cy_ * nfx;
+                NEXT_CELL(pending, cell, nfx, nfy, c, cx_, cy_, cz_);
                 const int16 care = pending & (cell == c);
                 const float16 ex = px - (FK * cx_ + FK_C) * hx;
                 const float16 ey = py - (FK * cy_ + FK_C) * hy;
@@ -703,14 +707,7 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
                 float16 U = (float16)(VV_BIG), R = (float16)(-VV_BIG);
                 int16 B = (int16)(-1);
                 for (int guard = 0; guard < 16; ++guard) {
-                    int anyp;
-                    ANY16(pending, anyp);
-                    if (!anyp) break;
-                    const int16 cm = pending ? cell : (int16)(0x7fffffff);
-                    int c;
-                    MIN16I(cm, c);
-                    const int cz_ = c / (ncx * ncy), rem = c - cz_ * ncx * ncy;
-                    const int cy_ = rem / ncx, cx_ = rem - cy_ * ncx;
+                    NEXT_CELL(pending, cell, ncx, ncy, c, cx_, cy_, cz_);
                     const float16 ex = px - (4.0f * cx_ + 1.5f) * hx;
                     const float16 ey = py - (4.0f * cy_ + 1.5f) * hy;
                     const float16 ez = pz - (4.0f * cz_ + 1.5f) * hz;

@@ -157,13 +157,14 @@ __kernel void tile_cull(__global const float16* segs, const int nseg, __constant
 
 /* The tiles' segment bins for the ray-casting kernel (Tracer kernel "cast"), exact and in
  * three passes: tile_count counts the segments whose inflated sphere covers each tile (one
- * atomic a tile and segment), bin_scan turns the counts into offsets (bins of tile t are
- * bins[offsets[t] .. offsets[t + 1]]) and cursors, tile_fill stores each segment there, as
- * k where its bare sphere (no band) also covers the tile and as ~k (negative) where only the
- * band does (those matter for dmin / contour_dmin only). The order inside a bin follows
- * the atomics; the tracer breaks ties by segment index, so pictures do not depend on it. */
+ * atomic a tile and segment), SkeletonSDF.exclusive_scan turns the counts into offsets
+ * (bins of tile t are bins[offsets[t] .. offsets[t + 1]]), tile_fill stores each segment
+ * there (counting the counts back down), as k where its bare sphere (no band) also covers
+ * the tile and as ~k (negative) where only the band does (those matter for dmin /
+ * contour_dmin only). The order inside a bin follows the atomics; the tracer breaks ties by
+ * segment index, so pictures do not depend on it. */
 __kernel void tile_count(__global const float16* segs, const int nseg, __constant float* C,
-                         const int w, const int h, const float BAND, __global int* count)
+                         const int w, const int h, const float BAND, __global uint* count)
 {
     const int k = get_global_id(0);
     if (k >= nseg) return;
@@ -178,22 +179,9 @@ __kernel void tile_count(__global const float16* segs, const int nseg, __constan
             atomic_inc(count + tx + ntx * ty);
 }
 
-/* One work-item: offsets (ntiles + 1, offsets[ntiles] = all entries) and cursors. */
-__kernel void bin_scan(__global const int* count, const int ntiles, __global int* offsets,
-                       __global int* cursor)
-{
-    int s = 0;
-    for (int t = 0; t < ntiles; ++t) {
-        offsets[t] = s;
-        cursor[t] = s;
-        s += count[t];
-    }
-    offsets[ntiles] = s;
-}
-
 __kernel void tile_fill(__global const float16* segs, const int nseg, __constant float* C,
-                        const int w, const int h, const float BAND, __global int* cursor,
-                        __global int* bins)
+                        const int w, const int h, const float BAND,
+                        __global const uint* offsets, __global uint* count, __global int* bins)
 {
     const int k = get_global_id(0);
     if (k >= nseg) return;
@@ -206,7 +194,8 @@ __kernel void tile_fill(__global const float16* segs, const int nseg, __constant
     TILE_RANGE(R0, bx0, bx1, by0, by1, bok);
     for (int ty = ty0; ty <= ty1; ++ty)
         for (int tx = tx0; tx <= tx1; ++tx) {
-            const int slot = atomic_inc(cursor + tx + ntx * ty);
+            const int t = tx + ntx * ty;
+            const uint slot = offsets[t] + atomic_dec(count + t) - 1u;
             const int bare = bok & (tx >= bx0) & (tx <= bx1) & (ty >= by0) & (ty <= by1);
             bins[slot] = bare ? k : ~k;
         }
