@@ -32,7 +32,9 @@ import numpy as np
 import vesselvtk as vv
 from vesselvtk.cl import get_runtime
 from vesselvtk.compare import compare_surface
-from vesselvtk.convolution import _label, convolution_surface, sdf_mesh
+from vesselvtk.convolution import convolution_surface
+from vesselvtk.geometry import label_points
+from vesselvtk.sdf import sdf_mesh
 
 
 def _median(xs):
@@ -49,7 +51,7 @@ def bench_tree(tree, resolution, repeat, device=None):
         t0 = time.perf_counter()
         mesh = convolution_surface(tree, resolution, timings=tim, label=False, device=device)
         t1 = time.perf_counter()
-        _label(mesh, tree)
+        label_points(tree, mesh.points)
         t2 = time.perf_counter()
         s = vv.SkeletonSDF(tree, resolution=resolution, device=device)
         s.volume  # noqa: B018 - build and read back

@@ -37,13 +37,13 @@ from _reference import reference_ms  # noqa: E402
 def bench_s5(size, frames, schedule):
     import pyopencl as cl
 
-    from vesselvtk.render.frame import default_camera, synthetic_gbuffer
+    from vesselvtk.testing import scene_camera, synthetic_gbuffer
     from vesselvtk.render.ssp import ScreenSpaceParameterization, estimate_period
 
     ssp = None
     rows, refs = [], []
     for f in range(frames + 1):
-        cam = default_camera((size, size), azimuth=f * 1.0)
+        cam = scene_camera((size, size), azimuth=f * 1.0)
         g = synthetic_gbuffer(cam, "cross")
         if ssp is None:
             per = estimate_period(g["position"], g["normal"], g["mask"])
@@ -65,7 +65,8 @@ def bench_s5(size, frames, schedule):
 
 def bench_pipeline(size, frames):
     import vesselvtk as vv
-    from vesselvtk.render.frame import FramePipeline, orbit_camera
+    from vesselvtk.render.frame import FramePipeline
+    from vesselvtk.camera import orbit_camera
 
     tree = vv.samples.liver_tree(n_edges=1000)
     sdf = vv.SkeletonSDF(tree, resolution=128)

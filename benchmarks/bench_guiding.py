@@ -44,8 +44,8 @@ def gbuffer(size):
         p = g.point_data["position"].reshape(size, size, 3).astype(float)
         src = "traced liver_tree(1000)"
     except Exception as err:  # pragma: no cover - tracer not available
-        from vesselvtk.render.background import (background_normals, synthetic_depth,
-                                                 unproject_depth)
+        from vesselvtk.render.background import background_normals, unproject_depth
+        from vesselvtk.testing import synthetic_depth
         d, m, cam = synthetic_depth(size, size)
         p = unproject_depth(d, cam)
         n = background_normals(p, cam)

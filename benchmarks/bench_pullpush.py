@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vesselvtk.render.background import synthetic_depth
+from vesselvtk.testing import synthetic_depth
 
 
 def idw_fill(depth, mask, k=32, power=2.0):

@@ -25,7 +25,7 @@ import numpy as np
 
 import vesselvtk as vv
 from vesselvtk.render.trace import Tracer
-from vesselvtk.render.view3d import default_camera
+from vesselvtk.camera import default_camera
 
 HERE = Path(__file__).resolve().parent
 BRAVA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "brava" / "BH0002.CNG.swc"

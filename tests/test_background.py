@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from vesselvtk.camera import Camera
-from vesselvtk.render.background import (background_normals, chromadepth, depth_isolines,
-                                         reconstruct_depth, shade_background, synthetic_depth,
-                                         unproject_depth)
+from vesselvtk.render.background import background_normals, chromadepth, depth_isolines, reconstruct_depth, shade_background, unproject_depth
+from vesselvtk.testing import synthetic_depth
 
 
 def _silhouette_steps(a, m):

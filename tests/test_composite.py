@@ -7,7 +7,7 @@ import pyvista as pv
 
 import vesselvtk as vv
 from vesselvtk.render.composite import composite_meshes
-from vesselvtk.render.view3d import default_camera
+from vesselvtk.camera import default_camera
 
 
 def test_mesh_in_front_covers_vessel_and_behind_is_hidden():

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 
 import vesselvtk as vv
-from vesselvtk.compare import (branch_nodes, compare_command, compare_surface,
-                               format_comparison, straight_edges, union_distance)
+from vesselvtk.cli.compare import compare_command, format_comparison
+from vesselvtk.compare import branch_nodes, compare_surface, straight_edges
+from vesselvtk.geometry import union_distance
+from vesselvtk.sdf import sdf_mesh
 from vesselvtk.convolution import (convolution_field, convolution_field_cl,
                                    convolution_segments, convolution_surface,
-                                   convolution_volume, cutoff_radius, sdf_mesh)
+                                   convolution_volume, cutoff_radius)
 
 
 def _y_tree():

@@ -13,7 +13,8 @@ import pytest
 
 import vesselvtk as vv
 from vesselvtk.camera import Camera
-from vesselvtk.render.background import background_normals, synthetic_depth, unproject_depth
+from vesselvtk.render.background import background_normals, unproject_depth
+from vesselvtk.testing import synthetic_depth
 from vesselvtk.render.guiding import (GuidingField, _eigen, contour_pixels, full_positions,
                                       guiding_field, guiding_field_reference)
 

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import vesselvtk as vv
-from vesselvtk.centerlines import tree_from_polydata
+from vesselvtk.io.centerlines import tree_from_polydata
 
 pv = pytest.importorskip("pyvista")
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vesselvtk.render.frame import default_camera, synthetic_gbuffer
+from vesselvtk.testing import scene_camera, synthetic_gbuffer
 from vesselvtk.render.ssp import (ScreenSpaceParameterization, estimate_period, parameterize,
                                   ssp_energy, ssp_reference)
 
@@ -109,7 +109,7 @@ N = 128
 def scenes():
     out = {}
     for scene in ("cylinder", "cross", "torus"):
-        cam = default_camera((N, N))
+        cam = scene_camera((N, N))
         g = synthetic_gbuffer(cam, scene)
         out[scene] = (cam, g, estimate_period(g["position"], g["normal"], g["mask"]))
     return out
@@ -138,7 +138,7 @@ def test_kernel_matches_reference(schedule, scene, size):
     if scene == "plane":
         args, per = _plane(size), 0.7
     else:
-        cam = default_camera(size)
+        cam = scene_camera(size)
         g = synthetic_gbuffer(cam, scene)
         args = (g["position"], g["normal"], g["mask"], g["guide"])
         per = estimate_period(g["position"], g["normal"], g["mask"])
@@ -159,7 +159,7 @@ def test_kernel_matches_reference_screen_lift(scene, size):
     if scene == "plane":
         args, per = _plane(size), 0.7
     else:
-        cam = default_camera(size)
+        cam = scene_camera(size)
         g = synthetic_gbuffer(cam, scene)
         args = (g["position"], g["normal"], g["mask"], g["guide"])
         per = estimate_period(g["position"], g["normal"], g["mask"])
@@ -173,7 +173,7 @@ def test_kernel_matches_reference_screen_lift(scene, size):
 
 def test_kernel_matches_reference_coherent():
     size = (40, 36)
-    cams = [default_camera(size, azimuth=a) for a in (0.0, 2.0)]
+    cams = [scene_camera(size, azimuth=a) for a in (0.0, 2.0)]
     gs = [synthetic_gbuffer(c, "cross") for c in cams]
     per = estimate_period(gs[0]["position"], gs[0]["normal"], gs[0]["mask"])
     args = [(g["position"], g["normal"], g["mask"], g["guide"]) for g in gs]
@@ -214,7 +214,7 @@ def test_inputs_are_checked():
 # -- quality ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("elevation", [20.0, 50.0])
 def test_quality_cylinder(elevation):
-    cam = default_camera((N, N), elevation=elevation, azimuth=15.0)
+    cam = scene_camera((N, N), elevation=elevation, azimuth=15.0)
     g = synthetic_gbuffer(cam, "cylinder")
     per = estimate_period(g["position"], g["normal"], g["mask"])
     assert per == pytest.approx(2 * np.pi / 4, rel=0.02)     # 4 periods around r = 1
@@ -247,9 +247,9 @@ def liver_sdf():
 def frame_quality(tree, sdf, zoom, size=(512, 512)):
     """quality() of one FramePipeline frame (S3 trace, S4 guide, S5 with the screen lift, 3
     frames with reprojection) at the default view, period from ``screen_period``."""
-    from vesselvtk.render.cli_pattern import screen_period
+    from vesselvtk.render.ssp import screen_period
     from vesselvtk.render.frame import FramePipeline
-    from vesselvtk.render.view3d import default_camera as view_camera
+    from vesselvtk.camera import default_camera as view_camera
 
     cam = view_camera(tree.surface_bounds, size, elevation=20, zoom=zoom)
     period = screen_period(cam, tree)
@@ -312,14 +312,14 @@ def test_redblack_converges_faster_than_jacobi(scenes):
 
 # -- coherence -------------------------------------------------------------------------------
 def _rotate(scene, coherent, frames=30, step=1.0):
-    cam0 = default_camera((N, N))
+    cam0 = scene_camera((N, N))
     g0 = synthetic_gbuffer(cam0, scene)
     per = estimate_period(g0["position"], g0["normal"], g0["mask"])
     s = ScreenSpaceParameterization((N, N), per)
     pts = g0["position"][interior(g0, cam0)][::5]
     per_frame, first, prev = [], None, None
     for f in range(frames + 1):
-        cam = default_camera((N, N), azimuth=f * step)
+        cam = scene_camera((N, N), azimuth=f * step)
         g = synthetic_gbuffer(cam, scene)
         s.run(g["position"], g["normal"], g["mask"], g["guide"],
               view_projection=cam.view_projection, previous=coherent and f > 0)
@@ -376,9 +376,9 @@ def _rotate_liver(tree, sdf, previous, size=(384, 384), frames=30):
     """FramePipeline (default l_p "auto") turning 1 degree a frame; per-frame median change
     of U and V at surface points tracked from frame 0 (projected exactly, phases
     interpolated), guide signs aligned between frames."""
-    from vesselvtk.render.cli_pattern import screen_period
+    from vesselvtk.render.ssp import screen_period
     from vesselvtk.render.frame import FramePipeline
-    from vesselvtk.render.view3d import default_camera as view_camera
+    from vesselvtk.camera import default_camera as view_camera
 
     W, H = size
     cam0 = view_camera(tree.surface_bounds, size, elevation=20, zoom=2.0)
@@ -445,7 +445,8 @@ def test_static_camera_converges_then_stops(scenes):
 def test_device_shading_matches_numpy():
     """The frame's shade kernel = shading.shade + patterns.pattern_ink + apply_pattern."""
     import vesselvtk as vv
-    from vesselvtk.render.frame import FramePipeline, orbit_camera
+    from vesselvtk.render.frame import FramePipeline
+    from vesselvtk.camera import orbit_camera
     from vesselvtk.render.patterns import apply_pattern, pattern_ink
     from vesselvtk.render.shading import shade
 

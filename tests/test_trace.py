@@ -13,7 +13,7 @@ from vesselvtk.camera import Camera
 from vesselvtk.geometry import sphere_cone_distance, tree_segments
 from vesselvtk.render.trace import Tracer, trace
 from vesselvtk.render.trace_reference import trace_reference
-from vesselvtk.render.view3d import default_camera
+from vesselvtk.camera import default_camera
 
 KERNELS = ["pixel", "tile", "grid", "cast"]
 
@@ -228,7 +228,7 @@ def test_traced_view_device_shading_matches_numpy(opts):
 def test_render_command(tmp_path):
     import argparse
 
-    from vesselvtk.render.cli_render import add_render_command
+    from vesselvtk.cli.render import add_render_command
 
     tree = vv.samples.liver_tree(n_edges=40)
     src = tmp_path / "tree.swc"

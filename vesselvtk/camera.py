@@ -16,6 +16,7 @@ Conventions
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -238,3 +239,82 @@ class Camera:
         pts = np.asarray(origins) + np.asarray(t)[..., None] * np.asarray(directions)
         shape = pts.shape[:-1]
         return self.project(pts.reshape(-1, 3))[2].reshape(shape)
+
+
+def as_camera(camera, size, bounds=None) -> Camera:
+    """A :class:`vesselvtk.camera.Camera` of ``size`` from a vesselvtk ``Camera``, a
+    ``pyvista.Camera`` / ``vtkCamera`` or a ``pyvista.Plotter``.
+
+    Examples
+    --------
+    >>> from vesselvtk.camera import Camera
+    >>> from vesselvtk.camera import as_camera
+    >>> c = Camera(position=(0, 0, 10), focal_point=(0, 0, 0))
+    >>> as_camera(c, (32, 16)).size
+    (32, 16)
+    """
+    size = (int(size[0]), int(size[1]))
+    if isinstance(camera, Camera):
+        if tuple(camera.size) == size:
+            return camera
+        return dataclasses.replace(camera, size=size)
+    if hasattr(camera, "camera") and hasattr(camera, "renderer"):  # pyvista Plotter
+        camera = camera.renderer.GetActiveCamera()
+    if not hasattr(camera, "GetPosition"):
+        raise TypeError(f"not a camera: {type(camera).__name__}")
+    return Camera.from_vtk(camera, size, bounds=bounds)
+
+
+def default_camera(bounds, size=(512, 512), *, azimuth=0.0, elevation=0.0, zoom=1.0,
+                   view_angle=30.0) -> Camera:
+    """A camera that frames ``bounds`` as ``pyvista``'s ``reset_camera`` does, looking down
+    the -y axis (z up), then rotated by ``azimuth`` / ``elevation`` (degrees) about the
+    focal point and zoomed by ``zoom``.
+
+    Examples
+    --------
+    >>> from vesselvtk.camera import default_camera
+    >>> cam = default_camera((-1, 1, -1, 1, -1, 1), (64, 64), azimuth=30)
+    >>> cam.size
+    (64, 64)
+    """
+    from vtkmodules.vtkRenderingCore import vtkCamera, vtkRenderer
+
+    b = [float(v) for v in bounds]
+    c = np.array([(b[0] + b[1]) / 2, (b[2] + b[3]) / 2, (b[4] + b[5]) / 2])
+    cam = vtkCamera()
+    cam.SetViewAngle(view_angle)
+    cam.SetFocalPoint(*c)
+    cam.SetPosition(*(c - np.array([0.0, 1.0, 0.0])))
+    cam.SetViewUp(0.0, 0.0, 1.0)
+    ren = vtkRenderer()
+    ren.SetActiveCamera(cam)
+    ren.ResetCamera(*b)
+    cam.Azimuth(float(azimuth))
+    cam.Elevation(float(elevation))
+    cam.OrthogonalizeViewUp()
+    cam.Zoom(float(zoom))
+    ren.ResetCameraClippingRange(*b)
+    return Camera.from_vtk(cam, tuple(int(v) for v in size))
+
+
+def orbit_camera(sdf_or_bounds, size=(512, 512), *, azimuth=0.0, elevation=20.0, zoom=1.0):
+    """A camera orbiting the centre of a :class:`~vesselvtk.SkeletonSDF` (or bounds).
+
+    Examples
+    --------
+    >>> from vesselvtk.camera import orbit_camera
+    >>> orbit_camera((0, 10, 0, 10, 0, 10), (32, 32)).size
+    (32, 32)
+    """
+    b = getattr(sdf_or_bounds, "bounds", sdf_or_bounds)
+    b = np.asarray(b, float).reshape(-1)
+    lo, hi = b[0::2], b[1::2]
+    c = 0.5 * (lo + hi)
+    rad = 0.5 * np.linalg.norm(hi - lo)
+    dist = rad / np.tan(np.radians(15.0)) / zoom
+    a, e = np.radians(azimuth), np.radians(elevation)
+    pos = c + dist * np.array([np.sin(a) * np.cos(e), -np.cos(a) * np.cos(e), np.sin(e)])
+    return Camera(position=tuple(pos), focal_point=tuple(c), view_up=(0.0, 0.0, 1.0),
+                  view_angle=30.0, clipping_range=(max(dist - 1.2 * rad, 1e-3 * dist),
+                                                   dist + 1.2 * rad), size=tuple(size))

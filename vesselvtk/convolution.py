@@ -52,7 +52,7 @@ Choices made here (documented, and the parameters of :func:`convolution_surface`
   is the float64 numpy reference of the same equations (``scipy.special.erf``).
 * **Polygonisation**: VTK's flying edges (``vtkFlyingEdges3D``) at ``iso``.
 * **Point data** on the mesh: ``segment`` is the id of the exactly nearest sphere-cone of the
-  tree (by :func:`vesselvtk.compare.union_distance`), not the largest contributing kernel, so
+  tree (by :func:`vesselvtk.geometry.union_distance`), not the largest contributing kernel, so
   it agrees with the SDF's ``segment``; ``Radius`` is the tree's radius interpolated along that
   edge at the vertex's projection (clamped to the edge).
 """
@@ -64,7 +64,9 @@ import time
 
 import numpy as np
 
-__all__ = ["convolution_field", "convolution_volume", "convolution_surface", "sdf_mesh",
+from .geometry import label_points, tree_segments
+
+__all__ = ["convolution_field", "convolution_volume", "convolution_surface",
            "convolution_segments", "cutoff_radius"]
 
 #: Voxels per cell edge of the binning grid (the kernel assumes 4).
@@ -119,8 +121,6 @@ def convolution_segments(tree, *, radius="branch", max_step=0.05, max_pieces=16)
     >>> len(r), float(r[0]).__round__(4)
     (16, 1.9688)
     """
-    from .geometry import tree_segments
-
     pa, pb, ra, rb, ids = tree_segments(tree)
     rmax = float(max(ra.max(), rb.max()))
     floor = 1e-3 * rmax if rmax > 0 else 1e-3
@@ -445,43 +445,6 @@ def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=
     return img
 
 
-def _contour(img, scalars, level):
-    """Flying edges (vtkFlyingEdges3D) iso-surface of a point array of an ImageData."""
-    import pyvista as pv
-    from vtkmodules.vtkFiltersCore import vtkFlyingEdges3D
-
-    fe = vtkFlyingEdges3D()
-    fe.SetInputData(img)
-    fe.SetInputArrayToProcess(0, 0, 0, 0, scalars)  # field association: points
-    fe.SetNumberOfContours(1)
-    fe.SetValue(0, float(level))
-    fe.ComputeNormalsOn()
-    fe.ComputeScalarsOff()
-    fe.Update()
-    return pv.wrap(fe.GetOutput())
-
-
-def _label(mesh, tree):
-    """Point data ``segment`` (exactly nearest sphere-cone) and ``Radius`` on a mesh."""
-    from .compare import union_distance
-    from .geometry import tree_segments
-
-    pts = np.asarray(mesh.points, np.float64)
-    if len(pts) == 0:
-        mesh.point_data["segment"] = np.zeros(0, np.int32)
-        mesh.point_data["Radius"] = np.zeros(0, np.float32)
-        return mesh
-    _, seg = union_distance(tree, pts)
-    pa, pb, ra, rb, ids = tree_segments(tree)
-    row = np.searchsorted(ids, seg)
-    dv = pb[row] - pa[row]
-    l2 = np.maximum(np.sum(dv * dv, axis=1), 1e-300)
-    u = np.clip(np.sum((pts - pa[row]) * dv, axis=1) / l2, 0.0, 1.0)
-    mesh.point_data["segment"] = seg.astype(np.int32)
-    mesh.point_data["Radius"] = (ra[row] + u * (rb[row] - ra[row])).astype(np.float32)
-    return mesh
-
-
 def convolution_surface(tree, resolution=128, *, spacing=None, padding=None, iso=0.5,
                         cutoff=1e-3, radius="branch", label=True, device=None,
                         timings=None):
@@ -536,51 +499,17 @@ def convolution_surface(tree, resolution=128, *, spacing=None, padding=None, iso
     img = convolution_volume(tree, resolution, spacing=spacing, padding=padding, iso=iso,
                              cutoff=cutoff, radius=radius, device=device, timings=tim)
     t1 = time.perf_counter()
-    mesh = _contour(img, "field", iso)
+    mesh = img.contour([float(iso)], scalars="field", method="flying_edges",
+                       compute_normals=True, compute_scalars=False)
     t2 = time.perf_counter()
     tim["contour_ms"] = (t2 - t1) * 1e3
     if label:
-        _label(mesh, tree)
+        seg, rad = label_points(tree, mesh.points)
+        mesh.point_data["segment"] = seg.astype(np.int32)
+        mesh.point_data["Radius"] = rad.astype(np.float32)
     t3 = time.perf_counter()
     tim["label_ms"] = (t3 - t2) * 1e3
     tim["total_ms"] = (t3 - t0) * 1e3
     tim["dims"] = img.dimensions
     tim["spacing"] = float(img.spacing[0])
-    return mesh
-
-
-def sdf_mesh(sdf_or_volume, level=0.0):
-    """The zero level set of a SkeletonSDF volume as a mesh (VTK flying edges).
-
-    Parameters
-    ----------
-    sdf_or_volume : SkeletonSDF or pyvista.ImageData
-        A :class:`vesselvtk.SkeletonSDF` or its ``.volume`` (point data ``"sdf"``, optional
-        ``"segment"``).
-    level : float, default 0.0
-        Iso-value of the signed distance (0: the vessel surface; > 0 an offset surface).
-
-    Returns
-    -------
-    pyvista.PolyData
-        Triangles with normals; point data ``segment`` (int32) sampled from the voxel
-        nearest to each vertex when the volume has a ``segment`` array.
-
-    Examples
-    --------
-    >>> import vesselvtk as vv
-    >>> tree = vv.VesselTree([[0, 0, 0], [10, 0, 0]], [2.0, 1.0], [-1, 0])
-    >>> mesh = sdf_mesh(vv.SkeletonSDF(tree, resolution=32))   # doctest: +SKIP
-    >>> mesh.point_data["segment"][:3]                          # doctest: +SKIP
-    pyvista_ndarray([1, 1, 1], dtype=int32)
-    """
-    img = getattr(sdf_or_volume, "volume", sdf_or_volume)
-    mesh = _contour(img, "sdf", level)
-    if "segment" in img.point_data and mesh.n_points:
-        dims = np.asarray(img.dimensions)
-        idx = np.rint((np.asarray(mesh.points) - np.asarray(img.origin))
-                      / np.asarray(img.spacing)).astype(np.int64)
-        idx = np.clip(idx, 0, dims - 1)
-        flat = idx[:, 0] + dims[0] * (idx[:, 1] + dims[1] * idx[:, 2])
-        mesh.point_data["segment"] = np.asarray(img.point_data["segment"])[flat].astype(np.int32)
     return mesh

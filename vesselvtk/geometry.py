@@ -27,7 +27,8 @@ import numpy as np
 
 from .errors import TreeError
 
-__all__ = ["exact_sdf", "ray_sphere_cone", "sphere_cone_distance", "tree_segments"]
+__all__ = ["exact_sdf", "ray_sphere_cone", "sphere_cone_distance", "tree_segments",
+           "union_distance", "label_points"]
 
 #: Default number of (point, edge) pairs evaluated at once by :func:`exact_sdf`
 #: (about 20 float64 temporaries each: ~100 MB).
@@ -261,3 +262,156 @@ def exact_sdf(tree, points, *, chunk=DEFAULT_CHUNK_PAIRS):
         dist[i0:i0 + len(q)] = best
         seg[i0:i0 + len(q)] = ids[arg]
     return dist, seg
+
+
+def union_distance(tree, points, *, margin=None, chunk=1 << 21):
+    """Exact signed distance to the tree's sphere-cone union, for points near the surface.
+
+    Each edge's box, grown by ``margin``, is registered in a uniform grid of cells; a point
+    evaluates the edges of its cell. If the exact distance ``d(x)`` is at most ``margin``
+    the nearest edge is among them (``d_e(x) >= dist(x, box_e)``), so the minimum is exact;
+    points whose minimum exceeds ``margin`` (or with no candidates) are recomputed by brute
+    force with :func:`vesselvtk.exact_sdf`.
+
+    Parameters
+    ----------
+    tree : VesselTree
+    points : (P, 3) array_like
+    margin : float, optional
+        Default: half the largest radius or half the median edge length, whichever is
+        larger. Any value gives exact results; it only trades grid work for fallbacks.
+
+    Returns
+    -------
+    distance : (P,) float64
+        Negative inside, as :func:`vesselvtk.exact_sdf`.
+    segment : (P,) int64
+        Nearest edge id.
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.geometry import union_distance
+    >>> t = vv.VesselTree([[0, 0, 0], [10, 0, 0]], [2.0, 1.0], [-1, 0])
+    >>> d, seg = union_distance(t, [[5, 4, 0], [-4, 0, 0]])
+    >>> d.round(6), seg
+    (array([2.47995, 2.     ]), array([1, 1]))
+    """
+
+    a, b, ra, rb, ids = tree_segments(tree)
+    p = np.atleast_2d(np.asarray(points, np.float64))
+    if p.shape[1:] != (3,):
+        raise ValueError(f"points must have shape (P, 3), got {p.shape}")
+    n_p = len(p)
+    dist = np.full(n_p, np.inf)
+    seg = np.full(n_p, -1, np.int64)
+    if n_p == 0:
+        return dist, seg
+    ref = np.minimum(a.min(axis=0), b.min(axis=0))
+    a = a - ref
+    b = b - ref
+    q = p - ref
+    dv = b - a
+    s = np.linalg.norm(dv, axis=1)
+    if margin is None:
+        margin = 0.5 * max(float(max(ra.max(), rb.max())), float(np.median(s)))
+    m = float(margin)
+    lo = np.minimum(a - ra[:, None], b - rb[:, None]) - m
+    hi = np.maximum(a + ra[:, None], b + rb[:, None]) + m
+    plo, phi = q.min(axis=0), q.max(axis=0)
+    # cell size: about the typical grown box, but no more than ~4M cells
+    cell = max(float(np.median(hi - lo)) * 0.5, float(np.prod(phi - plo + 1e-9) / 4e6) ** (1 / 3),
+               1e-6)
+    ncell = np.maximum(np.ceil((phi - plo) / cell).astype(np.int64), 1)
+    c0 = np.floor((lo - plo) / cell).astype(np.int64)
+    c1 = np.floor((hi - plo) / cell).astype(np.int64)
+    inside = np.all((c1 >= 0) & (c0 <= ncell - 1), axis=1)
+    c0 = np.clip(c0, 0, ncell - 1)
+    c1 = np.clip(c1, 0, ncell - 1)
+    size = np.where(inside[:, None], c1 - c0 + 1, 0)
+    cnt = size.prod(axis=1)
+    e_rep = np.repeat(np.arange(len(ids)), cnt)
+    k = np.arange(len(e_rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    sx, sy = size[e_rep, 0], size[e_rep, 1]
+    cid = ((c0[e_rep, 0] + k % sx)
+           + ncell[0] * ((c0[e_rep, 1] + (k // sx) % sy)
+                         + ncell[1] * (c0[e_rep, 2] + k // (sx * sy))))
+    o = np.argsort(cid, kind="stable")
+    cid, e_rep = cid[o], e_rep[o]
+    ncells = int(np.prod(ncell))
+    start = np.searchsorted(cid, np.arange(ncells))
+    stop = np.searchsorted(cid, np.arange(ncells), side="right")
+    pc = np.clip(np.floor((q - plo) / cell).astype(np.int64), 0, ncell - 1)
+    pcid = pc[:, 0] + ncell[0] * (pc[:, 1] + ncell[1] * pc[:, 2])
+    pcount = stop[pcid] - start[pcid]
+    # pairs in chunks of points
+    cum = np.cumsum(pcount)
+    i = 0
+    while i < n_p:
+        base = cum[i - 1] if i else 0
+        j = max(int(np.searchsorted(cum, base + chunk, side="right")), i + 1)
+        idx = np.arange(i, j)
+        cnt_i = pcount[idx]
+        tot = int(cnt_i.sum())
+        if tot:
+            pr = np.repeat(idx, cnt_i)
+            off = np.arange(tot) - np.repeat(np.cumsum(cnt_i) - cnt_i, cnt_i)
+            er = e_rep[start[pcid[pr]] + off]
+            vals = _pair_distance(q[pr] - a[er], dv[er], s[er], ra[er], rb[er])
+            # per point minimum (lowest edge id on ties, as exact_sdf); pairs are grouped
+            # by point, in point order
+            heads = np.cumsum(cnt_i) - cnt_i
+            has = cnt_i > 0
+            pts_h = idx[has]
+            heads = heads[has]
+            vmin = np.minimum.reduceat(vals, heads)
+            cand = np.where(vals == np.repeat(vmin, cnt_i[has]), ids[er], np.iinfo(np.int64).max)
+            dist[pts_h] = vmin
+            seg[pts_h] = np.minimum.reduceat(cand, heads)
+        i = j
+    bad = ~(dist <= m)
+    if np.any(bad):
+        d2, s2 = exact_sdf(tree, p[bad])
+        dist[bad] = d2
+        seg[bad] = s2
+    return dist, seg
+
+
+# ------------------------------------------------------------------------------------------
+# which parts of the tree to measure
+
+
+def label_points(tree, points):
+    """The exactly nearest edge of each point and the radius of that edge's sphere-cone at
+    the point's projection on its axis (linear between the end radii).
+
+    Parameters
+    ----------
+    tree : VesselTree
+    points : (M, 3) array_like
+
+    Returns
+    -------
+    segment : (M,) int64
+        Edge id (as :func:`exact_sdf`; lowest id on ties).
+    radius : (M,) float64
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.geometry import label_points
+    >>> tree = vv.VesselTree([[0, 0, 0], [10, 0, 0]], [2.0, 1.0], [-1, 0])
+    >>> seg, r = label_points(tree, [[5.0, 3.0, 0.0]])
+    >>> int(seg[0]), round(float(r[0]), 2)
+    (1, 1.5)
+    """
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.float64)
+    _, seg = union_distance(tree, pts)
+    pa, pb, ra, rb, ids = tree_segments(tree)
+    row = np.searchsorted(ids, seg)
+    dv = pb[row] - pa[row]
+    l2 = np.maximum(np.sum(dv * dv, axis=1), 1e-300)
+    u = np.clip(np.sum((pts - pa[row]) * dv, axis=1) / l2, 0.0, 1.0)
+    return seg.astype(np.int64), ra[row] + u * (rb[row] - ra[row])

@@ -63,7 +63,7 @@ import numpy as np
 
 from .geometry import exact_sdf, tree_segments
 
-__all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records"]
+__all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
 
 CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
 
@@ -566,8 +566,6 @@ class SkeletonSDF:
         >>> mesh.n_points > 0, sorted(set(mesh.point_data["segment"].tolist()))
         (True, [1])
         """
-        from .convolution import sdf_mesh
-
         return sdf_mesh(self, level=level)
 
     def save(self, filename):
@@ -671,3 +669,42 @@ class SkeletonSDF:
     def __repr__(self):
         return (f"SkeletonSDF({self.n_segments} segments, dims={self.dims}, "
                 f"spacing={tuple(round(float(v), 6) for v in self.spacing)})")
+
+
+def sdf_mesh(sdf_or_volume, level=0.0):
+    """The zero level set of a SkeletonSDF volume as a mesh (VTK flying edges).
+
+    Parameters
+    ----------
+    sdf_or_volume : SkeletonSDF or pyvista.ImageData
+        A :class:`vesselvtk.SkeletonSDF` or its ``.volume`` (point data ``"sdf"``, optional
+        ``"segment"``).
+    level : float, default 0.0
+        Iso-value of the signed distance (0: the vessel surface; > 0 an offset surface).
+
+    Returns
+    -------
+    pyvista.PolyData
+        Triangles with normals; point data ``segment`` (int32) sampled from the voxel
+        nearest to each vertex when the volume has a ``segment`` array.
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> tree = vv.VesselTree([[0, 0, 0], [10, 0, 0]], [2.0, 1.0], [-1, 0])
+    >>> from vesselvtk.sdf import sdf_mesh
+    >>> mesh = sdf_mesh(vv.SkeletonSDF(tree, resolution=32))   # doctest: +SKIP
+    >>> mesh.point_data["segment"][:3]                          # doctest: +SKIP
+    pyvista_ndarray([1, 1, 1], dtype=int32)
+    """
+    img = getattr(sdf_or_volume, "volume", sdf_or_volume)
+    mesh = img.contour([float(level)], scalars="sdf", method="flying_edges",
+                       compute_normals=True, compute_scalars=False)
+    if "segment" in img.point_data and mesh.n_points:
+        dims = np.asarray(img.dimensions)
+        idx = np.rint((np.asarray(mesh.points) - np.asarray(img.origin))
+                      / np.asarray(img.spacing)).astype(np.int64)
+        idx = np.clip(idx, 0, dims - 1)
+        flat = idx[:, 0] + dims[0] * (idx[:, 1] + dims[1] * idx[:, 2])
+        mesh.point_data["segment"] = np.asarray(img.point_data["segment"])[flat].astype(np.int32)
+    return mesh

@@ -666,7 +666,7 @@ class VesselTree:
         >>> vv.VesselTree.from_polydata(line).n_edges
         2
         """
-        from .centerlines import tree_from_polydata
+        from .io.centerlines import tree_from_polydata
 
         return tree_from_polydata(poly, radius=radius, root=root, tolerance=tolerance,
                                   source=source, forest=forest, min_radius=min_radius)

@@ -14,7 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from vesselvtk.render.background import shade_background, synthetic_depth  # noqa: E402
+from vesselvtk.render.background import shade_background  # noqa: E402
+from vesselvtk.testing import synthetic_depth  # noqa: E402
 
 out = sys.argv[1] if len(sys.argv) > 1 else "docs/gallery/background_k1_vs_k25.png"
 depth, mask, cam = synthetic_depth(480, 360, n_spheres=5, n_tubes=6, seed=3)

@@ -17,11 +17,11 @@ import numpy as np
 
 import vesselvtk as vv
 from vesselvtk.analysis import at_risk
-from vesselvtk.render.cli_pattern import screen_period
+from vesselvtk.render.ssp import screen_period
 from vesselvtk.render.composite import composite_meshes
 from vesselvtk.render.frame import FramePipeline
 from vesselvtk.render.shading import edge_colors
-from vesselvtk.render.view3d import default_camera
+from vesselvtk.camera import default_camera
 from vesselvtk.samples import sample_path, tumour_spheres
 
 out = sys.argv[1] if len(sys.argv) > 1 else "docs/gallery/clinical_tumour_stipple.png"

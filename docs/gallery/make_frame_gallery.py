@@ -16,10 +16,10 @@ import matplotlib.image
 import numpy as np
 
 import vesselvtk as vv
-from vesselvtk.render.cli_pattern import screen_period
+from vesselvtk.render.ssp import screen_period
 from vesselvtk.render.frame import FramePipeline
 from vesselvtk.render.shading import edge_colors
-from vesselvtk.render.view3d import default_camera
+from vesselvtk.camera import default_camera
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent
 brava = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "brava" / "BH0002.CNG.swc"

@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 
-from vesselvtk.render.frame import default_camera, synthetic_gbuffer
+from vesselvtk.testing import scene_camera, synthetic_gbuffer
 from vesselvtk.render.patterns import pattern_ink
 from vesselvtk.render.ssp import parameterize
 
@@ -18,7 +18,7 @@ def save(path, rgb):
 
 
 def synthetic(out, size=320):
-    cam = default_camera((size, size), azimuth=25.0, elevation=25.0)
+    cam = scene_camera((size, size), azimuth=25.0, elevation=25.0)
     g = synthetic_gbuffer(cam, "cross")
     from vesselvtk.render.ssp import estimate_period
     per = estimate_period(g["position"], g["normal"], g["mask"], periods=10)
@@ -34,7 +34,8 @@ def synthetic(out, size=320):
 
 def sample(out, size=384):
     import vesselvtk as vv
-    from vesselvtk.render.frame import FramePipeline, orbit_camera
+    from vesselvtk.render.frame import FramePipeline
+    from vesselvtk.camera import orbit_camera
 
     sdf = vv.SkeletonSDF(vv.samples.liver_tree(n_edges=1000), resolution=128)
     for style in ("grid", "stipple", "hatch"):

@@ -59,7 +59,7 @@ def read_tree(path, **options):
     **options
         Passed to the format's reader, e.g. ``forest='largest'`` and ``min_radius``
         (all formats), ``radius``, ``root`` and ``tolerance`` (``.vtp``/``.vtk``, see
-        :func:`vesselvtk.centerlines.tree_from_polydata`).
+        :func:`vesselvtk.io.centerlines.tree_from_polydata`).
 
     Returns
     -------

@@ -1,6 +1,6 @@
 """VTK polydata files: XML ``.vtp`` and legacy ``.vtk``, line cells with a radius.
 
-Reading goes through :func:`vesselvtk.centerlines.tree_from_polydata`: the radius
+Reading goes through :func:`vesselvtk.io.centerlines.tree_from_polydata`: the radius
 array is found among ``Radius``, ``radius``, ``MaximumInscribedSphereRadius`` (point
 data, else cell data) or named with ``radius=``, and overlapping VMTK centerlines are
 merged into one tree. Writing stores ``tree.to_polydata()`` (legacy files in the VTK 4.2 layout, readable by
@@ -107,7 +107,7 @@ def read(path, *, radius=None, root=None, tolerance=0.05, forest="error", min_ra
     finally:
         vtk.vtkObject.SetGlobalWarningDisplay(previous)
     try:
-        from ..centerlines import tree_from_polydata
+        from .centerlines import tree_from_polydata
 
         return tree_from_polydata(poly, radius=radius, root=root, tolerance=tolerance,
                                   source=source, forest=forest, min_radius=min_radius)

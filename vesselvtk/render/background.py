@@ -17,10 +17,12 @@ This module works on numpy arrays ``(H, W)`` in camera order (row 0 at the botto
 :class:`vesselvtk.camera.Camera`). :func:`reconstruct_background` runs the whole 3D-view
 background on a traced G-buffer; :func:`layout_background` gives every pixel of the 2D
 layout view a 3D position (the seed's 2D-view background). Until the tracer's G-buffer exists,
-:func:`synthetic_depth` makes z-buffers of analytic spheres and capsules.
+:func:`vesselvtk.testing.synthetic_depth` makes z-buffers of analytic spheres and capsules.
 """
 
 from __future__ import annotations
+
+from ..camera import as_camera
 
 import numpy as np
 
@@ -28,7 +30,7 @@ from vesselvtk.camera import Camera
 
 __all__ = ["background_normals", "chromadepth", "depth_isolines", "layout_background",
            "rasterize_layout", "reconstruct_background", "reconstruct_depth",
-           "shade_background", "synthetic_depth", "unproject_depth"]
+           "shade_background", "unproject_depth"]
 
 
 def reconstruct_depth(depth, mask, *, k=25.0, previous=None, w_B=0.01, push="bspline",
@@ -56,7 +58,8 @@ def reconstruct_depth(depth, mask, *, k=25.0, previous=None, w_B=0.01, push="bsp
 
     Examples
     --------
-    >>> from vesselvtk.render.background import synthetic_depth, reconstruct_depth
+    >>> from vesselvtk.testing import synthetic_depth
+    >>> from vesselvtk.render.background import reconstruct_depth
     >>> depth, mask, cam = synthetic_depth(64, 48)
     >>> full = reconstruct_depth(depth, mask)
     >>> bool((full[mask] == depth[mask].astype("float32")).all()), full.shape
@@ -78,7 +81,8 @@ def unproject_depth(depth, camera):
 
     Examples
     --------
-    >>> from vesselvtk.render.background import synthetic_depth, unproject_depth
+    >>> from vesselvtk.testing import synthetic_depth
+    >>> from vesselvtk.render.background import unproject_depth
     >>> depth, mask, cam = synthetic_depth(32, 24)
     >>> unproject_depth(depth, cam).shape
     (24, 32, 3)
@@ -157,7 +161,8 @@ def shade_background(depth, mask, camera, *, k=25.0, isolines=12):
 
     Examples
     --------
-    >>> from vesselvtk.render.background import shade_background, synthetic_depth
+    >>> from vesselvtk.testing import synthetic_depth
+    >>> from vesselvtk.render.background import shade_background
     >>> depth, mask, cam = synthetic_depth(32, 24)
     >>> shade_background(depth, mask, cam).shape
     (24, 32, 3)
@@ -172,61 +177,6 @@ def shade_background(depth, mask, camera, *, k=25.0, isolines=12):
     return np.clip(rgb, 0.0, 1.0)
 
 
-def synthetic_depth(width, height, *, n_spheres=10, n_tubes=8, seed=0):
-    """Z-buffer depth (H, W), foreground mask and camera of random spheres and capsules.
-
-    A stand-in for the tracer's G-buffer: rays from :meth:`Camera.rays`, exact ray-sphere and
-    ray-capsule intersections in float64, depth by :meth:`Camera.depth_of_distance`,
-    background depth 1. About 30 % foreground with the defaults.
-    """
-    rng = np.random.default_rng(seed)
-    cam = Camera(position=(0, 0, 30), focal_point=(0, 0, 0), view_angle=30.0,
-                 clipping_range=(15, 45), size=(width, height))
-    o, d = cam.rays()
-    o = o.reshape(-1, 3)
-    d = d.reshape(-1, 3)
-    t_best = np.full(len(o), np.inf)
-    half = 7.0 * np.array([width / height, 1.0, 0.6])
-
-    def sphere(c, r):
-        oc = o - c
-        b = np.einsum("ij,ij->i", oc, d)
-        disc = b * b - (np.einsum("ij,ij->i", oc, oc) - r * r)
-        t = -b - np.sqrt(np.maximum(disc, 0.0))
-        return np.where((disc >= 0) & (t > 0), t, np.inf)
-
-    def capsule(a, b_, r):
-        t = np.minimum(sphere(a, r), sphere(b_, r))
-        ax = b_ - a
-        length = np.linalg.norm(ax)
-        ax = ax / length
-        oa = o - a
-        dp = d - np.outer(d @ ax, ax)
-        op = oa - np.outer(oa @ ax, ax)
-        A = np.einsum("ij,ij->i", dp, dp)
-        B = np.einsum("ij,ij->i", dp, op)
-        Cc = np.einsum("ij,ij->i", op, op) - r * r
-        disc = B * B - A * Cc
-        tc = (-B - np.sqrt(np.maximum(disc, 0.0))) / np.maximum(A, 1e-300)
-        s = (oa + tc[:, None] * d) @ ax
-        ok = (disc >= 0) & (tc > 0) & (s >= 0) & (s <= length)
-        return np.minimum(t, np.where(ok, tc, np.inf))
-
-    for _ in range(n_spheres):
-        t_best = np.minimum(t_best, sphere(rng.uniform(-half, half), rng.uniform(0.8, 1.8)))
-    for _ in range(n_tubes):
-        a = rng.uniform(-half, half)
-        t_best = np.minimum(t_best, capsule(a, a + rng.normal(size=3) * 4.0,
-                                            rng.uniform(0.3, 0.9)))
-    hit = np.isfinite(t_best)
-    depth = np.ones(len(o))
-    depth[hit] = cam.depth_of_distance(o[hit], d[hit], t_best[hit])
-    return depth.reshape(height, width), hit.reshape(height, width), cam
-
-
-# ---------------------------------------------------------------------------------------
-# background of a traced G-buffer (3D view)
-# ---------------------------------------------------------------------------------------
 def _gbuffer_arrays(gbuffer):
     w, h = int(gbuffer.dimensions[0]), int(gbuffer.dimensions[1])
     pd = gbuffer.point_data
@@ -283,7 +233,6 @@ def reconstruct_background(gbuffer, camera, *, k=25.0, isolines=12, previous=Non
     >>> bg["rgb"].shape, bool(np.isfinite(bg["position"]).all())
     ((24, 32, 3), True)
     """
-    from vesselvtk.render.trace import as_camera
 
     depth, mask, size = _gbuffer_arrays(gbuffer)
     cam = as_camera(camera, size)

@@ -13,164 +13,11 @@ guide of a tube is its projected axis).
 
 from __future__ import annotations
 
+from ..camera import as_camera
+
 import numpy as np
 
-__all__ = ["FramePipeline", "synthetic_gbuffer", "default_camera", "orbit_camera"]
-
-
-def default_camera(size=(256, 256), *, azimuth=0.0, elevation=20.0, distance=14.0,
-                   view_angle=30.0):
-    """A perspective :class:`~vesselvtk.camera.Camera` orbiting the origin (degrees).
-
-    Examples
-    --------
-    >>> from vesselvtk.render.frame import default_camera
-    >>> default_camera((64, 32)).size
-    (64, 32)
-    """
-    from vesselvtk.camera import Camera
-
-    a, e = np.radians(azimuth), np.radians(elevation)
-    pos = distance * np.array([np.sin(a) * np.cos(e), -np.cos(a) * np.cos(e), np.sin(e)])
-    return Camera(position=tuple(pos), focal_point=(0.0, 0.0, 0.0), view_up=(0.0, 0.0, 1.0),
-                  view_angle=view_angle, clipping_range=(distance - 8.0, distance + 8.0),
-                  size=tuple(size))
-
-
-def _cylinder(o, d, c, a, r, half):
-    w = o - c
-    dp = d - (d @ a)[..., None] * a
-    wp = w - (w @ a)[..., None] * a
-    A = np.einsum("...c,...c->...", dp, dp)
-    B = 2 * np.einsum("...c,...c->...", wp, dp)
-    C = np.einsum("...c,...c->...", wp, wp) - r * r
-    disc = B * B - 4 * A * C
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = (-B - np.sqrt(disc)) / (2 * A)
-    p = o + t[..., None] * d
-    ax = (p - c) @ a
-    hit = (disc > 0) & (t > 0) & (np.abs(ax) <= half)
-    t = np.where(hit, t, np.inf)
-    q = p - c - ax[..., None] * a
-    n = q / r
-    tang = np.broadcast_to(a, p.shape)
-    return t, n, tang
-
-
-def _torus(o, d, R, r, steps=120):
-    t = np.zeros(o.shape[:-1])
-    for _ in range(steps):
-        p = o + t[..., None] * d
-        q = np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2) - R
-        f = np.sqrt(q * q + p[..., 2] ** 2) - r
-        t = t + np.where(np.isfinite(f), f, 0.0)
-        t = np.minimum(t, 1e6)
-    p = o + t[..., None] * d
-    rho = np.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2)
-    q = rho - R
-    f = np.sqrt(q * q + p[..., 2] ** 2) - r
-    hit = np.abs(f) < 1e-4 * (1 + t)
-    cen = np.stack([p[..., 0] / rho * R, p[..., 1] / rho * R, 0 * rho], -1)
-    n = p - cen
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    tang = np.stack([-p[..., 1], p[..., 0], 0 * rho], -1) / rho[..., None]
-    return np.where(hit, t, np.inf), n, tang
-
-
-def synthetic_gbuffer(camera, scene="cylinder", *, radius=1.0, background=True):
-    """Per-pixel G-buffer of an analytic scene seen through ``camera``.
-
-    Parameters
-    ----------
-    camera : vesselvtk.camera.Camera
-    scene : {"cylinder", "cross", "torus"}
-        A cylinder of length 10 along x; two crossing cylinders (along x, and along y a little
-        behind); a torus of major radius 3 around z.
-    radius : float, default: 1.0
-        Tube radius.
-    background : bool, default: True
-        Fill the background as the pipeline does: depth by pull-push (seed section 3.4,
-        :func:`vesselvtk.render.background.reconstruct_depth`), unprojected, normals from
-        the cross product of first derivatives; the guide by tensor pull-push.
-
-    Returns
-    -------
-    dict of ndarray
-        ``position``, ``normal`` (H, W, 3), ``mask`` (H, W) bool, ``depth`` (H, W),
-        ``guide`` (H, W, 2) unit projected tube axis (x right, y up), ``axis`` (H, W, 3) the
-        3D tube direction, ``t`` ray distance (inf on background). Row 0 at the bottom.
-
-    Examples
-    --------
-    >>> from vesselvtk.render.frame import default_camera, synthetic_gbuffer
-    >>> g = synthetic_gbuffer(default_camera((48, 32)), "cylinder", background=False)
-    >>> g["position"].shape, bool(g["mask"].any())
-    ((32, 48, 3), True)
-    """
-    o, d = camera.rays()
-    if scene == "cylinder":
-        t, n, a = _cylinder(o, d, np.zeros(3), np.array([1.0, 0, 0]), radius, 5.0)
-    elif scene == "cross":
-        t, n, a = _cylinder(o, d, np.zeros(3), np.array([1.0, 0, 0]), radius, 5.0)
-        t2, n2, a2 = _cylinder(o, d, np.array([0.0, 2.5 * radius, 0.0]),
-                               np.array([0.2, 0.98, 0.0]) / np.hypot(0.2, 0.98), radius, 5.0)
-        sel = t2 < t
-        t = np.where(sel, t2, t)
-        n = np.where(sel[..., None], n2, n)
-        a = np.where(sel[..., None], a2, a)
-    elif scene == "torus":
-        t, n, a = _torus(o, d, 3.0, radius)
-    else:
-        raise ValueError(f"scene must be 'cylinder', 'cross' or 'torus', got {scene!r}")
-    mask = np.isfinite(t)
-    p = o + np.where(mask, t, 0.0)[..., None] * d
-    h, w = mask.shape
-    x0, y0, dep = camera.project(p.reshape(-1, 3))
-    x1, y1, _ = camera.project((p + 1e-3 * a).reshape(-1, 3))
-    g = np.stack([x1 - x0, y1 - y0], -1).reshape(h, w, 2)
-    g /= np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-30)
-    depth = np.where(mask, dep.reshape(h, w), 1.0)
-    out = {"mask": mask, "depth": depth, "t": t, "axis": a}
-    pos = np.where(mask[..., None], p, np.nan)
-    nrm = np.where(mask[..., None], n, np.nan)
-    gd = np.where(mask[..., None], g, np.nan)
-    if background and mask.any() and not mask.all():
-        from vesselvtk.render.background import (background_normals, reconstruct_depth,
-                                                 unproject_depth)
-        from vesselvtk.render.ssp import fill_background
-
-        full = reconstruct_depth(depth, mask).astype(np.float64)
-        bpos = unproject_depth(full, camera)
-        bn = background_normals(bpos, camera)
-        pos = np.where(mask[..., None], p, bpos)
-        nrm = np.where(mask[..., None], n, bn)
-        gd = fill_background(pos, nrm, mask, gd)[2]
-    out.update(position=pos, normal=nrm, guide=gd)
-    return out
-
-
-def orbit_camera(sdf_or_bounds, size=(512, 512), *, azimuth=0.0, elevation=20.0, zoom=1.0):
-    """A camera orbiting the centre of a :class:`~vesselvtk.SkeletonSDF` (or bounds).
-
-    Examples
-    --------
-    >>> from vesselvtk.render.frame import orbit_camera
-    >>> orbit_camera((0, 10, 0, 10, 0, 10), (32, 32)).size
-    (32, 32)
-    """
-    from vesselvtk.camera import Camera
-
-    b = getattr(sdf_or_bounds, "bounds", sdf_or_bounds)
-    b = np.asarray(b, float).reshape(-1)
-    lo, hi = b[0::2], b[1::2]
-    c = 0.5 * (lo + hi)
-    rad = 0.5 * np.linalg.norm(hi - lo)
-    dist = rad / np.tan(np.radians(15.0)) / zoom
-    a, e = np.radians(azimuth), np.radians(elevation)
-    pos = c + dist * np.array([np.sin(a) * np.cos(e), -np.cos(a) * np.cos(e), np.sin(e)])
-    return Camera(position=tuple(pos), focal_point=tuple(c), view_up=(0.0, 0.0, 1.0),
-                  view_angle=30.0, clipping_range=(max(dist - 1.2 * rad, 1e-3 * dist),
-                                                   dist + 1.2 * rad), size=tuple(size))
+__all__ = ["FramePipeline", "DeviceShade"]
 
 
 class DeviceShade:
@@ -315,7 +162,8 @@ class FramePipeline:
     Examples
     --------
     >>> import vesselvtk as vv
-    >>> from vesselvtk.render.frame import FramePipeline, orbit_camera
+    >>> from vesselvtk.render.frame import FramePipeline
+    >>> from vesselvtk.camera import orbit_camera
     >>> sdf = vv.SkeletonSDF(vv.samples.liver_tree(n_edges=100))       # doctest: +SKIP
     >>> fp = FramePipeline(sdf, size=(256, 256))                         # doctest: +SKIP
     >>> img = fp.render(orbit_camera(sdf, (256, 256)))                   # doctest: +SKIP
@@ -437,7 +285,6 @@ class FramePipeline:
         """Enqueue one frame on the device (nothing comes back); returns the events by stage."""
         import pyopencl as cl
 
-        from vesselvtk.render.trace import as_camera
 
         cam = as_camera(camera, self.size)
         w, h = self.size

@@ -84,7 +84,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vesselvtk.camera import Camera
+from ..camera import Camera, as_camera
 
 __all__ = ["GuidingField", "contour_pixels", "full_positions", "guiding_field",
            "guiding_field_reference"]
@@ -96,16 +96,6 @@ _ORIENT = ("contour", "normal")
 # ---------------------------------------------------------------------------------------
 # shared helpers
 # ---------------------------------------------------------------------------------------
-def _camera(camera, size):
-    if isinstance(camera, Camera):
-        if tuple(camera.size) != tuple(size):
-            import dataclasses
-            camera = dataclasses.replace(camera, size=tuple(size))
-        return camera
-    from .trace import as_camera
-    return as_camera(camera, size)
-
-
 def _translated_vp(camera, origin):
     """View-projection of points given relative to ``origin`` (float64 4x4)."""
     vp = camera.view_projection
@@ -143,7 +133,8 @@ def full_positions(depth, mask, position, camera, *, k=25.0):
     Examples
     --------
     >>> import numpy as np
-    >>> from vesselvtk.render.background import synthetic_depth, unproject_depth
+    >>> from vesselvtk.testing import synthetic_depth
+    >>> from vesselvtk.render.background import unproject_depth
     >>> from vesselvtk.render.guiding import full_positions
     >>> depth, mask, cam = synthetic_depth(32, 24)
     >>> pos = np.where(mask[..., None], unproject_depth(depth, cam), np.nan)
@@ -158,7 +149,7 @@ def full_positions(depth, mask, position, camera, *, k=25.0):
     ok = np.isfinite(position).all(-1)
     if ok.all():
         return position.copy()
-    cam = _camera(camera, depth.shape[::-1])
+    cam = as_camera(camera, depth.shape[::-1])
     if not mask.any():
         full = np.ones(depth.shape)
     else:
@@ -190,7 +181,7 @@ def contour_pixels(depth, mask, camera, *, t=0.2, bbox_size=1.0):
 
     Examples
     --------
-    >>> from vesselvtk.render.background import synthetic_depth
+    >>> from vesselvtk.testing import synthetic_depth
     >>> from vesselvtk.render.guiding import contour_pixels
     >>> depth, mask, cam = synthetic_depth(48, 32)
     >>> c, tau = contour_pixels(depth, mask, cam, bbox_size=10.0)
@@ -199,7 +190,7 @@ def contour_pixels(depth, mask, camera, *, t=0.2, bbox_size=1.0):
     """
     depth = np.asarray(depth, float)
     mask = np.asarray(mask) > 0.5
-    cam = _camera(camera, depth.shape[::-1])
+    cam = as_camera(camera, depth.shape[::-1])
     gx, gy = _sobel(_linear_depth(depth, mask, cam))
     tau = np.hypot(gx, gy) / float(bbox_size)
     return mask & (tau > t), tau
@@ -280,7 +271,8 @@ def guiding_field_reference(depth, normal, position, mask, camera, *, t=0.2, w_f
     Examples
     --------
     >>> import numpy as np
-    >>> from vesselvtk.render.background import synthetic_depth, unproject_depth
+    >>> from vesselvtk.testing import synthetic_depth
+    >>> from vesselvtk.render.background import unproject_depth
     >>> from vesselvtk.render.background import background_normals
     >>> from vesselvtk.render.guiding import guiding_field_reference
     >>> depth, mask, cam = synthetic_depth(32, 24, n_spheres=3, n_tubes=2)
@@ -294,7 +286,7 @@ def guiding_field_reference(depth, normal, position, mask, camera, *, t=0.2, w_f
     _check_opts(t, w_f, orientation, push)
     depth, normal, position, mask = _check(depth, normal, position, mask)
     h, w = depth.shape
-    cam = _camera(camera, (w, h))
+    cam = as_camera(camera, (w, h))
     if bbox_size is None:
         bbox_size = _bbox_size(position, mask)
     position = full_positions(depth, mask, position, cam)
@@ -364,7 +356,8 @@ class GuidingField:
     Examples
     --------
     >>> import numpy as np, pyopencl as cl
-    >>> from vesselvtk.render.background import synthetic_depth, unproject_depth
+    >>> from vesselvtk.testing import synthetic_depth
+    >>> from vesselvtk.render.background import unproject_depth
     >>> from vesselvtk.render.background import background_normals
     >>> from vesselvtk.render.guiding import GuidingField
     >>> depth, mask, cam = synthetic_depth(64, 48)
@@ -494,7 +487,7 @@ class GuidingField:
             background reconstruction), world coordinates minus ``origin``.
         mask : pyopencl.Buffer
             ``(H, W)`` float32 mask or int32 segment ids (see ``mask=``).
-        camera : vesselvtk.camera.Camera or anything :func:`~vesselvtk.render.trace.as_camera`
+        camera : vesselvtk.camera.Camera or anything :func:`~vesselvtk.camera.as_camera`
             takes.
         bbox_size : float
             Size (diagonal) of the surface's bounding box, world units.
@@ -508,7 +501,7 @@ class GuidingField:
         list of pyopencl.Event
         """
         w, h = self.size
-        cam = _camera(camera, self.size)
+        cam = as_camera(camera, self.size)
         P = cam.projection_matrix
         M = _translated_vp(cam, origin)
         f4 = np.float32
@@ -641,7 +634,8 @@ def guiding_field(depth, normal, position, mask, camera, *, t=0.2, w_f=0.2, bbox
     Examples
     --------
     >>> import numpy as np
-    >>> from vesselvtk.render.background import synthetic_depth, unproject_depth
+    >>> from vesselvtk.testing import synthetic_depth
+    >>> from vesselvtk.render.background import unproject_depth
     >>> from vesselvtk.render.background import background_normals
     >>> from vesselvtk.render.guiding import guiding_field
     >>> depth, mask, cam = synthetic_depth(64, 48)
@@ -652,7 +646,7 @@ def guiding_field(depth, normal, position, mask, camera, *, t=0.2, w_f=0.2, bbox
     """
     depth, normal, position, mask = _check(depth, normal, position, mask)
     h, w = depth.shape
-    cam = _camera(camera, (w, h))
+    cam = as_camera(camera, (w, h))
     if bbox_size is None:
         bbox_size = _bbox_size(position, mask)
     position = full_positions(depth, mask, position, cam)

@@ -55,9 +55,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..camera import Camera
 from .pyramid import pyramid_shapes
 
-__all__ = ["ScreenSpaceParameterization", "parameterize", "ssp_reference", "lift_reference",
+__all__ = ["screen_period", "ScreenSpaceParameterization", "parameterize", "ssp_reference", "lift_reference",
            "estimate_period", "fill_background", "ssp_energy", "SCHEDULES"]
 
 SCHEDULES = ("redblack", "jacobi")
@@ -469,6 +470,29 @@ def ssp_reference(position, normal, mask, guide, period, *, iterations=4, schedu
 # ---------------------------------------------------------------------------------------
 # period and background helpers
 # ---------------------------------------------------------------------------------------
+def screen_period(camera, tree, *, min_pixels=8.0):
+    """A grid period (world units) for one picture: the pipeline's default (four periods
+    around a vessel of median radius) but at least ``min_pixels`` pixels on screen at the
+    focal point, so that the pattern does not fade out on a whole-tree view.
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.camera import default_camera
+    >>> from vesselvtk.render.ssp import screen_period
+    >>> tree = vv.VesselTree([[-50, 0, 0], [50, 0, 0]], [0.5, 0.5], [-1, 0])
+    >>> cam = default_camera(tree.surface_bounds, (100, 100))
+    >>> round(screen_period(cam, tree), 2) > round(2 * 3.1416 * 0.5 / 4, 2)
+    True
+    """
+    cam = camera if isinstance(camera, Camera) else Camera.from_vtk(camera)
+    footprint = cam.focal_footprint()
+    r = np.asarray(tree.radii, float)
+    r = r[r > 0]
+    base = 2 * np.pi * float(np.median(r)) / 4.0 if r.size else 0.0
+    return max(base, min_pixels * footprint)
+
+
 def estimate_period(position, normal, mask, *, periods=4.0):
     """Default grid period: ``2 pi r / periods`` for the median radius of curvature ``r`` of the
     foreground, so that a vessel shows about ``periods`` periods around its circumference.

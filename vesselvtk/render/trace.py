@@ -32,9 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera import Camera
+from ..camera import Camera, as_camera, default_camera
 
-__all__ = ["Tracer", "trace", "as_camera"]
+__all__ = ["Tracer", "trace"]
 
 _FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float32, 3),
            ("normal", np.float32, 3), ("segment", np.int32, 1), ("dmin", np.float32, 1),
@@ -129,31 +129,6 @@ def fine_grid(sdf) -> FineGrid:
             _GRIDS.clear()
         g = _GRIDS[key] = (sdf, FineGrid(sdf))
     return g[1]
-
-
-def as_camera(camera, size, bounds=None) -> Camera:
-    """A :class:`vesselvtk.camera.Camera` of ``size`` from a vesselvtk ``Camera``, a
-    ``pyvista.Camera`` / ``vtkCamera`` or a ``pyvista.Plotter``.
-
-    Examples
-    --------
-    >>> from vesselvtk.camera import Camera
-    >>> from vesselvtk.render.trace import as_camera
-    >>> c = Camera(position=(0, 0, 10), focal_point=(0, 0, 0))
-    >>> as_camera(c, (32, 16)).size
-    (32, 16)
-    """
-    size = (int(size[0]), int(size[1]))
-    if isinstance(camera, Camera):
-        if tuple(camera.size) == size:
-            return camera
-        import dataclasses
-        return dataclasses.replace(camera, size=size)
-    if hasattr(camera, "camera") and hasattr(camera, "renderer"):  # pyvista Plotter
-        camera = camera.renderer.GetActiveCamera()
-    if not hasattr(camera, "GetPosition"):
-        raise TypeError(f"not a camera: {type(camera).__name__}")
-    return Camera.from_vtk(camera, size, bounds=bounds)
 
 
 def camera_coefficients(cam: Camera, origin) -> np.ndarray:

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera import Camera
+from ..camera import Camera, as_camera, default_camera
 from .shading import edge_colors, shade
 from .trace import Tracer
 
-__all__ = ["default_camera", "render_image", "render_png", "TracedView", "show"]
+__all__ = ["render_image", "render_png", "TracedView", "show"]
 
 
 def _as_sdf(tree_or_sdf, resolution=128, device=None):
@@ -28,39 +28,6 @@ def _as_sdf(tree_or_sdf, resolution=128, device=None):
     if isinstance(tree_or_sdf, SkeletonSDF):
         return tree_or_sdf
     return SkeletonSDF(tree_or_sdf, resolution=resolution, device=device)
-
-
-def default_camera(bounds, size=(512, 512), *, azimuth=0.0, elevation=0.0, zoom=1.0,
-                   view_angle=30.0) -> Camera:
-    """A camera that frames ``bounds`` as ``pyvista``'s ``reset_camera`` does, looking down
-    the -y axis (z up), then rotated by ``azimuth`` / ``elevation`` (degrees) about the
-    focal point and zoomed by ``zoom``.
-
-    Examples
-    --------
-    >>> from vesselvtk.render.view3d import default_camera
-    >>> cam = default_camera((-1, 1, -1, 1, -1, 1), (64, 64), azimuth=30)
-    >>> cam.size
-    (64, 64)
-    """
-    from vtkmodules.vtkRenderingCore import vtkCamera, vtkRenderer
-
-    b = [float(v) for v in bounds]
-    c = np.array([(b[0] + b[1]) / 2, (b[2] + b[3]) / 2, (b[4] + b[5]) / 2])
-    cam = vtkCamera()
-    cam.SetViewAngle(view_angle)
-    cam.SetFocalPoint(*c)
-    cam.SetPosition(*(c - np.array([0.0, 1.0, 0.0])))
-    cam.SetViewUp(0.0, 0.0, 1.0)
-    ren = vtkRenderer()
-    ren.SetActiveCamera(cam)
-    ren.ResetCamera(*b)
-    cam.Azimuth(float(azimuth))
-    cam.Elevation(float(elevation))
-    cam.OrthogonalizeViewUp()
-    cam.Zoom(float(zoom))
-    ren.ResetCameraClippingRange(*b)
-    return Camera.from_vtk(cam, tuple(int(v) for v in size))
 
 
 def _size2(size):

@@ -54,7 +54,7 @@ from collections import deque
 
 import numpy as np
 
-from .errors import TreeError
+from ..errors import TreeError
 
 __all__ = ["tree_from_polydata", "RADIUS_NAMES", "line_cells"]
 
@@ -265,7 +265,7 @@ def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=N
     >>> tree.n_nodes, int((tree.n_children == 2).sum()), int((tree.n_children == 0).sum())
     (9, 1, 2)
     """
-    from .tree import VesselTree
+    from ..tree import VesselTree
 
     poly = _wrap(poly)
     cells = [c for c in line_cells(poly) if len(c)]

@@ -3,15 +3,10 @@
 Hybrid exact sphere tracing (Hart 1996; Lichtenberg et al., VCBM 2019, section 3.2) of the
 tree's SDF volume, shaded with a headlight and the section 5 effects.
 
-Hook it into the main parser with :func:`add_render_command`::
-
-    from .render.cli_render import add_render_command
-    add_render_command(sub)          # sub = parser.add_subparsers(...)
-
 Examples
 --------
 >>> import argparse
->>> from vesselvtk.render.cli_render import add_render_command
+>>> from vesselvtk.cli.render import add_render_command
 >>> parser = argparse.ArgumentParser(prog="vesselvtk")
 >>> _ = add_render_command(parser.add_subparsers(dest="command"))
 >>> args = parser.parse_args(["render", "tree.swc", "-o", "tree.png", "--silhouette", "2"])
@@ -23,76 +18,60 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["add_render_command", "cmd_render"]
+import numpy as np
 
+from ..io import read_tree
+from ..render.frame import FramePipeline
+from ..render.selection import edge_selection
+from ..render.shading import edge_colors
+from ..render.ssp import screen_period
+from ..render.view3d import render_png
+from ..camera import default_camera
+from ..sdf import SkeletonSDF
+from .common import UsageError, check_output
 
-def _usage_error(msg):
-    try:
-        from ..cli import UsageError
-    except ImportError:  # pragma: no cover
-        return ValueError(msg)
-    return UsageError(msg)
+__all__ = ["add_render_command", "cmd_render", "render_pattern_png"]
 
 
 def cmd_render(args):
     """Handler of ``vesselvtk render`` (returns the exit status 0; raises
-    ``vesselvtk.cli.UsageError`` for user errors).
+    :class:`~vesselvtk.cli.common.UsageError` for user errors).
 
     Examples
     --------
     >>> import argparse
-    >>> from vesselvtk.render.cli_render import add_render_command, cmd_render
+    >>> from vesselvtk.cli.render import add_render_command, cmd_render
     >>> p = argparse.ArgumentParser(); _ = add_render_command(p.add_subparsers())
     >>> cmd_render(p.parse_args(["render", "in.swc", "-o", "out.png"]))   # doctest: +SKIP
     0
     """
-    import os
-
-    from .view3d import render_png
-
     inp, out = Path(args.file), Path(args.output)
     if not inp.exists():
-        raise _usage_error(f"{inp}: no such file")
-    try:
-        same = inp.resolve() == out.resolve() or (out.exists() and os.path.samefile(inp, out))
-    except OSError:
-        same = False
-    if same:
-        raise _usage_error(f"output {out} is the input file; refusing to overwrite it")
-    if out.suffix.lower() != ".png":
-        raise _usage_error(f"output {out}: unsupported suffix (use .png)")
-    if not out.resolve().parent.is_dir():
-        raise _usage_error(f"output folder {out.resolve().parent} does not exist")
+        raise UsageError(f"{inp}: no such file")
+    check_output(inp, out, {".png"})
     if args.size < 8 or args.size > 8192:
-        raise _usage_error(f"--size must be between 8 and 8192, got {args.size}")
+        raise UsageError(f"--size must be between 8 and 8192, got {args.size}")
     if args.resolution < 8:
-        raise _usage_error(f"--resolution must be at least 8, got {args.resolution}")
+        raise UsageError(f"--resolution must be at least 8, got {args.resolution}")
     if args.zoom <= 0:
-        raise _usage_error(f"--zoom must be positive, got {args.zoom}")
+        raise UsageError(f"--zoom must be positive, got {args.zoom}")
     if args.silhouette < 0:
-        raise _usage_error(f"--silhouette must be >= 0, got {args.silhouette}")
-    from ..io import read_tree
-
+        raise UsageError(f"--silhouette must be >= 0, got {args.silhouette}")
     tree = read_tree(inp)
-    from ..sdf import SkeletonSDF
-
     pattern = getattr(args, "pattern", None)
     where = getattr(args, "pattern_where", None)
     if where is not None and pattern is None:
-        raise _usage_error("--pattern-where needs --pattern grid|stipple|hatch")
+        raise UsageError("--pattern-where needs --pattern grid|stipple|hatch")
     if pattern is not None:
-        from .cli_pattern import edge_selection
         try:
             selected = edge_selection(tree, where, getattr(args, "point", None),
                                       surfaces=getattr(args, "surface", None) or (),
                                       path=getattr(args, "path", None),
                                       path_radius=getattr(args, "path_radius", 0.0))
         except ValueError as err:
-            raise _usage_error(str(err)) from err
+            raise UsageError(str(err)) from err
     sdf = SkeletonSDF(tree, resolution=args.resolution, device=args.device)
     if pattern is not None:
-        from .cli_pattern import render_pattern_png
-        from .shading import edge_colors
         render_pattern_png(sdf, out, pattern=pattern, where=selected, size=args.size,
                            azimuth=args.azimuth, elevation=args.elevation, zoom=args.zoom,
                            colors=edge_colors(tree, args.color_by),
@@ -116,7 +95,7 @@ def add_render_command(subparsers):
     Examples
     --------
     >>> import argparse
-    >>> from vesselvtk.render.cli_render import add_render_command
+    >>> from vesselvtk.cli.render import add_render_command
     >>> p = argparse.ArgumentParser(); p2 = add_render_command(p.add_subparsers())
     >>> p2.prog.endswith("render")
     True
@@ -162,3 +141,33 @@ def add_render_command(subparsers):
     p.add_argument("--device", default=None, help="OpenCL device (see `vesselvtk info "
                    "--devices`)")
     return p
+
+
+def render_pattern_png(sdf, out, *, pattern="stipple", where=None, point=None, size=512,
+                       azimuth=0.0, elevation=0.0, zoom=1.0, colors=None, silhouette=1.5,
+                       period=None):
+    """Render one frame with a pattern through :class:`~vesselvtk.render.frame.FramePipeline`
+    and write it as a PNG; returns the (H, W, 4) uint8 image. ``where``: a condition for
+    :func:`edge_selection`, or already a bool per edge. The camera is the one
+    ``vesselvtk render`` uses without a pattern; ``period`` (world units) defaults to
+    :func:`screen_period`."""
+    import pyvista as pv
+    from vtkmodules.vtkIOImage import vtkPNGWriter
+
+    sel = edge_selection(sdf.tree, where, point) if where is None or isinstance(where, str) \
+        else np.asarray(where, bool)
+    camera = default_camera(sdf.tree.surface_bounds, (size, size), azimuth=azimuth,
+                            elevation=elevation, zoom=zoom)
+    if period is None:
+        period = screen_period(camera, sdf.tree)
+    fp = FramePipeline(sdf, size=(size, size), pattern=pattern, pattern_where=sel,
+                       colors=colors, silhouette=silhouette, period=period)
+    fp.render(camera, readback=False)
+    rgba = fp.rgba()
+    img = pv.ImageData(dimensions=(size, size, 1))
+    img.point_data["rgba"] = rgba[::-1].reshape(-1, 4)
+    wr = vtkPNGWriter()
+    wr.SetFileName(str(out))
+    wr.SetInputData(img)
+    wr.Write()
+    return rgba

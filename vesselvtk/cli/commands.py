@@ -1,0 +1,168 @@
+"""The ``vesselvtk`` commands ``info``, ``convert``, ``layout``, ``sdf``, ``compare`` and
+``risk``: each handler takes the parsed arguments and returns the exit status 0, or raises
+:class:`~vesselvtk.cli.common.UsageError` (or a library error) for bad input.
+
+Examples
+--------
+>>> from vesselvtk.cli.main import main
+>>> main(["info", "sample_trees/liver_portal.swc"])     # doctest: +SKIP
+0
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .common import UsageError, check_output, read_input, same_file
+
+__all__ = ["cmd_info", "cmd_convert", "cmd_layout", "cmd_sdf", "cmd_compare", "cmd_risk"]
+
+
+def cmd_info(args):
+    if args.devices:
+        from ..cl import list_devices
+
+        for line in list_devices():
+            print(line)
+        if not args.file:
+            return 0
+    if not args.file:
+        raise UsageError("info needs a FILE (or --devices)")
+    import numpy as np
+
+    tree = read_input(args.file, args)
+    lo, hi = tree.points.min(axis=0), tree.points.max(axis=0)
+    kinds = np.bincount(tree.kind, minlength=4)
+    table = tree.branch_table()
+    print(f"file       {args.file}")
+    print(f"nodes      {tree.n_nodes}   edges {tree.n_edges}   binary {tree.is_binary}")
+    print(f"kinds      root {kinds[0]}  regular {kinds[1]}  branch {kinds[2]}  leaf {kinds[3]}")
+    print(f"bounds     x {lo[0]:.4g} .. {hi[0]:.4g}   y {lo[1]:.4g} .. {hi[1]:.4g}   "
+          f"z {lo[2]:.4g} .. {hi[2]:.4g}")
+    print(f"radius     {tree.radii.min():.4g} .. {tree.radii.max():.4g}   (mean {tree.radii.mean():.4g})")
+    print(f"length     {tree.edge_lengths.sum():.6g} along all edges")
+    if len(table["branch"]):
+        tort = table["tortuosity"][np.isfinite(table["tortuosity"])]
+        print(f"branches   {len(table['branch'])}   Strahler order up to {table['strahler'].max()}")
+        print(f"  length   median {np.median(table['length']):.4g}   max {table['length'].max():.4g}")
+        print(f"  radius   mean of branch means {table['mean_radius'].mean():.4g}   "
+              f"smallest {table['min_radius'].min():.4g}")
+        if tort.size:
+            print(f"  tortuosity median {np.median(tort):.4g}   max {tort.max():.4g}")
+    return 0
+
+
+def cmd_convert(args):
+    from .. import write_tree
+
+    check_output(args.input, args.output, {".swc", ".vtp", ".vtk", ".json"})
+    tree = read_input(args.input, args)
+    write_tree(tree, args.output)
+    print(f"wrote {args.output} ({tree.n_nodes} nodes, {tree.n_edges} edges)")
+    return 0
+
+
+def _layout(tree, args):
+    from .. import layout_tree
+
+    if args.weights == "distance":
+        if args.point is None:
+            raise UsageError("--weights distance needs --point X Y Z")
+        return layout_tree(tree, weights="distance", reference_point=args.point)
+    if args.point is not None:
+        raise UsageError("--point only goes with --weights distance")
+    return layout_tree(tree)
+
+
+def cmd_layout(args):
+    check_output(args.file, args.output, {".png", ".vtp", ".vtk"})
+    tree = read_input(args.file, args)
+    lay = _layout(tree, args)
+    mode = "radial" if args.radial else "linear"
+    if Path(args.output).suffix.lower() == ".png":
+        from ..views import plot_layout
+
+        plot_layout(lay, args.output, mode=mode, title=Path(args.file).name)
+    else:
+        lay.to_polydata(mode=mode).save(args.output)
+    print(f"wrote {args.output} ({mode} layout of {len(lay.nodes)} reduced nodes)")
+    return 0
+
+
+def cmd_sdf(args):
+    from .. import SkeletonSDF
+
+    check_output(args.file, args.output, {".vti"})
+    tree = read_input(args.file, args)
+    kwargs = {"device": args.device}
+    if args.spacing is not None:
+        kwargs["spacing"] = args.spacing
+    else:
+        kwargs["resolution"] = args.resolution
+    sdf = SkeletonSDF(tree, **kwargs)
+    sdf.save(args.output)
+    dims = sdf.volume.dimensions
+    print(f"wrote {args.output} ({dims[0]} x {dims[1]} x {dims[2]} voxels, "
+          f"spacing {sdf.volume.spacing[0]:.4g})")
+    return 0
+
+
+def cmd_compare(args):
+    from .compare import compare_command
+
+    if not Path(args.file).exists():
+        raise UsageError(f"{args.file}: no such file")
+    prefix = args.write
+    if prefix is not None:
+        for suffix in ("_convolution.vtp", "_sdf.vtp"):
+            if same_file(args.file, f"{prefix}{suffix}"):
+                raise UsageError(f"output {prefix}{suffix} is the input file; refusing to overwrite it")
+    print(compare_command(args.file, resolution=args.resolution, spacing=args.spacing,
+                          write_prefix=prefix, device=args.device))
+    return 0
+
+
+def cmd_risk(args):
+    import numpy as np
+
+    from ..analysis import at_risk, risk_polydata
+
+    if not args.surface and args.path is None:
+        raise UsageError("risk needs --surface FILE (a tumour; repeatable) and/or --path FILE")
+    for f in (args.surface or []) + ([args.path] if args.path else []):
+        if not Path(f).exists():
+            raise UsageError(f"{f}: no such file")
+    if args.output is not None:
+        check_output(args.file, args.output, {".csv", ".vtp"})
+    if args.margin < 0 or args.path_margin < 0 or args.path_radius < 0:
+        raise UsageError("--margin, --path-margin and --path-radius must be >= 0")
+    tree = read_input(args.file, args)
+    kw = dict(surfaces=args.surface or [], path=args.path, path_radius=args.path_radius,
+              margin=args.margin, path_margin=args.path_margin)
+    table = at_risk(tree, **kw)
+    edge = np.asarray(table["parent"]) >= 0  # the root's row is its sphere, inside edge 1's
+    risk = np.asarray(table["at_risk"], bool) & edge
+    surf = np.where(edge, np.asarray(table["surface"]), np.inf)
+    path = np.where(edge, np.asarray(table["path"]), np.inf)
+    rules = ([f"{args.margin:g} of a surface"] if args.surface else []) + \
+        ([f"{args.path_margin:g} of the path"] if args.path else [])
+    what = (["surface"] if args.surface else []) + (["path"] if args.path else [])
+    col = {"surface": surf, "path": path}
+    print(f"{int(risk.sum())} of {int(edge.sum())} edges at risk (wall within "
+          f"{' or '.join(rules)}); nearest: "
+          + ", ".join(f"{k} {col[k].min():.2f}" for k in what))
+    order = np.argsort(np.minimum(surf - args.margin, path - args.path_margin))
+    for e in order[:min(args.top, int(risk.sum()))]:
+        print(f"  edge {e} (parent node {int(table['parent'][e])}, radius "
+              f"{float(table['radius'][e]):.2f}): "
+              + ", ".join(f"{k} {col[k][e]:.2f}" for k in what))
+    if args.output is not None:
+        if Path(args.output).suffix.lower() == ".vtp":
+            risk_polydata(tree, **kw).save(args.output)
+        else:
+            cols = [k for k in table.keys()]
+            data = np.column_stack([np.asarray(table[k], float) for k in cols])
+            np.savetxt(args.output, data, delimiter=",", header=",".join(cols), comments="",
+                       fmt="%.6g")
+        print(f"wrote {args.output}")
+    return 0
