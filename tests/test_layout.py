@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+import math
 from pathlib import Path
 
 import numpy as np
@@ -71,33 +72,43 @@ def layout_children(lay):
 # 3 -> 5 (C), 6 regular -> 7 (D, leaf); 5 -> 8 (E), 9 (F); 4 -> 10 (G), 11 (H).
 # Leaves: D, E, F, G, H (five). T_r = {0, 2, 3, 4, 5, 7, 8, 9, 10, 11}: N_r = 10, ph = 0.4.
 # Weights (T_r nodes in each subtree): E = F = D = G = H = 1, C = 3, B = 3, A = 5.
+# Algorithm 1 as printed (lines 5-14):
 #
-# n1 (h, s) = (0.5, 1), range [0, 1]; children A (w1 = 5), B (w2 = 3):
-#   s(A) = 1 - sqrt(min(5/3, 1)) = 0;  s(B) = 1 - sqrt(3/5) = 1 - 0.7745967 = 0.2254033
-#   rt = (3*0 + 5*1)/8 = 0.625
-#   wr = (3/5) ** (0.4 * 5/3) = 0.6 ** 0.6666667 = exp(-0.3405504) = 0.711380
-#   m = (1 - wr) * min(0.625, 0.375) / 2 = 0.288620 * 0.1875 = 0.0541163
-#   A: [0.0541163, 0.6791163], h(A) = 0.3666163;  B: [0.5708837, 0.9458837], h(B) = 0.7583837
-# A: children C (w1 = 3), D (w2 = 1), range length 0.625:
-#   s(C) = 0 - 1 = -1;  s(D) = 0 - sqrt(1/3) = -0.5773503
-#   rt = 0.0541163 + 0.75 * 0.625 = 0.5228663
-#   wr = (1/3) ** (0.4 * 3) = exp(-1.2 * 1.0986123) = exp(-1.3183347) = 0.267580
-#   m = (1 - 0.267580) * 0.15625 / 2 = 0.0572203
-#   C: [0.1113366, 0.5800866], h(C) = 0.3457116;  D: [0.4656460, 0.6218960], h(D) = 0.5437710
-# C: E, F equal weights: wr = 1, m = 0, s = -1 - 1 = -2, split at 0.3457116:
-#   h(E) = (0.1113366 + 0.3457116)/2 = 0.2285241;  h(F) = (0.3457116 + 0.5800866)/2 = 0.4628991
-# B: G, H equal weights: s = 0.2254033 - 1 = -0.7745967, split at 0.7583837:
-#   h(G) = 0.6646337;  h(H) = 0.8521337
+# n1: (h, s) = (0.5, 1), range [r1, r2] = [0, 1]; c1 = A (w1 = 5), c2 = B (w2 = 3):
+#   5-6: s(A) = 1 - sqrt(min(5/3, 1)) = 0;  s(B) = 1 - sqrt(3/5) = 1 - 0.7745967 = 0.2254033
+#   7:   rt = (3*0 + 5*1)/8 = 0.625
+#   8:   wr = (3/5) ** (0.4 * 5/3) = 0.6 ** (2/3) = exp(-0.5108256 * 2/3) = exp(-0.3405504)
+#           = 0.7113787;  wr - 1 = -0.2886213
+#   9:   m1 = -0.2886213 * (0/2 + 0.625/2 - 0.5) = -0.2886213 * -0.1875 = 0.0541165
+#   10:  m2 = -0.2886213 * (0.625/2 + 1/2 - 0.5) = -0.2886213 * 0.3125 = -0.0901942
+#   A: [0.0541165, 0.6791165], h(A) = 0.3666165
+#   B: [0.625 - 0.0901942, 1 - 0.0901942] = [0.5348058, 0.9098058], h(B) = 0.7223058
+# A: range [0.0541165, 0.6791165], h(A) = 0.3666165; c1 = C (w1 = 3), c2 = D (w2 = 1):
+#   5-6: s(C) = 0 - 1 = -1;  s(D) = 0 - sqrt(1/3) = -0.5773503
+#   7:   rt = (1*0.0541165 + 3*0.6791165)/4 = 2.0914660/4 = 0.5228665
+#   8:   wr = (1/3) ** (0.4 * 3) = exp(-1.2 * 1.0986123) = exp(-1.3183347) = 0.2675805
+#           wr - 1 = -0.7324195
+#   9:   m1 = -0.7324195 * ((0.0541165 + 0.5228665)/2 - 0.3666165)
+#           = -0.7324195 * (0.2884915 - 0.3666165) = -0.7324195 * -0.078125 = 0.0572203
+#   10:  m2 = -0.7324195 * ((0.5228665 + 0.6791165)/2 - 0.3666165)
+#           = -0.7324195 * (0.6009915 - 0.3666165) = -0.7324195 * 0.234375 = -0.1716608
+#   C: [0.1113368, 0.5800868], h(C) = 0.3457118
+#   D: [0.5228665 - 0.1716608, 0.6791165 - 0.1716608] = [0.3512057, 0.5074557],
+#      h(D) = 0.4293307 (the light leaf pulled from 0.6009915 most of the way to h(A))
+# C: E, F equal weights: wr = 1, m = 0, s = -1 - 1 = -2, rt = 0.3457118:
+#   h(E) = (0.1113368 + 0.3457118)/2 = 0.2285243;  h(F) = (0.3457118 + 0.5800868)/2 = 0.4628993
+# B: G, H equal weights: s = 0.2254033 - 1 = -0.7745967, rt = 0.7223058:
+#   h(G) = (0.5348058 + 0.7223058)/2 = 0.6285558;  h(H) = (0.7223058 + 0.9098058)/2 = 0.8160558
 # Scaling s: max 1, min -2, s' = (s + 2)/3:
 #   root, n1: 1; A: 0.6666667; B: 0.7418011; C: 0.3333333; D: 0.4742166; E, F: 0;
-#   G, H: 0.4084678.
+#   G, H: 0.4084678.  h is in [0, 1] already and is left as is.
 HAND_PARENTS = [-1, 0, 1, 2, 2, 3, 3, 6, 5, 5, 4, 4]
 HAND = {  # node id: (h, s)
     0: (0.5, 1.0), 2: (0.5, 1.0),
-    3: (0.3666163, 0.6666667), 4: (0.7583837, 0.7418011),
-    5: (0.3457116, 0.3333333), 7: (0.5437710, 0.4742166),
-    8: (0.2285241, 0.0), 9: (0.4628991, 0.0),
-    10: (0.6646337, 0.4084678), 11: (0.8521337, 0.4084678),
+    3: (0.3666165, 0.6666667), 4: (0.7223058, 0.7418011),
+    5: (0.3457118, 0.3333333), 7: (0.4293307, 0.4742166),
+    8: (0.2285243, 0.0), 9: (0.4628993, 0.0),
+    10: (0.6285558, 0.4084678), 11: (0.8160558, 0.4084678),
 }
 
 
@@ -112,7 +123,8 @@ def test_hand_computed_five_leaves():
         assert lay.h[i] == pytest.approx(h, abs=1e-6), node
         assert lay.s[i] == pytest.approx(s, abs=1e-6), node
     assert lay.w[lay.index_of(3)] == 5 and lay.w[lay.index_of(4)] == 3
-    np.testing.assert_allclose(lay.h_range[lay.index_of(7)], [0.4656460, 0.6218960], atol=1e-6)
+    np.testing.assert_allclose(lay.h_range[lay.index_of(7)], [0.3512057, 0.5074557], atol=1e-6)
+    np.testing.assert_allclose(lay.h_range[lay.index_of(4)], [0.5348058, 0.9098058], atol=1e-6)
     # chains: the trunk 0-1-2 and the reduced edge 3-6-7
     assert lay.chains[lay.index_of(2)].tolist() == [1, 2]
     assert lay.chains[lay.index_of(7)].tolist() == [6, 7]
@@ -124,6 +136,156 @@ def test_hand_example_no_overlap_with_ph_zero():
     lay = layout_tree(make_tree(HAND_PARENTS), ph=0)
     assert lay.h[lay.index_of(3)] == pytest.approx(0.3125)
     assert lay.h[lay.index_of(4)] == pytest.approx(0.8125)
+
+
+def test_p_h_alias():
+    tree = make_tree(HAND_PARENTS)
+    a = layout_tree(tree, ph=0.3)
+    b = layout_tree(tree, p_h=0.3)
+    np.testing.assert_array_equal(a.h, b.h)
+    assert b.p_h == b.ph == 0.3
+    assert layout_tree(tree, ph=0.3, p_h=0.3).ph == 0.3
+    with pytest.raises(ValueError, match="not both"):
+        layout_tree(tree, ph=0.3, p_h=0.5)
+    with pytest.raises(ValueError, match="p_h"):
+        layout_tree(tree, p_h=float("nan"))
+
+
+# -- Algorithm 1 as printed, written out independently --------------------------------------
+def printed_algorithm_1(parents, ph=None):
+    """Algorithm 1 of the paper, straight from its text, for a binary tree whose root has
+    one child: returns {node id: (h, s)} for the nodes of T_r.
+
+    Written from the printed lines only (no vesselvtk helpers). c1 is the child that
+    comes first breadth first from the root (children by ascending id), which is the
+    order ``layout_tree`` documents.
+    """
+    parents = [int(p) for p in parents]
+    n = len(parents)
+    root = parents.index(-1)
+    kids = [[] for _ in range(n)]
+    for i, p in enumerate(parents):
+        if p >= 0:
+            kids[p].append(i)
+    # breadth-first rank (children ascending)
+    rank, queue = {}, [root]
+    while queue:
+        nxt = []
+        for node in queue:
+            rank[node] = len(rank)
+            nxt.extend(sorted(kids[node]))
+        queue = nxt
+    # T_r: root, branch and leaf nodes; reduced children found by walking down chains
+    def reduced_end(node):
+        while len(kids[node]) == 1:
+            node = kids[node][0]
+        return node
+
+    red_kids = {}
+
+    def collect(node):
+        ends = sorted((reduced_end(c) for c in kids[node]), key=lambda e: rank[e])
+        red_kids[node] = ends
+        for e in ends:
+            collect(e)
+
+    collect(root)
+    n_r = len(red_kids)
+    if ph is None:
+        ph = 4.0 / n_r
+
+    def weight(node):             # number of T_r nodes in the subtree, itself included
+        return 1 + sum(weight(c) for c in red_kids[node])
+
+    h, s = {root: 0.5}, {root: 1.0}
+    n1 = red_kids[root][0]
+    h[n1], s[n1] = 0.5, 1.0
+
+    def child_layout(ni, r1, r2):
+        if len(red_kids[ni]) == 2:                                  # line 2
+            c1, c2 = red_kids[ni]                                   # line 3
+            w1, w2 = float(weight(c1)), float(weight(c2))           # line 4
+            s[c1] = s[ni] - math.sqrt(min(w1 / w2, 1.0))            # line 5
+            s[c2] = s[ni] - math.sqrt(min(w2 / w1, 1.0))            # line 6
+            rt = (w2 * r1 + w1 * r2) / (w1 + w2)                    # line 7
+            wr = min(w1 / w2, w2 / w1) ** (ph * max(w1 / w2, w2 / w1))   # line 8
+            m1 = (wr - 1.0) * (0.5 * r1 + 0.5 * rt - h[ni])         # line 9
+            m2 = (wr - 1.0) * (0.5 * rt + 0.5 * r2 - h[ni])         # line 10
+            h[c1] = ((r1 + m1) + (rt + m1)) / 2.0                   # line 11
+            h[c2] = ((rt + m2) + (r2 + m2)) / 2.0                   # line 12
+            child_layout(c1, r1 + m1, rt + m1)                      # line 13
+            child_layout(c2, rt + m2, r2 + m2)                      # line 14
+
+    child_layout(n1, 0.0, 1.0)
+    lo, hi = min(s.values()), max(s.values())
+    return {k: (h[k], (s[k] - lo) / (hi - lo) if hi > lo else 1.0) for k in h}
+
+
+def random_binary_parents(n, seed):
+    """A random binary tree of n nodes whose root (0) has one child; ids are not in
+    breadth-first order, regular (one-child) nodes occur."""
+    rng = np.random.default_rng(seed)
+    parents, kids = [-1, 0], [1, 0]
+    for i in range(2, n):
+        free = [j for j in range(1, i) if kids[j] < 2]
+        j = free[rng.integers(len(free))]
+        parents.append(j)
+        kids[j] += 1
+        kids.append(0)
+    return parents
+
+
+@pytest.mark.parametrize("n, seed", [(5, 0), (6, 1), (9, 2), (17, 3), (40, 4), (77, 5),
+                                     (120, 6), (150, 7), (231, 8), (260, 9), (300, 10),
+                                     (300, 11)])
+def test_matches_printed_algorithm(n, seed):
+    parents = random_binary_parents(n, seed)
+    tree = make_tree(parents, seed=seed)
+    for ph in (None, 0.05, 1.0):
+        expected = printed_algorithm_1(parents, ph)
+        lay = layout_tree(tree, ph=ph)
+        assert sorted(lay.nodes.tolist()) == sorted(expected)
+        h = np.array([expected[int(k)][0] for k in lay.nodes])
+        s = np.array([expected[int(k)][1] for k in lay.nodes])
+        np.testing.assert_allclose(lay.h, h, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(lay.s, s, rtol=0, atol=1e-12)
+
+
+def test_printed_reference_reproduces_hand_example():
+    expected = printed_algorithm_1(HAND_PARENTS)
+    for node, (h, s) in HAND.items():
+        assert expected[node][0] == pytest.approx(h, abs=1e-6), node
+        assert expected[node][1] == pytest.approx(s, abs=1e-6), node
+
+
+def test_unbalanced_children_both_move_toward_parent():
+    # n1 (1) has a leaf (2) and a complete binary subtree of 63 T_r nodes under 3
+    parents = [-1, 0, 1, 1]
+    for i in range(31):              # nodes 3 + i get children 4 + 2i, 5 + 2i
+        parents += [3 + i, 3 + i]
+    tree = make_tree(parents)
+    lay = layout_tree(tree)
+    flat = layout_tree(tree, ph=0)                       # no offsets: w_r = 1
+    i1, leaf, big = lay.index_of(1), lay.index_of(2), lay.index_of(3)
+    assert lay.w[leaf] == 1 and lay.w[big] == 63 and lay.n_nodes == 66
+    wr = (1 / 63) ** ((4 / 66) * 63)                     # line 8, about 1.4e-7
+    hn = lay.h[i1]
+    assert hn == 0.5
+    # unshifted: the leaf (c1, first breadth first) gets [0, 1/64], the subtree [1/64, 1]
+    assert flat.h[leaf] == pytest.approx(1 / 128) and flat.h[big] == pytest.approx(65 / 128)
+    for c in (leaf, big):
+        assert abs(lay.h[c] - hn) < abs(flat.h[c] - hn)             # both move toward h(n1)
+        assert lay.h[c] - hn == pytest.approx(wr * (flat.h[c] - hn), rel=1e-9, abs=1e-15)
+        assert abs(lay.h[c] - hn) < 1e-6                             # ... and nearly onto it
+    # the light leaf hangs (almost) straight below n1, its range centred on h(n1)
+    np.testing.assert_allclose(lay.h_range[leaf], [0.5 - 1 / 128, 0.5 + 1 / 128], atol=1e-6)
+    np.testing.assert_allclose(lay.h_range[big], [0.5 - 63 / 128, 0.5 + 63 / 128], atol=1e-6)
+    # a milder imbalance moves the children part of the way
+    mild = layout_tree(tree, ph=0.01)
+    wr = (1 / 63) ** (0.01 * 63)
+    for c in (leaf, big):
+        assert mild.h[c] - hn == pytest.approx(wr * (flat.h[c] - hn), rel=1e-9)
+        assert abs(flat.h[c] - hn) > abs(mild.h[c] - hn) > abs(lay.h[c] - hn)
 
 
 # -- properties ---------------------------------------------------------------------------
@@ -186,6 +348,15 @@ def test_properties_binary(tree):
                 p = lay.parent[c]
                 assert lay.h_range[p, 0] - 1e-12 <= lay.h_range[c, 0] <= lay.h_range[c, 1] \
                     <= lay.h_range[p, 1] + 1e-12
+            # lines 9-12: each child's centre moves from the centre of its unshifted
+            # range [r1, rt] or [rt, r2] toward h(parent) by the factor wr
+            p = lay.parent[a]
+            (r1, r2), w1, w2 = lay.h_range[p], lay.w[a], lay.w[b]
+            rt = (w2 * r1 + w1 * r2) / (w1 + w2)
+            wr = min(w1 / w2, w2 / w1) ** (lay.ph * max(w1 / w2, w2 / w1))
+            for c, centre in ((a, (r1 + rt) / 2), (b, (rt + r2) / 2)):
+                assert lay.h[c] - lay.h[p] == pytest.approx(wr * (centre - lay.h[p]), abs=1e-12)
+                assert abs(lay.h[c] - lay.h[p]) <= abs(centre - lay.h[p]) + 1e-12
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -47,10 +47,11 @@ class TreeLayout:
     w : (M,) float64 ndarray
         The subtree weight w of each node that Algorithm 1 used.
     h_range : (M, 2) float64 ndarray
-        The (shifted) h-range [r1, r2] handed to ``ChildLayout`` for each node;
-        ``h`` is its centre. ``[0, 1]`` for the root and its child.
+        The (shifted) h-range [r1 + m, r2 + m] handed to ``ChildLayout`` for each node
+        (Algorithm 1, lines 13-14); ``h`` is its centre. ``[0, 1]`` for the root and its
+        child.
     ph : float
-        The overlap parameter p_h that was used.
+        The overlap parameter p_h that was used (also readable as :attr:`p_h`).
     """
 
     tree: VesselTree
@@ -65,6 +66,11 @@ class TreeLayout:
     _index: dict = field(default=None, init=False, compare=False)
 
     # -- lookup ---------------------------------------------------------------------------
+    @property
+    def p_h(self) -> float:
+        """The paper's name of :attr:`ph`."""
+        return self.ph
+
     @property
     def n_nodes(self) -> int:
         """Number of laid-out (reduced) nodes M."""
@@ -368,8 +374,8 @@ def _per_node_values(tree, binary, weights, reference_point, distance_scale, acc
 
 
 def layout_tree(tree: VesselTree, weights=None, ph: float | None = None, *,
-                reference_point=None, distance_scale: float | None = None,
-                accumulate: bool = True) -> TreeLayout:
+                p_h: float | None = None, reference_point=None,
+                distance_scale: float | None = None, accumulate: bool = True) -> TreeLayout:
     """2D layout of a vessel tree: Algorithm 1 of Lichtenberg et al. (VCBM 2019, §3.1).
 
     Parameters
@@ -399,7 +405,10 @@ def layout_tree(tree: VesselTree, weights=None, ph: float | None = None, *,
         positive; a ValueError names the node otherwise.
     ph : float, optional
         The overlap parameter p_h; default ``4 / N_r`` with N_r the number of nodes of
-        the reduced tree the algorithm runs on. 0 turns overlap off.
+        the reduced tree the algorithm runs on. 0 turns overlap off (w_r = 1).
+    p_h : float, optional
+        The same parameter under the paper's name; give ``ph`` or ``p_h``, not both
+        with different values.
     reference_point : (3,) array_like, optional
         The point for ``weights='distance'``.
     distance_scale : float, optional
@@ -417,38 +426,42 @@ def layout_tree(tree: VesselTree, weights=None, ph: float | None = None, *,
 
     Notes
     -----
-    Algorithm 1 as implemented here. The root and its (only) reduced child n1 get
-    (h, s) = (0.5, 1); then ``ChildLayout(n1, 0, 1)`` runs on every branch node n with
-    h-range [r1, r2] and children c1, c2 (ascending ids) of weights w1, w2:
+    Algorithm 1 as printed in the paper. The root and its (only) reduced child n1 get
+    (h, s) = (0.5, 1); then ``ChildLayout(n1, 0, 1)`` runs on every branch node n_i with
+    h-range [r1, r2] and children c1, c2 of weights w1, w2 (c1 is the one that comes
+    first in ``tree.binarized().order``: breadth first, children by ascending id):
 
-    1. ``s(c1) = s(n) - sqrt(min(w1/w2, 1))``, ``s(c2) = s(n) - sqrt(min(w2/w1, 1))``:
-       the heavier child steps down by 1, the lighter one by less.
-    2. ``rt = (w2 r1 + w1 r2) / (w1 + w2)`` splits the range: c1 gets [r1, rt], c2 gets
-       [rt, r2], lengths in proportion to w1 : w2, so the heavier child has the larger
-       range.
-    3. ``wr = min(w1/w2, w2/w1) ** (ph * max(w1/w2, w2/w1))`` (pitfall P11: the only
-       reading of the garbled superscript that stays in (0, 1]; it is 1 for equal
-       weights and falls towards 0 as the imbalance grows relative to N_r). At a split
-       made by ``binarized()``, where one side stands for k original siblings, the
-       ratio compares mean weights per original sibling (w1 / k1) / (w2 / k2), so that
-       k equally heavy siblings do not overlap; in a binary tree k = 1 and this is the
-       paper's formula.
-    4. Lines 9-14, the overlap (reconstructed; the extracted text of these lines is not
-       reliable). With L_min = min(rt - r1, r2 - rt), the length of the lighter child's
-       range, both ranges are shifted towards each other by the same offset
-       ``m1 = m2 = (1 - wr) L_min / 2``: c1 gets [r1 + m1, rt + m1], c2 gets
-       [rt - m2, r2 - m2], and ``h(ci)`` is the centre of its shifted range, which is
-       also the range handed to ``ChildLayout(ci, ...)``. For wr = 1 (equal weights)
-       nothing moves and sibling subtrees are disjoint; for wr -> 0 the heavier child
-       is centred under its parent (the main vessel runs straight on) and the lighter
-       child sits on the old boundary rt, its range overlapping the heavier one's by
-       half its length. The shifted ranges keep their lengths (the heavier child keeps
-       the larger range) and stay inside [r1, r2], so every h stays in (0, 1).
-    5. Scaling: s is mapped affinely so that the root has s = 1 and the deepest node
-       s = 0 (s = 1 everywhere for a single path). h is not rescaled: the ranges already
-       partition [0, 1], and stretching to [min h, max h] -> [0, 1] would distort the
-       proportional ranges and put the outermost leaves on the same angle in the
-       radial layout.
+    * lines 5-6: ``s(c1) = s(n_i) - sqrt(min(w1/w2, 1))``,
+      ``s(c2) = s(n_i) - sqrt(min(w2/w1, 1))``: the heavier child steps down by 1,
+      the lighter one by less.
+    * line 7: ``rt = (w2 r1 + w1 r2) / (w1 + w2)`` splits the range: [r1, rt] for c1,
+      [rt, r2] for c2, lengths in proportion to w1 : w2.
+    * line 8: ``wr = min(w1/w2, w2/w1) ** (ph * max(w1/w2, w2/w1))`` (the extracted text
+      garbles the superscript, pitfall P11; this reading stays in (0, 1], is 1 for
+      equal weights and falls towards 0 as the imbalance grows relative to N_r). At a
+      split made by ``binarized()``, where one side stands for k original siblings,
+      the ratio compares mean weights per original sibling (w1 / k1) / (w2 / k2), so
+      that k equally heavy siblings do not overlap; in a binary tree k = 1 and this is
+      the paper's formula.
+    * lines 9-10: ``m1 = (wr - 1) (r1/2 + rt/2 - h(n_i))``,
+      ``m2 = (wr - 1) (rt/2 + r2/2 - h(n_i))``.
+    * lines 11-14: ``h(c1) = mean(r1 + m1, rt + m1)``, ``h(c2) = mean(rt + m2, r2 + m2)``,
+      then ``ChildLayout(c1, r1 + m1, rt + m1)``, ``ChildLayout(c2, rt + m2, r2 + m2)``.
+
+    Since h(n_i) is the centre of [r1, r2], the offsets move each child's centre from
+    the centre of its unshifted range a fraction (1 - wr) of the way to h(n_i):
+    ``h(c) - h(n_i) = wr (centre - h(n_i))``. For equal weights (wr = 1) nothing moves
+    and sibling subtrees are disjoint; for very unequal weights (wr -> 0) both children's
+    ranges are centred on h(n_i) and overlap, the light child hanging straight below its
+    parent. The ranges keep their lengths (the heavier child keeps the larger range) and
+    stay inside [r1, r2], so every h stays in [0, 1].
+
+    Final scaling ("the (h, s) parameter is scaled to the range [0, 1]"): s is mapped
+    affinely so that the root has s = 1 and the deepest node s = 0 (s = 1 everywhere for
+    a single path). h already lies in [0, 1] (the nested ranges never leave [0, 1]), so
+    it is left as computed: stretching [min h, max h] to [0, 1] would distort the
+    proportional ranges and put the outermost leaves on the same angle in the radial
+    layout.
 
     Multifurcations: ``tree.binarized()`` replaces a node with k > 2 children by a chain
     of copies joined by zero-length edges. Those copies are laid out like any branch
@@ -477,11 +490,15 @@ def layout_tree(tree: VesselTree, weights=None, ph: float | None = None, *,
     m = red.n_nodes
     n_given = tree.n_nodes
 
+    if p_h is not None:
+        if ph is not None and float(ph) != float(p_h):
+            raise ValueError(f"give ph or p_h (the same parameter), not both: ph={ph}, p_h={p_h}")
+        ph = p_h
     if ph is None:
         ph = 4.0 / m
     ph = float(ph)
     if not np.isfinite(ph) or ph < 0:
-        raise ValueError(f"ph must be a finite number >= 0, got {ph}")
+        raise ValueError(f"ph (p_h) must be a finite number >= 0, got {ph}")
 
     values, acc = _per_node_values(tree, binary, weights, reference_point, distance_scale, accumulate)
     if acc:
@@ -531,11 +548,14 @@ def layout_tree(tree: VesselTree, weights=None, ph: float | None = None, *,
         # compared by their mean weight (k = 1 everywhere in a binary tree)
         ratio = (w1 / count[c1]) / (w2 / count[c2])
         wr = min(ratio, 1.0 / ratio) ** (ph * max(ratio, 1.0 / ratio))
-        shift = 0.5 * (1.0 - wr) * min(rt - r1, r2 - rt)
-        rng[c1] = (r1 + shift, rt + shift)
-        rng[c2] = (rt - shift, r2 - shift)
-        h[c1] = 0.5 * (rng[c1, 0] + rng[c1, 1])
-        h[c2] = 0.5 * (rng[c2, 0] + rng[c2, 1])
+        # lines 9-10: offsets that pull each child's range toward h(n_i)
+        m1 = (wr - 1.0) * (0.5 * r1 + 0.5 * rt - h[n])
+        m2 = (wr - 1.0) * (0.5 * rt + 0.5 * r2 - h[n])
+        # lines 13-14: the shifted ranges handed on; lines 11-12: h is their centre
+        rng[c1] = (r1 + m1, rt + m1)
+        rng[c2] = (rt + m2, r2 + m2)
+        h[c1] = 0.5 * ((r1 + m1) + (rt + m1))
+        h[c2] = 0.5 * ((rt + m2) + (r2 + m2))
         stack.append(c2)
         stack.append(c1)
 
