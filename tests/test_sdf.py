@@ -257,7 +257,7 @@ def test_portable_kernel_path(small_tree, monkeypatch):
     """The plain OpenCL C path (GPUs: sqrt, atomic_inc, vstore16) gives the same field."""
     monkeypatch.setenv("VESSELVTK_CL_PORTABLE", "1")
     sdf = SkeletonSDF(small_tree, dims=(45, 30, 26))
-    assert "-DVV_POCL" not in sdf._options()
+    assert not sdf.runtime.is_pocl
     check(sdf, small_tree)
 
 
@@ -348,17 +348,23 @@ def test_distance_queries_offset_and_far_points(small_tree):
 
 
 def test_scan_variants_agree(small_tree, monkeypatch):
-    """pyopencl.scan (GPUs) and the one-work-item device scan (CPUs, or without mako)."""
+    """pyopencl.scan (GPUs) and the one-work-item device scan (CPUs, or without mako) give
+    the same offsets, and the SDF built with either is the same."""
     pytest.importorskip("mako")
-    from pyopencl.scan import GenericScanKernel  # noqa: F401
-    a = SkeletonSDF(small_tree, resolution=32)
+    import pyopencl.array as cla
+    a = SkeletonSDF(small_tree, resolution=32)           # the CPU device: the serial scan
     rt = a.runtime
-    monkeypatch.setattr(rt, "_vv_uint_scan", None, raising=False)
+    counts = cla.to_device(rt.queue, np.random.default_rng(0).integers(0, 50, 5000)
+                           .astype(np.uint32))
+    serial = cla.empty(rt.queue, 5000, np.uint32)
+    rt.exclusive_scan(counts, serial, 5000).wait()
+    monkeypatch.setattr(rt, "_scan", None)
     monkeypatch.setattr(rt, "is_cpu", False)          # take the GPU branch for the scan
-    k = SkeletonSDF._scan_kernel(a)
-    assert k
-    monkeypatch.setattr(rt, "is_cpu", True)
-    monkeypatch.setattr(rt, "_vv_uint_scan", k)
+    generic = cla.empty(rt.queue, 5000, np.uint32)
+    rt.exclusive_scan(counts, generic, 5000).wait()
+    assert rt._scan                                   # pyopencl.scan was used
+    expect = np.concatenate([[0], np.cumsum(counts.get())[:-1]])
+    assert np.array_equal(serial.get(), expect) and np.array_equal(generic.get(), expect)
     b = SkeletonSDF(small_tree, resolution=32)
     assert np.array_equal(a._offsets_array.get(), b._offsets_array.get())
     assert np.array_equal(np.asarray(a.volume["sdf"]), np.asarray(b.volume["sdf"]))

@@ -61,6 +61,7 @@ import weakref
 
 import numpy as np
 
+from .cl import get_runtime, profile_ms
 from .geometry import exact_sdf, tree_segments
 
 __all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
@@ -224,7 +225,6 @@ class SkeletonSDF:
                    reference_image)
         self._box_info = self._boxes(a, b, ra, rb)
         self._check_memory(device)
-        from .cl import get_runtime
         self.runtime = get_runtime(device)
         self._volume = None
         self._build(segment_records(a, b, ra, rb, ids, self.origin), a, b, ra, rb)
@@ -332,53 +332,18 @@ class SkeletonSDF:
         if max(self.cell_dims) > 1024:
             raise VolumeTooLargeError(f"{where}: at most {CELL * 1024} voxels per axis")
         # device limits, checked without creating a context
-        from .cl.runtime import _select
-        dev = _select(device)[3]
+        dev = get_runtime(device).device
         if need > 0.9 * dev.global_mem_size or 4 * nvox > dev.max_mem_alloc_size:
             raise VolumeTooLargeError(f"{where}, more than the device {dev.name.strip()!r} "
                                       f"allows ({_gib(dev.global_mem_size)}, at most "
                                       f"{_gib(dev.max_mem_alloc_size)} per buffer)")
 
     # -- device build ----------------------------------------------------------------------
-    def _options(self):
-        opts = [f"-DMAXN={max(64, 1 << int(math.ceil(math.log2(max(self.cell_dims)))))}"]
-        # PoCL: clang built-ins instead of OpenCL calls (pocl-facts); the environment
-        # variable VESSELVTK_CL_PORTABLE=1 forces the plain OpenCL C path used on GPUs
-        if ("portable computing language" in self.runtime.platform.name.lower()
-                and os.environ.get("VESSELVTK_CL_PORTABLE", "") in ("", "0")):
-            opts.append("-DVV_POCL")
-        return opts
-
-    def _scan_kernel(self):
-        rt = self.runtime
-        k = getattr(rt, "_vv_uint_scan", None)
-        if k is None and rt.is_cpu:
-            # on a CPU device one work-item scanning the (small) cell counts beats
-            # pyopencl.scan's three launches: 0.07 vs 0.28 ms at 128^3, 0.19 vs 0.84 at 256^3
-            k = rt._vv_uint_scan = False
-        if k is None:
-            try:
-                from pyopencl.scan import GenericScanKernel
-            except ImportError:  # pyopencl's scan needs mako; a serial device scan instead
-                k = False
-            else:
-                k = GenericScanKernel(
-                    rt.context, np.uint32,
-                    arguments="__global const uint *cnt, __global uint *out",
-                    input_expr="cnt[i]", scan_expr="a+b", neutral="0",
-                    output_statement="out[i] = prev_item;")
-            rt._vv_uint_scan = k
-        return k
-
-    def exclusive_scan(self, counts, offsets, n):
-        """Enqueue the exclusive prefix sum of the first ``n`` entries of ``counts`` into
-        ``offsets`` (``pyopencl.array`` of uint32 on this SDF's queue): pyopencl.scan on a
-        GPU, one work-item on a CPU device (faster there). Returns the event."""
-        scan = self._scan_kernel()
-        if scan:
-            return scan(counts, offsets, size=n, queue=self.runtime.queue)
-        return self.runtime.kernel(self.program, "serial_scan")(
-            self.runtime.queue, (1,), (1,), counts.data, offsets.data, np.int32(n))
+    @property
+    def kernel_options(self) -> tuple:
+        """The build options of the kernels that read this SDF's grid (``-DMAXN``: the
+        longest cell axis rounded up to a power of two, at least 64)."""
+        return (f"-DMAXN={max(64, 1 << int(math.ceil(math.log2(max(self.cell_dims)))))}",)
 
     def _build(self, rec, a, b, ra, rb):
         import pyopencl as cl
@@ -387,7 +352,7 @@ class SkeletonSDF:
         rt = self.runtime
         ctx, q = rt.context, rt.queue
         mf = cl.mem_flags
-        prg = rt.program("sdf.cl", self._options())
+        prg = rt.program("sdf.cl", self.kernel_options)
         self.program = prg
 
         def K(name):
@@ -419,7 +384,7 @@ class SkeletonSDF:
             np.int32(ncx), np.int32(ncy), hx, hy, hz, T, RB, counts.data, core,
             hitcell, hitslot, hitd, nhits)]
         offsets = cla.empty(q, ncells + 1, np.uint32)
-        scan_ev = self.exclusive_scan(counts, offsets, ncells + 1)
+        scan_ev = rt.exclusive_scan(counts, offsets, ncells + 1)
         ev["scan"] = [(ev["bin_count"][0], scan_ev)]
         total = np.empty(1, np.uint32)
         cl.enqueue_copy(q, total, offsets.data, src_offset=4 * ncells, wait_for=[scan_ev])
@@ -498,7 +463,6 @@ class SkeletonSDF:
     @property
     def timings(self):
         """Kernel time per stage in ms (waits for the build to finish)."""
-        from .cl import profile_ms
         out = {k: profile_ms(*v) for k, v in self._events.items()}
         out["total"] = sum(out.values())
         return out

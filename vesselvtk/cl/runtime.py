@@ -18,6 +18,8 @@ import re
 import threading
 from importlib import resources
 
+import numpy as np
+
 __all__ = ["KernelBuildError", "Runtime", "get_runtime", "kernel_source", "list_devices",
            "profile_ms"]
 
@@ -225,9 +227,18 @@ class Runtime:
         self.queue = cl.CommandQueue(self.context,
                                      properties=cl.command_queue_properties.PROFILING_ENABLE)
         self.is_cpu = bool(self.device.type & cl.device_type.CPU)
+        self._scan = None
         self._programs: dict = {}
         self._kernels: dict = {}
         self._plock = threading.Lock()
+
+    @property
+    def is_pocl(self) -> bool:
+        """Whether kernels get PoCL's fast built-ins (``-DVV_POCL``, ``vv_builtins.h``;
+        pocl-facts): True on PoCL unless ``VESSELVTK_CL_PORTABLE=1`` asks for the plain
+        OpenCL C that GPUs get."""
+        return ("portable computing language" in self.platform.name.lower()
+                and os.environ.get("VESSELVTK_CL_PORTABLE", "") in ("", "0"))
 
     @property
     def description(self):
@@ -235,7 +246,8 @@ class Runtime:
         return _describe(self.platform_index, self.device_index, self.platform, self.device)
 
     def build(self, source, options=()):
-        """Build (once per process) an OpenCL program from source text.
+        """Build (once per process) an OpenCL program from source text; on PoCL with
+        ``-DVV_POCL`` added (the fast built-ins of ``kernels/vv_builtins.h``).
 
         Raises
         ------
@@ -243,7 +255,7 @@ class Runtime:
             With the compiler log, if the build fails.
         """
         cl = _cl()
-        options = tuple(str(o) for o in options)
+        options = tuple(str(o) for o in options) + (("-DVV_POCL",) if self.is_pocl else ())
         key = (source, options)
         with self._plock:
             prg = self._programs.get(key)
@@ -268,6 +280,42 @@ class Runtime:
     def program(self, name, options=()):
         """Build (once per process) ``kernels/<name>`` with ``options`` (e.g. ``-DN=4``)."""
         return self.build(kernel_source(name), options)
+
+    def exclusive_scan(self, counts, offsets, n):
+        """Enqueue the exclusive prefix sum of the first ``n`` entries of ``counts`` into
+        ``offsets`` (``pyopencl.array`` of uint32 on this queue); returns the event.
+
+        ``pyopencl.scan`` on a GPU; on a CPU device one work-item (``kernels/scan.cl``),
+        which beats pyopencl.scan's three launches for the cell and tile counts here
+        (0.07 vs 0.28 ms at 128^3 cells, 0.19 vs 0.84 ms at 256^3).
+
+        Examples
+        --------
+        >>> import numpy as np, pyopencl.array as cla
+        >>> from vesselvtk.cl import get_runtime
+        >>> rt = get_runtime()
+        >>> c = cla.to_device(rt.queue, np.array([3, 1, 2], np.uint32))
+        >>> o = cla.empty(rt.queue, 3, np.uint32)
+        >>> rt.exclusive_scan(c, o, 3).wait(); o.get().tolist()
+        [0, 3, 4]
+        """
+        if self._scan is None:
+            self._scan = False
+            if not self.is_cpu:
+                try:
+                    from pyopencl.scan import GenericScanKernel
+                except ImportError:  # pyopencl's scan needs mako: the serial scan instead
+                    pass
+                else:
+                    self._scan = GenericScanKernel(
+                        self.context, np.uint32,
+                        arguments="__global const uint *cnt, __global uint *out",
+                        input_expr="cnt[i]", scan_expr="a+b", neutral="0",
+                        output_statement="out[i] = prev_item;")
+        if self._scan:
+            return self._scan(counts, offsets, size=n, queue=self.queue)
+        return self.kernel(self.program("scan.cl"), "serial_scan")(
+            self.queue, (1,), (1,), counts.data, offsets.data, np.int32(n))
 
 
 def get_runtime(device=None):

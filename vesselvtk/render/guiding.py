@@ -405,8 +405,6 @@ class GuidingField:
                 "#define MASK_T float\n#define MASK16 float16\n#define FG(m) ((m) > 0.5f)\n")
         defs += f"#define ROTATE {int(orientation == 'contour')}\n#define ISO {float(iso)!r}f\n"
         defs += f"#define EPS {float(eps)!r}f\n" + self._extra_defs
-        if "portable computing language" in self.rt.platform.name.lower():
-            defs += "#define VV_POCL 1\n"  # clang built-ins instead of OpenCL calls
         prg = self.rt.build(defs + kernel_source("guiding.cl"))
         self._init = cl.Kernel(prg, "guide_init")
         self._eigen = cl.Kernel(prg, "guide_eigen")

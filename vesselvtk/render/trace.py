@@ -61,7 +61,7 @@ class FineGrid:
         rt = sdf.runtime
         ctx, q = rt.context, rt.queue
         self.fk = fk = 2
-        prg = rt.program("trace_grid.cl", list(sdf._options()))
+        prg = rt.program("trace_grid.cl", list(sdf.kernel_options))
         ncx, ncy, ncz = sdf.cell_dims
         m = 4 // fk
         self.dims = (m * ncx, m * ncy, m * ncz)
@@ -209,7 +209,7 @@ class Tracer:
     kernel : {"cast", "grid", "tile", "pixel"}, default "cast"
         ``"cast"``: per frame, the segments are binned onto the 4x4 pixel tiles (their
         bounding spheres, inflated by ``cull_band`` pixels, projected: ``tile_count``, the
-        SDF's :meth:`~vesselvtk.SkeletonSDF.exclusive_scan`, ``tile_fill`` in
+        runtime's :meth:`~vesselvtk.cl.Runtime.exclusive_scan`, ``tile_fill`` in
         ``kernels/trace_grid.cl``); each tile then
         intersects its 16 rays exactly with the round cones of its bin (``SC_RAY`` in ``kernels/sphere_cone.h``: the first hit is
         the least first intersection, no stepping, no hit tolerance) and takes ``dmin`` /
@@ -285,7 +285,7 @@ class Tracer:
         sdf.finish()
         rt = self.runtime = sdf.runtime
         self.grid = fine_grid(sdf)
-        opts = list(sdf._options()) + (["-DVV_GRID"] if kernel in grids else [])
+        opts = list(sdf.kernel_options) + (["-DVV_GRID"] if kernel in grids else [])
         self.cull_band = None if cull_band is None or kernel not in grids else float(cull_band)
         if kernel == "cast" and self.cull_band is None:
             raise ValueError("kernel 'cast' needs cull_band (its bins come from the culling)")
@@ -304,7 +304,7 @@ class Tracer:
         mf = cl.mem_flags
         if self.cull_band is not None:
             ntiles = (-(-w // 4)) * (-(-h // 4))
-            prg = rt.program("trace_grid.cl", list(sdf._options()))
+            prg = rt.program("trace_grid.cl", list(sdf.kernel_options))
             self._ntiles = ntiles
             if kernel != "cast":
                 self._cull = rt.kernel(prg, "tile_cull")
@@ -393,7 +393,7 @@ class Tracer:
         cnt, off = self._bin_count, self._bin_offsets
         z = cl.enqueue_fill_buffer(q, cnt.data, np.uint32(0), 0, cnt.nbytes)
         e1 = self._kcount(q, gseg, None, *cargs, cnt.data, wait_for=[after, z])
-        e2 = self.sdf.exclusive_scan(cnt, off, self._ntiles + 1)
+        e2 = self.sdf.runtime.exclusive_scan(cnt, off, self._ntiles + 1)
         cl.enqueue_copy(q, self._total, off.data, src_offset=4 * self._ntiles,
                         wait_for=[e2])  # blocking: the size of the bins
         total = int(self._total[0])

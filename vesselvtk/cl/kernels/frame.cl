@@ -7,6 +7,7 @@
  * Images are W x H, pixel (i, j) at i + W j, row 0 at the bottom; positions are the tracer's
  * local coordinates (world - origin). Operators and ternaries only (PoCL: built-ins are calls).
  */
+#include "vv_builtins.h"
 
 #define DOT3(a, b) ((a).x * (b).x + (a).y * (b).y + (a).z * (b).z)
 #define CLAMP01(v) ((v) < 0.0f ? 0.0f : ((v) > 1.0f ? 1.0f : (v)))
@@ -63,7 +64,7 @@ __kernel void bg_unproject(__global const float* full, __global const int* seg,
     float3 n = (float3)(dx.y * dy.z - dx.z * dy.y, dx.z * dy.x - dx.x * dy.z,
                         dx.x * dy.y - dx.y * dy.x);
     const float l2 = DOT3(n, n);
-    n = l2 > 1e-30f ? n / __builtin_sqrtf(l2) : (float3)(0.0f, 0.0f, 1.0f);
+    n = l2 > 1e-30f ? n / VV_SQRT1(l2) : (float3)(0.0f, 0.0f, 1.0f);
     const float3 v = EYE.xyz - p;
     n = DOT3(n, v) < 0.0f ? -n : n;
     STORE3(pos, i, p);
@@ -73,7 +74,7 @@ __kernel void bg_unproject(__global const float* full, __global const int* seg,
 /* |grad F| (periods per pixel) from wrapped differences, the smaller one-sided one inside;
  * a neighbour whose guide (GD, 2 floats a pixel) points against the pixel's counts as -F
  * (its phase was conjugated, P5). k: index into F, g: the pixel's index. */
-#define WRAP(d) ((d) - __builtin_floorf((d) + 0.5f))
+#define WRAP(d) ((d) - VV_FLOOR1((d) + 0.5f))
 #define ALIGNED(F, k, g) ((GD[2 * (g)] * g0x + GD[2 * (g) + 1] * g0y) < 0.0f ? -F[k] : F[k])
 #define GRAD1(F, k0, km, kp, gm, gp, has_m, has_p, out) {                                  \
     const float _dp = WRAP(ALIGNED(F, kp, gp) - F[k0]);                                    \
@@ -106,7 +107,7 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
     const float Y = 2.0f * ((float)y + 0.5f) / (float)H - 1.0f;
     float3 d = (float3)(CAM[9] + X * CAM[12] + Y * CAM[15], CAM[10] + X * CAM[13] + Y * CAM[16],
                         CAM[11] + X * CAM[14] + Y * CAM[17]);
-    d = d / __builtin_sqrtf(DOT3(d, d));
+    d = d / VV_SQRT1(DOT3(d, d));
     float4 c = (float4)(255.0f, 255.0f, 255.0f, 0.0f);
     if (s >= 0) {
         const float3 n = LOAD3(nrm, i);
@@ -135,8 +136,8 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
         const float wd = SIL * (CAM[26] + CAM[27] * dmin_t[i]);
         if (dm < 1e37f && dm < wd) c = (float4)(0.0f, 0.0f, 0.0f, 255.0f);
     }
-    c = (float4)(__builtin_floorf(c.x + 0.5f), __builtin_floorf(c.y + 0.5f),
-                 __builtin_floorf(c.z + 0.5f), c.w);
+    c = (float4)(VV_FLOOR1(c.x + 0.5f), VV_FLOOR1(c.y + 0.5f),
+                 VV_FLOOR1(c.z + 0.5f), c.w);
     if (STYLE >= 0 && s >= 0 && WHERE[s]) {
         __global const float* U = UV;
         const int xl = x > 0 ? x - 1 : x, xr = x + 1 < W ? x + 1 : x;
@@ -150,14 +151,14 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
         GRAD1(U, k0, kd, ku, pd, pu, y > 0, y + 1 < H, guy);
         GRAD1(U, k0 + 1, kl + 1, kr + 1, pl, pr, x > 0, x + 1 < W, gvx);
         GRAD1(U, k0 + 1, kd + 1, ku + 1, pd, pu, y > 0, y + 1 < H, gvy);
-        float gu = __builtin_sqrtf(gux * gux + guy * guy), gv = __builtin_sqrtf(gvx * gvx + gvy * gvy);
+        float gu = VV_SQRT1(gux * gux + guy * guy), gv = VV_SQRT1(gvx * gvx + gvy * gvy);
         gu = gu > 1e-6f ? gu : 1e-6f;
         gv = gv > 1e-6f ? gv : 1e-6f;
         const float u = U[k0], v = U[k0 + 1];
-        float fu = u + 0.5f; fu -= __builtin_floorf(fu); fu -= 0.5f;
-        float fv = v + 0.5f; fv -= __builtin_floorf(fv); fv -= 0.5f;
+        float fu = u + 0.5f; fu -= VV_FLOOR1(fu); fu -= 0.5f;
+        float fv = v + 0.5f; fv -= VV_FLOOR1(fv); fv -= 0.5f;
         const float du = (fu < 0.0f ? -fu : fu) / gu, dv = (fv < 0.0f ? -fv : fv) / gv;
-        const float cell = 1.0f / __builtin_sqrtf(gu * gv);
+        const float cell = 1.0f / VV_SQRT1(gu * gv);
         const float bri = CLAMP01((c.x + c.y + c.z) / (3.0f * 255.0f));
         float ink, t1, t2;
         if (STYLE == 0) {
@@ -166,15 +167,15 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
             SMOOTH(lw / 2 - 0.5f, lw / 2 + 0.5f, dv, t2);
             ink = 1.0f - (t1 < t2 ? t1 : t2);
         } else {
-            const float sb = __builtin_sqrtf(bri);
+            const float sb = VV_SQRT1(bri);
             const float wc = cell * (1.0f - sb);
             SMOOTH(wc / 2 - 0.5f, wc / 2 + 0.5f, du, t1);
             SMOOTH(wc / 2 - 0.5f, wc / 2 + 0.5f, dv, t2);
             const float cross = 1.0f - (t1 < t2 ? t1 : t2);
             if (STYLE == 1) {
-                const float r = cell * __builtin_sqrtf((1.0f - bri) / 3.14159265f);
+                const float r = cell * VV_SQRT1((1.0f - bri) / 3.14159265f);
                 float td;
-                SMOOTH(r - 0.5f, r + 0.5f, __builtin_sqrtf(du * du + dv * dv), td);
+                SMOOTH(r - 0.5f, r + 0.5f, VV_SQRT1(du * du + dv * dv), td);
                 ink = r > cell / 2 ? cross : 1.0f - td;
             } else {
                 const float w1 = cell * (1.0f - bri);

@@ -15,13 +15,9 @@
  *   ROTATE         0: principal eigenvector (projected normal); 1: its perpendicular
  *   ISO            relative anisotropy below which a tensor counts as isotropic
  * PoCL on CPU: operators, ternaries and __builtin_sqrtf only (built-ins are calls there);
- * VV_POCL (set by the host on PoCL) selects __builtin_sqrtf, other devices use sqrt().
+ * VV_SQRT1 / VV_SQRT16 of vv_builtins.h select them.
  */
-#ifdef VV_POCL
-#define GV_SQRT1(v) __builtin_sqrtf(v)
-#else
-#define GV_SQRT1(v) sqrt(v)
-#endif
+#include "vv_builtins.h"
 
 #define BIG 1.0e15f
 
@@ -111,13 +107,13 @@ __kernel void guide_eigen(__global const float* tensor, const int W, const int H
 #undef TRY
     /* theta = atan2(2B, A - C) / 2 as a vector with cos(theta) >= 0, no atan2 */
     const float d = A - C;
-    const float r = GV_SQRT1(d * d + 4.0f * B * B);
+    const float r = VV_SQRT1(d * d + 4.0f * B * B);
     const float sb = B < 0.0f ? -1.0f : 1.0f;
     float ex = d >= 0.0f ? d + r : 2.0f * B * sb;
     float ey = d >= 0.0f ? 2.0f * B : (r - d) * sb;
     const float l2 = ex * ex + ey * ey;
     const int good = ok && l2 > 1e-30f;
-    const float inv = good ? 1.0f / GV_SQRT1(l2) : 0.0f;
+    const float inv = good ? 1.0f / VV_SQRT1(l2) : 0.0f;
     ex = good ? ex * inv : 1.0f;
     ey = good ? ey * inv : 0.0f;
 #if ROTATE
@@ -176,18 +172,8 @@ __kernel void guide_eigen(__global const float* tensor, const int W, const int H
     (c).s4, (c).s4, (c).s5, (c).s5, (c).s6, (c).s6, (c).s7, (c).s7))
 #define GP_NB(c, l, r) ((float16)((l), (c).s1, (c).s0, (c).s2, (c).s1, (c).s3, (c).s2, \
     (c).s4, (c).s3, (c).s5, (c).s4, (c).s6, (c).s5, (c).s7, (c).s6, (r)))
-/* square roots: clang's built-in per lane on PoCL (sqrt() is an out-of-line call there,
- * measured no faster as a whole-vector AVX-512 intrinsic either), sqrt() elsewhere */
-#ifndef VV_POCL
-#define GP_SQRT(v) sqrt(v)
-#else
-#define GP_SQRT(v) ((float16)(__builtin_sqrtf((v).s0), __builtin_sqrtf((v).s1), \
-    __builtin_sqrtf((v).s2), __builtin_sqrtf((v).s3), __builtin_sqrtf((v).s4), \
-    __builtin_sqrtf((v).s5), __builtin_sqrtf((v).s6), __builtin_sqrtf((v).s7), \
-    __builtin_sqrtf((v).s8), __builtin_sqrtf((v).s9), __builtin_sqrtf((v).sa), \
-    __builtin_sqrtf((v).sb), __builtin_sqrtf((v).sc), __builtin_sqrtf((v).sd), \
-    __builtin_sqrtf((v).se), __builtin_sqrtf((v).sf)))
-#endif
+/* square roots: VV_SQRT16 of vv_builtins.h (clang's built-in per lane on PoCL; sqrt() is an
+ * out-of-line call there, measured no faster as a whole-vector AVX-512 intrinsic either) */
 
 /* alpha = 1 - (1 - w)^k by unrolled squarings (integer k = kbits), as pullpush.cl */
 #define GP_ALPHA(al, wi, T, ZERO) { \
@@ -552,14 +538,14 @@ __kernel void gp_push_eigen(__global const float* G, const int Sc, const int Wc,
     }
     const int16 ok = ANISO16(A, B, C);
     const float16 d = A - C;
-    const float16 r = GP_SQRT(d * d + 4.0f * B * B);
+    const float16 r = VV_SQRT16(d * d + 4.0f * B * B);
     const float16 sb = B < 0.0f ? (float16)-1.0f : (float16)1.0f;
     const int16 dpos = d >= 0.0f;
     float16 ex = dpos ? d + r : 2.0f * B * sb;
     float16 ey = dpos ? 2.0f * B : (r - d) * sb;
     const float16 l2 = ex * ex + ey * ey;
     const int16 good = ok & (l2 > 1e-30f);
-    const float16 inv = good ? 1.0f / GP_SQRT(good ? l2 : (float16)1.0f) : GP_Z16;
+    const float16 inv = good ? 1.0f / VV_SQRT16(good ? l2 : (float16)1.0f) : GP_Z16;
     ex = good ? ex * inv : (float16)1.0f;
     ey = good ? ey * inv : GP_Z16;
     const int8 v8 = ok.lo & ok.hi;
@@ -582,13 +568,13 @@ __kernel void gp_push_eigen(__global const float* G, const int Sc, const int Wc,
                 GP_PUSH0_AT(xn, yn, a2, b2, c2)
                 if (!ANISO(a2, b2, c2)) continue;
                 const float d1 = a2 - c2;
-                const float r1 = GV_SQRT1(d1 * d1 + 4.0f * b2 * b2);
+                const float r1 = VV_SQRT1(d1 * d1 + 4.0f * b2 * b2);
                 const float s1 = b2 < 0.0f ? -1.0f : 1.0f;
                 float e0 = d1 >= 0.0f ? d1 + r1 : 2.0f * b2 * s1;
                 float e1 = d1 >= 0.0f ? 2.0f * b2 : (r1 - d1) * s1;
                 const float n2 = e0 * e0 + e1 * e1;
                 if (n2 > 1e-30f) {
-                    const float iv = 1.0f / GV_SQRT1(n2);
+                    const float iv = 1.0f / VV_SQRT1(n2);
                     fx[l] = e0 * iv; fy[l] = e1 * iv;
                 } else {
                     fx[l] = 1.0f; fy[l] = 0.0f;

@@ -349,12 +349,6 @@ __kernel void query(__global const float* pts, const int npts,
 
 /* Exclusive prefix sum on one work-item: the fallback when pyopencl.scan (it needs mako)
  * is not available. */
-__kernel void serial_scan(__global const uint* cnt, __global uint* out, const int n)
-{
-    uint acc = 0;
-    for (int i = 0; i < n; ++i) { const uint c = cnt[i]; out[i] = acc; acc += c; }
-}
-
 /* Brute force over all segments for 16 query points per work-item (float16 lanes; points
  * as three padded coordinate arrays): the fallback of `query` where the lists cannot
  * certify the answer. */

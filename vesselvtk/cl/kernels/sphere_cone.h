@@ -34,22 +34,7 @@
 #ifndef VV_SPHERE_CONE_H
 #define VV_SPHERE_CONE_H
 
-#ifdef VV_POCL
-#define VV_SQRT1(v) __builtin_sqrtf(v)
-#define VV_SQRT16(v) ((float16)(__builtin_sqrtf((v).s0), __builtin_sqrtf((v).s1), \
-    __builtin_sqrtf((v).s2), __builtin_sqrtf((v).s3), __builtin_sqrtf((v).s4), \
-    __builtin_sqrtf((v).s5), __builtin_sqrtf((v).s6), __builtin_sqrtf((v).s7), \
-    __builtin_sqrtf((v).s8), __builtin_sqrtf((v).s9), __builtin_sqrtf((v).sa), \
-    __builtin_sqrtf((v).sb), __builtin_sqrtf((v).sc), __builtin_sqrtf((v).sd), \
-    __builtin_sqrtf((v).se), __builtin_sqrtf((v).sf)))
-#define VV_ATOMIC_INC(p) __atomic_fetch_add((p), 1u, __ATOMIC_RELAXED)
-#define VV_ATOMIC_DEC(p) __atomic_fetch_sub((p), 1u, __ATOMIC_RELAXED)
-#else
-#define VV_SQRT1(v) sqrt(v)
-#define VV_SQRT16(v) sqrt(v)
-#define VV_ATOMIC_INC(p) atomic_inc(p)
-#define VV_ATOMIC_DEC(p) atomic_dec(p)
-#endif
+#include "vv_builtins.h"
 
 #define VV_BIG 3.0e38f
 

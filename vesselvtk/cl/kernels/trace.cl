@@ -35,12 +35,6 @@
  */
 #include "sphere_cone.h"
 
-#ifdef VV_POCL
-#define VV_FLOOR1(v) __builtin_floorf(v)
-#else
-#define VV_FLOOR1(v) floor(v)
-#endif
-
 #define FK 2  /* fine cell edge in voxels (trace_grid.cl) */
 #define FK_C (0.5f * (FK - 1))
 #define FK_I (1.0f / FK)
@@ -355,13 +349,6 @@ __kernel void trace_pixel(TRACE_ARGS)
 #undef W3
 
 /* ---- 4x4 pixel tiles as the 16 lanes of float16 vectors ------------------------------ */
-#ifdef VV_POCL
-#define VV_CVT_I16(v) __builtin_convertvector((v), int16)
-#define VV_CVT_F16(v) __builtin_convertvector((v), float16)
-#else
-#define VV_CVT_I16(v) convert_int16(v)
-#define VV_CVT_F16(v) convert_float16(v)
-#endif
 #ifdef VV_TRACE_STATS
 #define VV_STAT(X) X
 #else

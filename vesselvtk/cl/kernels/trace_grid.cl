@@ -86,13 +86,6 @@ __kernel void fine_fill(__global const float16* segs, __global const uint* offse
  * C: [0..3] view-depth row (local coordinates, 0 on the near plane), [4] KEDGE,
  * [5] FP0, [6] FP1 (the tracer's pixel footprint FP0 + FP1 t), [8..11] [12..15] [16..19]
  * rows 0, 1 and 3 of the local view-projection matrix. */
-#ifdef VV_POCL
-#define TG_CEIL(v) __builtin_ceilf(v)
-#define TG_FLOOR(v) __builtin_floorf(v)
-#else
-#define TG_CEIL(v) ceil(v)
-#define TG_FLOOR(v) floor(v)
-#endif
 
 /* Tiles whose pixel centres may see the sphere (cx cy cz, R): TX0..TX1 x TY0..TY1, OK = 0
  * if none. */
@@ -113,10 +106,10 @@ __kernel void fine_fill(__global const float16* segs, __global const uint* offse
     }                                                                                     \
     OK = 1; TX0 = 0; TX1 = ntx - 1; TY0 = 0; TY1 = nty - 1;                               \
     if (!all) {  /* pixel i's centre has NDC x = 2 (i + 0.5) / w - 1 */                   \
-        const float i0 = TG_CEIL(0.5f * (xlo + 1.0f) * w - 0.5f);                         \
-        const float i1 = TG_FLOOR(0.5f * (xhi + 1.0f) * w - 0.5f);                        \
-        const float j0 = TG_CEIL(0.5f * (ylo + 1.0f) * h - 0.5f);                         \
-        const float j1 = TG_FLOOR(0.5f * (yhi + 1.0f) * h - 0.5f);                        \
+        const float i0 = VV_CEIL1(0.5f * (xlo + 1.0f) * w - 0.5f);                         \
+        const float i1 = VV_FLOOR1(0.5f * (xhi + 1.0f) * w - 0.5f);                        \
+        const float j0 = VV_CEIL1(0.5f * (ylo + 1.0f) * h - 0.5f);                         \
+        const float j1 = VV_FLOOR1(0.5f * (yhi + 1.0f) * h - 0.5f);                        \
         if (i1 < 0.0f || j1 < 0.0f || i0 > (float)(w - 1) || j0 > (float)(h - 1) ||       \
             i0 > i1 || j0 > j1) OK = 0;                                                   \
         TX0 = i0 > 0.0f ? (int)i0 / 4 : 0;                                                \
@@ -157,7 +150,7 @@ __kernel void tile_cull(__global const float16* segs, const int nseg, __constant
 
 /* The tiles' segment bins for the ray-casting kernel (Tracer kernel "cast"), exact and in
  * three passes: tile_count counts the segments whose inflated sphere covers each tile (one
- * atomic a tile and segment), SkeletonSDF.exclusive_scan turns the counts into offsets
+ * atomic a tile and segment), Runtime.exclusive_scan turns the counts into offsets
  * (bins of tile t are bins[offsets[t] .. offsets[t + 1]]), tile_fill stores each segment
  * there (counting the counts back down), as k where its bare sphere (no band) also covers
  * the tile and as ~k (negative) where only the band does (those matter for dmin /

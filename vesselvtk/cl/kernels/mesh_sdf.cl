@@ -1,0 +1,396 @@
+/* mesh_sdf.cl -- signed distance volume of a closed triangle mesh (the organ, a tumour),
+ * the same design as the vessel SDF (sdf.cl; Krayer & Mueller 2019): triangles binned into
+ * cells of 4^3 voxels by their band, an exact point-triangle distance in the band, a
+ * conservative far field from an exact EDT over the cell grid, the sign from the
+ * angle-weighted pseudonormals of Baerentzen & Aanaes (IEEE TVCG 2005).
+ *
+ * Grid and cells as in sdf.cl: voxel (i, j, k) at local (i hx, j hy, k hz), VTK order; cell
+ * (cx, cy, cz) holds voxels 4cx..4cx+3 (and y, z alike), centre ((4cx + 1.5) hx, ...).
+ *
+ * Thresholds (host):
+ *   T  = max(1.5 |h| + B, 4.01 max(h)): a cell lists a triangle with d_t(centre) <= T
+ *        (|h| the voxel diagonal, B = 2 |h| the band). d is 1-Lipschitz, so a voxel v of the
+ *        cell with |d(v)| < T - |v - c| finds its nearest triangle in that list (exact there,
+ *        which contains the band); elsewhere |d(v)| >= T - |v - c|. T >= 4 h also makes the
+ *        centre of every face-neighbour cell lie inside the surface-free ball of an empty
+ *        cell's centre, which the sign propagation below relies on.
+ *   RB = 2 |h| (the cell box half diagonal): a cell is "core" when some d_t(centre) <= RB.
+ * Per cell G = max(T, min(D - RB, Bd)) as in sdf.cl; the value's magnitude is
+ * min(U, G - |v - c|), U the list minimum: exact where U is the smaller, a lower bound
+ * elsewhere (sphere tracing stays safe).
+ *
+ * Sign. The centre of a listed cell takes the pseudonormal sign of its nearest listed
+ * triangle (the global nearest: the list holds every triangle within T). An empty cell has
+ * no surface within T > 4 h of its centre, so it shares the sign of each face neighbour's
+ * centre: the EDT's three row passes carry the known signs along x, then y, then z (a cell
+ * still unknown after x lies in a row of empty cells, and so on); if no cell is listed at
+ * all the host's sign (winding number at one point) is used. A voxel takes its cell
+ * centre's sign when U > |v - c| + margin (the ball of radius |d(v)| around v then holds
+ * c and no surface), else the pseudonormal sign of its own nearest triangle.
+ *
+ * Triangle record: two float16 (128 bytes), local coordinates, CCW seen from outside:
+ *   R0: s0-2 a, s3-5 ba = b - a, s6-8 ac = a - c, s9-b n (unit face normal),
+ *       sc-se q_ab = ba x n (outward normal of the edge plane of ab), sf id (int bits)
+ *   R1: s0-2 cb = c - b, s3-5 q_bc = cb x n, s6-8 q_ca = ac x n,
+ *       s9 1/|ba|^2, sa 1/|cb|^2, sb 1/|ac|^2, sc-sf 0
+ * A degenerate (zero-area) triangle is not listed at all (host).
+ * Pseudonormals: 24 floats a triangle: face n, edge ab, bc, ca (sums of the two face
+ * normals), vertex a, b, c (angle-weighted sums), 3 unused.
+ */
+#include "vv_builtins.h"
+
+#ifndef MAXN
+#define MAXN 64
+#endif
+
+#define MS_BIG 3.0e38f
+#define CELL_IDX(cx, cy, cz) ((cx) + ncx * ((cy) + ncy * (cz)))
+#define VV_PACK(cx, cy, cz) ((cx) | ((cy) << 10) | ((cz) << 20))
+
+/* Squared distance from (PX, PY, PZ) to a triangle (Ericson, Real-Time Collision Detection
+ * 5.1.5, arranged for lanes): inside the prism over the triangle the squared distance to
+ * its plane, else the least squared distance to its three edges. FT/IT: float, int or
+ * float16, int16. */
+#define TRI_D2(FT, IT, R0, R1, PX, PY, PZ, OUT) do {                                 \
+    const FT t_ax = (PX) - (R0).s0, t_ay = (PY) - (R0).s1, t_az = (PZ) - (R0).s2;   \
+    const FT t_bx = t_ax - (R0).s3, t_by = t_ay - (R0).s4, t_bz = t_az - (R0).s5;   \
+    const FT t_cx = t_ax + (R0).s6, t_cy = t_ay + (R0).s7, t_cz = t_az + (R0).s8;   \
+    const IT t_out = ((R0).sc * t_ax + (R0).sd * t_ay + (R0).se * t_az > 0.0f)      \
+                   | ((R1).s3 * t_bx + (R1).s4 * t_by + (R1).s5 * t_bz > 0.0f)      \
+                   | ((R1).s6 * t_cx + (R1).s7 * t_cy + (R1).s8 * t_cz > 0.0f);     \
+    FT t_t = ((R0).s3 * t_ax + (R0).s4 * t_ay + (R0).s5 * t_az) * (R1).s9;          \
+    t_t = t_t < 0.0f ? (FT)(0.0f) : (t_t > 1.0f ? (FT)(1.0f) : t_t);                \
+    FT t_ux = (R0).s3 * t_t - t_ax, t_uy = (R0).s4 * t_t - t_ay;                    \
+    FT t_uz = (R0).s5 * t_t - t_az;                                                 \
+    FT t_e = t_ux * t_ux + t_uy * t_uy + t_uz * t_uz;                               \
+    t_t = ((R1).s0 * t_bx + (R1).s1 * t_by + (R1).s2 * t_bz) * (R1).sa;             \
+    t_t = t_t < 0.0f ? (FT)(0.0f) : (t_t > 1.0f ? (FT)(1.0f) : t_t);                \
+    t_ux = (R1).s0 * t_t - t_bx; t_uy = (R1).s1 * t_t - t_by;                       \
+    t_uz = (R1).s2 * t_t - t_bz;                                                    \
+    FT t_f = t_ux * t_ux + t_uy * t_uy + t_uz * t_uz;                               \
+    t_e = t_f < t_e ? t_f : t_e;                                                    \
+    t_t = ((R0).s6 * t_cx + (R0).s7 * t_cy + (R0).s8 * t_cz) * (R1).sb;             \
+    t_t = t_t < 0.0f ? (FT)(0.0f) : (t_t > 1.0f ? (FT)(1.0f) : t_t);                \
+    t_ux = (R0).s6 * t_t - t_cx; t_uy = (R0).s7 * t_t - t_cy;                       \
+    t_uz = (R0).s8 * t_t - t_cz;                                                    \
+    t_f = t_ux * t_ux + t_uy * t_uy + t_uz * t_uz;                                  \
+    t_e = t_f < t_e ? t_f : t_e;                                                    \
+    const FT t_n = (R0).s9 * t_ax + (R0).sa * t_ay + (R0).sb * t_az;                \
+    OUT = t_out ? t_e : t_n * t_n;                                                  \
+} while (0)
+
+/* Sign of the distance at local point p (scalars) from triangle k, its nearest: the dot
+ * of p - q (q the closest point) with the pseudonormal of the feature q lies on (face,
+ * edge or vertex). Only evaluated at cell centres and at voxels within |v - c| of the
+ * surface, so a plain function is fine here. Returns +1 (outside) or -1. */
+float tri_sign(__global const float16* tri, __global const float* pn, const int k,
+               const float px, const float py, const float pz)
+{
+    const float16 R0 = tri[2 * k], R1 = tri[2 * k + 1];
+    __global const float* N = pn + 24 * k;
+    const float ax = px - R0.s0, ay = py - R0.s1, az = pz - R0.s2;
+    const float bx = ax - R0.s3, by = ay - R0.s4, bz = az - R0.s5;
+    const float cx = ax + R0.s6, cy = ay + R0.s7, cz = az + R0.s8;
+    const int out = (R0.sc * ax + R0.sd * ay + R0.se * az > 0.0f)
+                  | (R1.s3 * bx + R1.s4 * by + R1.s5 * bz > 0.0f)
+                  | (R1.s6 * cx + R1.s7 * cy + R1.s8 * cz > 0.0f);
+    float s;
+    if (!out) {
+        s = R0.s9 * ax + R0.sa * ay + R0.sb * az;
+    } else {
+        /* the nearest edge; its parameter decides edge or end vertex */
+        float best = MS_BIG, wx = 0.0f, wy = 0.0f, wz = 0.0f;
+        int feat = 0;
+        float t, ux, uy, uz, e;
+        t = (R0.s3 * ax + R0.s4 * ay + R0.s5 * az) * R1.s9;
+        t = t < 0.0f ? 0.0f : (t > 1.0f ? 1.0f : t);
+        ux = ax - R0.s3 * t; uy = ay - R0.s4 * t; uz = az - R0.s5 * t;
+        e = ux * ux + uy * uy + uz * uz;
+        if (e < best) { best = e; wx = ux; wy = uy; wz = uz;
+                        feat = t <= 0.0f ? 4 : (t >= 1.0f ? 5 : 1); }
+        t = (R1.s0 * bx + R1.s1 * by + R1.s2 * bz) * R1.sa;
+        t = t < 0.0f ? 0.0f : (t > 1.0f ? 1.0f : t);
+        ux = bx - R1.s0 * t; uy = by - R1.s1 * t; uz = bz - R1.s2 * t;
+        e = ux * ux + uy * uy + uz * uz;
+        if (e < best) { best = e; wx = ux; wy = uy; wz = uz;
+                        feat = t <= 0.0f ? 5 : (t >= 1.0f ? 6 : 2); }
+        t = (R0.s6 * cx + R0.s7 * cy + R0.s8 * cz) * R1.sb;
+        t = t < 0.0f ? 0.0f : (t > 1.0f ? 1.0f : t);
+        ux = cx - R0.s6 * t; uy = cy - R0.s7 * t; uz = cz - R0.s8 * t;
+        e = ux * ux + uy * uy + uz * uz;
+        if (e < best) { best = e; wx = ux; wy = uy; wz = uz;
+                        feat = t <= 0.0f ? 6 : (t >= 1.0f ? 4 : 3); }
+        s = wx * N[3 * feat] + wy * N[3 * feat + 1] + wz * N[3 * feat + 2];
+    }
+    return s >= 0.0f ? 1.0f : -1.0f;
+}
+
+/* Binning, pass 1 (as sdf.cl bin_count): one work-item per triangle visits the cells
+ * whose centres lie within T of its bounding box, 16 at a time (a 4 x 4 block of cells in
+ * x, y as float16 lanes); a hit (d <= T) takes a slot in its cell by an atomic increment
+ * and is recorded as (cell, slot, d); d <= RB marks the cell core. */
+__kernel void bin_count(__global const float16* tri, const int ntri,
+                        __global const int* boxes, __global const uint* hitoff,
+                        const int ncx, const int ncy,
+                        const float hx, const float hy, const float hz,
+                        const float T, const float RB,
+                        __global uint* counts, __global uchar* core,
+                        __global uint* hitcell, __global uint* hitslot,
+                        __global float* hitd, __global uint* nhits)
+{
+    const int i = get_global_id(0);
+    if (i >= ntri) return;
+    const float16 R0 = tri[2 * i], R1 = tri[2 * i + 1];
+    const int x0 = boxes[6 * i], y0 = boxes[6 * i + 1], z0 = boxes[6 * i + 2];
+    const int x1 = boxes[6 * i + 3], y1 = boxes[6 * i + 4], z1 = boxes[6 * i + 5];
+    const int16 LXI = (int16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3);
+    const int16 LYI = (int16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3);
+    const float T2 = T * T, RB2 = RB * RB;
+    uint pos = hitoff[i];
+    const uint pos0 = pos;
+    for (int cz = z0; cz <= z1; ++cz) {
+        const float pz = (4.0f * cz + 1.5f) * hz;
+        for (int by = y0; by <= y1; by += 4) {
+            const int16 cy = LYI + by;
+            const float16 py = (4.0f * VV_CVT_F16(cy) + 1.5f) * hy;
+            for (int bx = x0; bx <= x1; bx += 4) {
+                const int16 cx = LXI + bx;
+                const float16 px = (4.0f * VV_CVT_F16(cx) + 1.5f) * hx;
+                float16 d2;
+                TRI_D2(float16, int16, R0, R1, px, py, pz, d2);
+                const int16 hit = (d2 <= T2) & (cx <= x1) & (cy <= y1);
+                float td[16]; int th[16];
+                *(float16*)td = d2; *(int16*)th = hit;
+                for (int l = 0; l < 16; ++l) {
+                    if (th[l]) {
+                        const int c = (bx + (l & 3)) + ncx * ((by + (l >> 2)) + ncy * cz);
+                        hitcell[pos] = c;
+                        hitslot[pos] = VV_ATOMIC_INC(&counts[c]);
+                        hitd[pos] = VV_SQRT1(td[l]);
+                        ++pos;
+                        if (td[l] <= RB2) core[c] = 1;
+                    }
+                }
+            }
+        }
+    }
+    nhits[i] = pos - pos0;
+}
+
+/* Binning, pass 2: scatter the hits into the cell lists (after the scan of the counts). */
+__kernel void bin_fill(const int ntri, __global const uint* hitoff, __global const uint* nhits,
+                       __global const uint* hitcell, __global const uint* hitslot,
+                       __global const float* hitd, __global const uint* offsets,
+                       __global int* lists, __global float* listd)
+{
+    const int i = get_global_id(0);
+    if (i >= ntri) return;
+    const uint a = hitoff[i], b = a + nhits[i];
+    for (uint k = a; k < b; ++k) {
+        const uint at = offsets[hitcell[k]] + hitslot[k];
+        lists[at] = i;
+        listd[at] = hitd[k];
+    }
+}
+
+/* carry the known signs (+-1) of a line of cells into its unknown (0) ones */
+#define SIGN_FILL(N, STRIDE, BASE) {                                                   \
+    char last = 0;                                                                     \
+    for (int q = 0; q < (N); ++q) {                                                    \
+        const char s = sgn[(BASE) + q * (STRIDE)];                                     \
+        if (s) last = s; else if (last) sgn[(BASE) + q * (STRIDE)] = last;            \
+    }                                                                                  \
+    last = 0;                                                                          \
+    for (int q = (N) - 1; q >= 0; --q) {                                               \
+        const char s = sgn[(BASE) + q * (STRIDE)];                                     \
+        if (s) last = s; else if (last) sgn[(BASE) + q * (STRIDE)] = last;            \
+    }                                                                                  \
+}
+
+/* EDT pass 1 per (cy, cz) row: the sign of every listed cell's centre, carried along the
+ * row; the nearest core cell along x (g = squared distance, idx = that cell or -1). */
+__kernel void edt_x(__global const uchar* core, __global const uint* offsets,
+                    __global const int* lists, __global const float* listd,
+                    __global const float16* tri, __global const float* pn,
+                    const int ncx, const int ncy, const int ncz,
+                    const float hx, const float hy, const float hz,
+                    __global float* g, __global int* idx, __global char* sgn)
+{
+    const int cy = get_global_id(0), cz = get_global_id(1);
+    if (cy >= ncy || cz >= ncz) return;
+    const int row = CELL_IDX(0, cy, cz);
+    for (int cx = 0; cx < ncx; ++cx) {
+        const uint a = offsets[row + cx], b = offsets[row + cx + 1];
+        float best = MS_BIG; int bi = -1;
+        for (uint k = a; k < b; ++k) {
+            const float d = listd[k]; const int i = lists[k];
+            if (d < best || (d == best && i < bi)) { best = d; bi = i; }
+        }
+        sgn[row + cx] = bi < 0 ? 0 : (tri_sign(tri, pn, bi, (4.0f * cx + 1.5f) * hx,
+                                               (4.0f * cy + 1.5f) * hy,
+                                               (4.0f * cz + 1.5f) * hz) > 0.0f ? 1 : -1);
+    }
+    SIGN_FILL(ncx, 1, row)
+    int last = -1;
+    for (int cx = 0; cx < ncx; ++cx) {
+        last = core[row + cx] ? cx : last;
+        idx[row + cx] = last;
+    }
+    last = -1;
+    const float wx = 4.0f * hx;
+    for (int cx = ncx - 1; cx >= 0; --cx) {
+        last = core[row + cx] ? cx : last;
+        const int fwd = idx[row + cx];
+        int best = fwd;
+        if (last >= 0 && (fwd < 0 || last - cx < cx - fwd)) best = last;
+        const float dd = (float)(best - cx) * wx;
+        g[row + cx] = best < 0 ? MS_BIG : dd * dd;
+        idx[row + cx] = best < 0 ? -1 : VV_PACK(best, cy, cz);
+    }
+}
+
+/* 1D lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012), as in sdf.cl */
+#define FH_PASS(N, STRIDE, BASE, W2)                                                   \
+    float f[MAXN]; int id[MAXN]; int v[MAXN]; float zb[MAXN + 1];                     \
+    for (int q = 0; q < (N); ++q) { f[q] = g[(BASE) + q * (STRIDE)];                  \
+                                    id[q] = idx[(BASE) + q * (STRIDE)]; }             \
+    int kk = -1;                                                                      \
+    for (int q = 0; q < (N); ++q) {                                                   \
+        if (f[q] >= MS_BIG) continue;                                                 \
+        if (kk < 0) { kk = 0; v[0] = q; zb[0] = -MS_BIG; zb[1] = MS_BIG; continue; }  \
+        float s;                                                                      \
+        for (;;) {                                                                    \
+            const int p = v[kk];                                                      \
+            s = ((f[q] + (W2) * q * q) - (f[p] + (W2) * p * p)) / (2.0f * (W2) * (q - p)); \
+            if (s <= zb[kk] && kk > 0) { --kk; continue; }                            \
+            break;                                                                    \
+        }                                                                             \
+        if (s <= zb[kk]) { v[kk] = q; zb[kk + 1] = MS_BIG; continue; }                \
+        ++kk; v[kk] = q; zb[kk] = s; zb[kk + 1] = MS_BIG;                             \
+    }
+
+__kernel void edt_y(__global float* g, __global int* idx, __global char* sgn,
+                    const int ncx, const int ncy, const int ncz, const float wy)
+{
+    const int cx = get_global_id(0), cz = get_global_id(1);
+    if (cx >= ncx || cz >= ncz) return;
+    const int base = CELL_IDX(cx, 0, cz);
+    SIGN_FILL(ncy, ncx, base)
+    const float w2 = wy * wy;
+    FH_PASS(ncy, ncx, base, w2)
+    int j = 0;
+    for (int q = 0; q < ncy; ++q) {
+        float out = MS_BIG; int oid = -1;
+        if (kk >= 0) {
+            while (zb[j + 1] < q) ++j;
+            const float dq = (float)(q - v[j]);
+            out = w2 * dq * dq + f[v[j]];
+            oid = id[v[j]];
+        }
+        g[base + q * ncx] = out;
+        idx[base + q * ncx] = oid;
+    }
+}
+
+/* EDT pass 3 along z, the last sign fill (cells still unknown take `sign0`), and per
+ * cell G = max(T, min(D - RB, Bd)). */
+__kernel void edt_z(__global const float* g, __global const int* idx, __global char* sgn,
+                    const int ncx, const int ncy, const int ncz, const float wz,
+                    const float hx, const float hy, const float hz,
+                    const float T, const float RB, const int outside, const int sign0,
+                    __global float* cellG)
+{
+    const int cx = get_global_id(0), cy = get_global_id(1);
+    if (cx >= ncx || cy >= ncy) return;
+    const int base = CELL_IDX(cx, cy, 0);
+    const int stride = ncx * ncy;
+    SIGN_FILL(ncz, stride, base)
+    const float w2 = wz * wz;
+    FH_PASS(ncz, stride, base, w2)
+    float bdxy = MS_BIG;
+    if (outside) {
+        const float ax = 4.0f * hx * (cx < ncx - 1 - cx ? cx : ncx - 1 - cx) + 2.0f * hx;
+        const float ay = 4.0f * hy * (cy < ncy - 1 - cy ? cy : ncy - 1 - cy) + 2.0f * hy;
+        bdxy = ax < ay ? ax : ay;
+    }
+    int j = 0;
+    for (int q = 0; q < ncz; ++q) {
+        const int c = base + q * stride;
+        if (!sgn[c]) sgn[c] = (char)sign0;
+        int near = -1;
+        if (kk >= 0) { while (zb[j + 1] < q) ++j; near = id[v[j]]; }
+        float D = MS_BIG;
+        if (near >= 0) {
+            const int nx_ = near & 1023, ny_ = (near >> 10) & 1023, nz_ = near >> 20;
+            const float dx = (float)(nx_ - cx) * 4.0f * hx, dy = (float)(ny_ - cy) * 4.0f * hy;
+            const float dz = (float)(nz_ - q) * 4.0f * hz;
+            D = VV_SQRT1(dx * dx + dy * dy + dz * dz);
+        }
+        float L = D - RB;
+        if (outside) {
+            const float az = 4.0f * hz * (q < ncz - 1 - q ? q : ncz - 1 - q) + 2.0f * hz;
+            const float bd = bdxy < az ? bdxy : az;
+            L = L < bd ? L : bd;
+        }
+        cellG[c] = L > T ? L : T;
+    }
+}
+
+/* Refine: one work-item = one cell's 4 x 4 voxel tile (x, y) at one z, the 16 lanes of a
+ * float16 sharing the cell's list. */
+__kernel void refine(__global const float16* tri, __global const float* pn,
+                     __global const uint* offsets, __global const int* lists,
+                     __global const float* cellG, __global const char* sgn,
+                     const int nx, const int ny, const int nz, const int ncx, const int ncy,
+                     const float hx, const float hy, const float hz, const float margin,
+                     __global float* sdf)
+{
+    const int cx = get_global_id(0), cy = get_global_id(1), z = get_global_id(2);
+    if (cx >= ncx || cy >= ncy || z >= nz) return;
+    const int x0 = 4 * cx, y0 = 4 * cy;
+    const int c = CELL_IDX(cx, cy, z >> 2);
+    const float16 LXT = (float16)(0.f, 1.f, 2.f, 3.f, 0.f, 1.f, 2.f, 3.f,
+                                  0.f, 1.f, 2.f, 3.f, 0.f, 1.f, 2.f, 3.f);
+    const float16 LYT = (float16)(0.f, 0.f, 0.f, 0.f, 1.f, 1.f, 1.f, 1.f,
+                                  2.f, 2.f, 2.f, 2.f, 3.f, 3.f, 3.f, 3.f);
+    const float16 px = (LXT + (float)x0) * hx, py = (LYT + (float)y0) * hy;
+    const float pz = (float)z * hz;
+    const float16 dx = (LXT - 1.5f) * hx, dy = (LYT - 1.5f) * hy;
+    const float dz = ((float)(z & 3) - 1.5f) * hz;
+    const float16 r = VV_SQRT16(dx * dx + dy * dy + dz * dz);
+    const float16 bound = cellG[c] - r;
+    const float sc = (float)sgn[c];
+    float16 val;
+    const uint ka = offsets[c], kb = offsets[c + 1];
+    if (ka == kb) {
+        val = sc * bound;
+    } else {
+        float16 best = (float16)(MS_BIG);
+        int16 bi = (int16)(0);
+        for (uint k = ka; k < kb; ++k) {
+            const int t = lists[k];
+            const float16 R0 = tri[2 * t], R1 = tri[2 * t + 1];
+            float16 d2;
+            TRI_D2(float16, int16, R0, R1, px, py, pz, d2);
+            const int16 m = d2 < best;
+            best = m ? d2 : best;
+            bi = m ? (int16)(t) : bi;
+        }
+        const float16 U = VV_SQRT16(best);
+        const float16 mag = U < bound ? U : bound;
+        const int16 near = U <= r + margin;
+        float tv[16], tx[16], ty[16]; int tn[16], tb[16];
+        *(float16*)tv = mag; *(int16*)tn = near; *(int16*)tb = bi;
+        *(float16*)tx = px; *(float16*)ty = py;
+        for (int l = 0; l < 16; ++l)
+            tv[l] *= tn[l] ? tri_sign(tri, pn, tb[l], tx[l], ty[l], pz) : sc;
+        val = *(float16*)tv;
+    }
+    float tv[16];
+    *(float16*)tv = val;
+    for (int ry = 0; ry < 4; ++ry) {
+        if (y0 + ry >= ny) break;
+        const int base = x0 + nx * (y0 + ry + ny * z);
+        for (int l = 0; l < 4 && x0 + l < nx; ++l) sdf[base + l] = tv[4 * ry + l];
+    }
+}
