@@ -12,18 +12,32 @@ What this reader does, exactly:
   ``r`` (also ``R``, ``s``, ``rad``, ``radius``, as MetaIO accepts). Without
   ``PointDim``, MetaIO's default ``x y z r v1x v1y v1z v2x v2y v2z tx ty tz red green
   blue alpha id`` is assumed. ``NDims = 2`` gives z = 0.
-* Positions are mapped to the parent space as ``M @ (x * ElementSpacing) + Offset``
-  (``TransformMatrix`` read row by row, default identity; ``Position``/``Origin``
-  are synonyms of ``Offset``, ``Rotation``/``Orientation`` of ``TransformMatrix``),
-  and then through the transforms of the enclosing groups (by ``ParentID``). Radii are
-  scaled by the mean of ``ElementSpacing`` and the scale of the matrices.
-  ``CenterOfRotation`` is ignored (files in the wild keep it at 0).
+* Positions are ``M @ (x * ElementSpacing) + Offset`` (``TransformMatrix`` read row
+  by row, default identity; ``Position``/``Origin`` are synonyms of ``Offset``,
+  ``Rotation``/``Orientation`` of ``TransformMatrix``). ``CenterOfRotation`` does not
+  move points: ITK writes ``Offset`` as the full affine offset. The tube's own
+  ``ElementSpacing`` scales its point coordinates per axis and its radii by the first
+  spacing (as MetaIO does); a group's spacing scales nothing. Which transforms make
+  ``M`` and ``Offset`` is ``transforms=``: by default (``'itk'``) exactly what ITK
+  5.4's ``SpatialObjectReader`` gives after ``Update()``. ITK makes every object a
+  child of the file's first object (a Group written by ITK has no ``ID``, so its
+  tubes carry no ``ParentID``), and adding a child keeps the child's not yet
+  computed world transform, which resets its own: the first object's transform
+  applies to every tube when that object is a Group, and no other object's
+  transform is applied. ``transforms='hierarchy'`` composes every object's transform
+  with those of its parents (by ``ParentID``; objects without one hang from the first
+  object), the world positions of the object tree that was written. Radii are scaled
+  by ``|det M| ** (1/3)`` (ITK's ``GetRadiusInWorldSpace`` averages the covariant
+  components instead, which shrinks radii when the transform scales up).
 * Each tube is a chain of its points in file order. A tube whose ``ParentID`` names
-  another tube hangs from it: its end (first or last point) nearer to the parent tube
-  joins, by one edge, the parent's point ``ParentPoint`` (0-based index in the parent's
-  points) if given, else the parent's point nearest to that end. Tubes without a
-  parent tube are roots (several of them are a forest: ``forest='largest'``); the
-  tree root is the first point of the root tube (``Root = True`` is not consulted).
+  another tube hangs from it as TubeTK's tube trees do: with ``ParentPoint = j``
+  (0-based index in the parent's points; ``-1``: none) the tube's first point joins
+  the parent's point ``j`` by one edge (TubeTK's connectivity filter reverses a child
+  tube so that its first point is the one at the parent). Without a parent point,
+  the tube's end (first or last point) nearer to the parent tube joins the parent's
+  point nearest to it. Tubes without a parent tube are roots (several of them are a
+  forest: ``forest='largest'``); the tree root is the first point of the root tube
+  (``Root = True`` is not consulted).
 * Node ``i`` is the ``i``-th point row of the file. Point data ``tube_id`` holds the
   ``ID`` of each point's tube.
 * Binary point data (``BinaryData = True``) is not supported: a TreeError says so.
@@ -185,28 +199,94 @@ def _is_float(text):
     return True
 
 
-def _transform(obj, source):
-    """(matrix, offset, radius scale) of an object, from its header."""
+def _ndims(obj):
     head = obj["header"]
-    n = obj.get("ndims") or (int(float(head["NDims"][0])) if "NDims" in head else 3)
+    return obj.get("ndims") or (int(float(head["NDims"][0])) if "NDims" in head else 3)
+
+
+def _transform(obj, source):
+    """(matrix, offset) of an object's own transform to its parent, from its header.
+
+    ITK's ``MetaSceneConverter`` reads ``TransformMatrix`` row by row and ``Offset``
+    as the affine offset, so the map is ``M @ x + Offset``; ``CenterOfRotation`` only
+    records how the writer's transform was parametrised and does not move points.
+    """
+    head = obj["header"]
+    n = _ndims(obj)
     matrix = np.eye(3)
     offset = np.zeros(3)
-    spacing = np.ones(3)
     if "TransformMatrix" in head:
         value, line = head["TransformMatrix"]
         matrix[:n, :n] = np.reshape(_numbers(value, "TransformMatrix", source, line, n * n), (n, n))
     if "Offset" in head:
         value, line = head["Offset"]
         offset[:n] = _numbers(value, "Offset", source, line, n)
+    if "CenterOfRotation" in head:   # checked, not used (see above)
+        value, line = head["CenterOfRotation"]
+        _numbers(value, "CenterOfRotation", source, line, n)
+    return matrix, offset
+
+
+def _spacing(obj, source):
+    """ElementSpacing of a tube: MetaIO multiplies point coordinates by it (per axis)
+    and the radius by its first value."""
+    head = obj["header"]
+    n = _ndims(obj)
+    spacing = np.ones(3)
     if "ElementSpacing" in head:
         value, line = head["ElementSpacing"]
         spacing[:n] = _numbers(value, "ElementSpacing", source, line, n)
-    full = matrix @ np.diag(spacing)
-    scale = float(abs(np.linalg.det(full[:n, :n])) ** (1.0 / n)) if n else 1.0
-    return full, offset, scale
+    return spacing
 
 
-def read(path, *, forest="error", min_radius=None):
+def _world_transforms(objects, by_id, transforms, source):
+    """(matrix, offset) from each object's space to the world, by ``id(obj)``."""
+    listed = [o for o in objects if o["type"] != "Scene"]
+    identity = (np.eye(3), np.zeros(3))
+    if not listed:
+        return {}
+    first = listed[0]
+    if transforms == "itk":
+        # ITK 5.4's SpatialObjectReader: every object is added as a child of the first
+        # object, and SpatialObject::SetParent keeps the child's (not yet computed,
+        # identity) world transform, resetting its ObjectToParent transform: only
+        # the first object's transform survives, and only when that object is a
+        # Group (any other first object is wrapped in a new group the same way).
+        m, off = _transform(first, source) if first["type"] == "Group" else identity
+        for obj in listed:
+            _transform(obj, source)   # still validated
+        return {id(o): (m, off) for o in listed}
+    world = {}
+
+    def solve(obj, depth=0):
+        key = id(obj)
+        if key in world:
+            return world[key]
+        if depth > len(listed):
+            raise TreeError(f"ParentID cycle through object ID {obj['id']}", path=source,
+                            line=obj["line"])
+        m, off = _transform(obj, source)
+        parent = by_id.get(obj["parent"]) if obj["parent"] is not None and \
+            obj["parent"] >= 0 else None
+        if parent is obj:
+            parent = None
+        if parent is None and obj is not first:
+            parent = first    # ITK: objects without a (known) ParentID hang from the first
+        if parent is not None:
+            pm, poff = solve(parent, depth + 1)
+            m, off = pm @ m, pm @ off + poff
+        world[key] = (m, off)
+        return world[key]
+
+    for obj in listed:
+        solve(obj)
+    return world
+
+
+_TRANSFORMS = ("itk", "hierarchy")
+
+
+def read(path, *, forest="error", min_radius=None, transforms="itk"):
     """Read a TubeTK ``.tre`` file (see the module notes for what is applied).
 
     Parameters
@@ -216,6 +296,13 @@ def read(path, *, forest="error", min_radius=None):
         Several root tubes: raise, or keep the largest tree.
     min_radius : float, optional
         Value radii of 0 are raised to.
+    transforms : {'itk', 'hierarchy'}, default: 'itk'
+        ``'itk'``: world positions as ITK 5.4's own ``SpatialObjectReader`` gives
+        them (after ``Update()``): the transform of the file's first object, when it
+        is a Group, applies to every tube; the other objects' transforms are not
+        applied (ITK's reader resets them). ``'hierarchy'``: every object's
+        transform composed with its parents' (by ``ParentID``; objects without one
+        hang from the first object), the positions the writer's object tree had.
 
     Examples
     --------
@@ -248,6 +335,9 @@ def read(path, *, forest="error", min_radius=None):
     from ..tree import VesselTree
 
     source = os.fspath(path)
+    if transforms not in _TRANSFORMS:
+        raise TreeError(f"transforms must be one of {_TRANSFORMS}, got {transforms!r}",
+                        path=source)
     try:
         with open(path, encoding="utf-8", errors="replace") as fh:
             text = fh.read()
@@ -259,31 +349,23 @@ def read(path, *, forest="error", min_radius=None):
         raise TreeError("no Tube objects in the file", path=source)
     by_id = {}
     for obj in objects:
-        if obj["id"] is not None:
+        if obj["id"] is not None and obj["id"] >= 0:
             if obj["id"] in by_id:
                 raise TreeError(f"duplicated object ID {obj['id']} (first on line "
                                 f"{by_id[obj['id']]['header']['ID'][1]})", path=source,
                                 line=obj["header"]["ID"][1])
             by_id[obj["id"]] = obj
-
-    # world transform of each object: its own, then its ancestors' (groups and tubes)
-    def world(obj, depth=0):
-        if depth > len(objects):
-            raise TreeError(f"ParentID cycle through object ID {obj['id']}", path=source,
-                            line=obj["line"])
-        m, off, s = _transform(obj, source)
-        parent = by_id.get(obj["parent"]) if obj["parent"] is not None and obj["parent"] >= 0 else None
-        if parent is None:
-            return m, off, s
-        pm, poff, ps = world(parent, depth + 1)
-        return pm @ m, pm @ off + poff, ps * s
+    world = _world_transforms(objects, by_id, transforms, source)
 
     starts, offset_count = {}, 0
     pts_all, rad_all, tube_ids, line_all = [], [], [], []
     for k, tube in enumerate(tubes):
-        m, off, s = world(tube)
-        pts_all.append(tube["points"] @ m.T + off)
-        rad_all.append(tube["radii"] * s)
+        m, off = world[id(tube)]
+        spacing = _spacing(tube, source)
+        n = _ndims(tube)
+        scale = float(abs(np.linalg.det(m[:n, :n])) ** (1.0 / n))
+        pts_all.append((tube["points"] * spacing) @ m.T + off)
+        rad_all.append(tube["radii"] * spacing[0] * scale)
         tube_ids.append(np.full(len(tube["points"]), -1 if tube["id"] is None else tube["id"]))
         line_all.append(tube["point_lines"])
         starts[k] = offset_count
@@ -312,19 +394,24 @@ def read(path, *, forest="error", min_radius=None):
         if pn == 0:
             raise TreeError(f"tube ID {tube['id']}: parent tube {parent['id']} has no points",
                             path=source, line=tube["line"])
-        ppts = points[pfirst:pfirst + pn]
-        ends = points[[first, first + n - 1]]
-        dist = np.linalg.norm(ppts[None, :, :] - ends[:, None, :], axis=2)   # (2, pn)
-        flip = dist[1].min() < dist[0].min()
+        j = -1
         if "ParentPoint" in tube["header"]:
             value, line = tube["header"]["ParentPoint"]
             j = _int(value, "ParentPoint", source, line)
-            if not 0 <= j < pn:
+            if not -1 <= j < pn:
                 raise TreeError(f"ParentPoint {j} out of range (parent tube {parent['id']} has "
                                 f"{pn} points)", path=source, line=line)
+        if j >= 0:
+            # TubeTK: the child's first point joins the parent's point ParentPoint
+            # (its MST connectivity filter reverses a child to make it so)
+            chain = own
         else:
+            ppts = points[pfirst:pfirst + pn]
+            ends = points[[first, first + n - 1]]
+            dist = np.linalg.norm(ppts[None, :, :] - ends[:, None, :], axis=2)   # (2, pn)
+            flip = dist[1].min() < dist[0].min()
             j = int(np.argmin(dist[1 if flip else 0]))
-        chain = own[::-1] if flip else own
+            chain = own[::-1] if flip else own
         parents[chain[1:]] = chain[:-1]
         parents[chain[0]] = pfirst + j
     try:
