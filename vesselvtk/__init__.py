@@ -48,6 +48,7 @@ _LAZY = {
     "ScreenSpaceParameterization": "vesselvtk.render.ssp",
     "parameterize": "vesselvtk.render.ssp",
     "compare_surface": "vesselvtk.compare",
+    "LinkedViews": "vesselvtk.views",
 }
 
 _MODULES = {"samples", "analysis"}  # names that are modules, not objects inside them

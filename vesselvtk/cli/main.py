@@ -88,6 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_render_command(sub)
 
+    from .paraview import add_paraview_command
+
+    add_paraview_command(sub)
+
     p = add("risk", cmd_risk,
             "vessels whose wall comes within a margin of tumours or an access path")
     p.add_argument("file")
@@ -105,10 +109,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--largest", action="store_true", help="keep the largest tree of a forest")
 
     p = add("demo", cmd_demo,
-            "the shipped liver sample: traced 3D view beside its 2D layout, as one PNG")
-    p.add_argument("-o", "--output", default="vesselvtk_demo.png", help="OUT.png")
+            "the shipped liver scene in the linked 2D + 3D window (headless: a PNG)")
+    p.add_argument("-o", "--output", default=None,
+                   help="write OUT.png and exit (default without a display: vesselvtk_demo.png)")
+    p.add_argument("--scenario", choices=["tumour", "path", "focus"], default="tumour",
+                   help="tumour (Fig. 2, 15 mm), path (Fig. 10, 20 mm), focus (Fig. 12)")
     p.add_argument("--linear", action="store_true", help="linear instead of radial layout")
-    p.add_argument("--size", type=int, default=512, help="height of the picture in pixels")
+    p.add_argument("--size", type=int, default=512, help="height of the window in pixels")
+
+    from .view import add_view_command
+
+    add_view_command(sub)
     return parser
 
 

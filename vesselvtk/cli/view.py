@@ -1,0 +1,118 @@
+"""``vesselvtk view``: any tree in the linked 2D + 3D window (:class:`vesselvtk.LinkedViews`).
+
+With ``--screenshot OUT.png``, or where there is no display, the window is rendered once off
+screen, written as a PNG and the command exits.
+
+Examples
+--------
+.. code-block:: console
+
+   $ vesselvtk view sample_trees/liver_portal.swc --surface sample_trees/tumours.vtp \\
+         --pattern-where "surface<15" --color-by surface --screenshot view.png
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .common import UsageError, check_output, read_input
+
+__all__ = ["cmd_view", "add_view_command", "has_display", "split_surfaces"]
+
+
+def has_display() -> bool:
+    """Whether a window can open here (an X or Wayland display is set)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def split_surfaces(mesh):
+    """A surface file holding several tumours (cell data ``tumour``, as the shipped
+    ``tumours.vtp``) as one mesh per tumour; other meshes as they are."""
+    import numpy as np
+
+    if "tumour" not in mesh.cell_data:
+        return [mesh]
+    ids = np.unique(np.asarray(mesh.cell_data["tumour"]))
+    return [mesh.extract_cells(np.flatnonzero(np.asarray(mesh.cell_data["tumour"]) == k))
+            .extract_surface(algorithm="dataset_surface") for k in ids]
+
+
+def add_view_command(sub):
+    """Register ``view`` on the ``vesselvtk`` sub-parsers."""
+    p = sub.add_parser("view", help="the linked 2D graph + 3D window of a tree",
+                       description="the linked 2D graph + 3D window of a tree: pick a vessel "
+                       "in one view, see it in both (keys p pattern, l layout, c colour, "
+                       "r reset, s screenshot)")
+    p.set_defaults(func=cmd_view)
+    p.add_argument("file", help="tree file (.swc .vtp .vtk .tre .json)")
+    p.add_argument("--surface", action="append", metavar="FILE",
+                   help="a tumour surface (repeat for several)")
+    p.add_argument("--path", metavar="FILE", help="the access path (a polyline file)")
+    p.add_argument("--path-radius", type=float, default=1.0, metavar="R",
+                   help="the needle radius (1)")
+    p.add_argument("--organ", metavar="FILE", help="an organ surface, drawn translucent")
+    p.add_argument("--pattern-where", metavar="COND",
+                   help="stipple where COND holds, e.g. 'surface<15', 'path<20', 'radius<1'")
+    p.add_argument("--pattern", choices=["stipple", "hatch", "grid"],
+                   help="the pattern (stipple where --pattern-where is given)")
+    p.add_argument("--color-by", default=None,
+                   help="layout (default), radius, strahler, surface or path")
+    p.add_argument("--linear", action="store_true", help="linear instead of radial layout")
+    p.add_argument("--size", type=int, nargs=2, default=(1024, 512), metavar=("W", "H"),
+                   help="window size (1024 512)")
+    p.add_argument("--resolution", type=int, default=128,
+                   help="distance volume resolution (128)")
+    p.add_argument("--screenshot", metavar="OUT.png",
+                   help="render once off screen, write OUT.png and exit")
+    p.add_argument("--largest", action="store_true", help="keep the largest tree of a forest")
+    return p
+
+
+def _read_mesh(path, what):
+    import pyvista as pv
+
+    if not Path(path).exists():
+        raise UsageError(f"{path}: no such {what} file")
+    try:
+        return pv.read(path)
+    except Exception as err:  # VTK readers raise many kinds
+        raise UsageError(f"{path}: cannot read the {what} ({err})") from err
+
+
+def cmd_view(args):
+    from ..views import LinkedViews
+
+    out = args.screenshot
+    if out is None and not has_display():
+        out = "vesselvtk_view.png"
+    if out is not None:
+        check_output(args.file, out, {".png"})
+    w, h = args.size
+    if w < 64 or h < 32:
+        raise UsageError(f"--size {w} {h}: too small (at least 64 x 32)")
+    tree = read_input(args.file, args)
+    tumours = []
+    for f in args.surface or []:
+        tumours += split_surfaces(_read_mesh(f, "surface"))
+    path = _read_mesh(args.path, "path") if args.path else None
+    organ = _read_mesh(args.organ, "organ") if args.organ else None
+    color_by = args.color_by
+    if color_by is None:
+        color_by = "surface" if tumours else ("path" if path is not None else "layout")
+    lv = LinkedViews(tree, size=(w, h), mode="linear" if args.linear else "radial",
+                     color_by=color_by, tumours=tumours, path=path, organ=organ,
+                     path_radius=args.path_radius, pattern=args.pattern,
+                     pattern_where=args.pattern_where, resolution=args.resolution,
+                     off_screen=out is not None, title=f"{Path(args.file).name}: "
+                     f"{tree.n_edges} edges")
+    try:
+        if out is not None:
+            lv.screenshot(out)
+            print(f"wrote {Path(out).resolve()} (linked 3D + 2D views of {Path(args.file).name}, "
+                  f"{tree.n_edges} edges, coloured by {color_by})")
+        else:
+            lv.show()
+    finally:
+        lv.close()
+    return 0
