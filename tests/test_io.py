@@ -590,22 +590,29 @@ def test_vmtk_centerlines_merge_to_one_trunk(shared_data):
     a, b = vmtk_lines(poly)
     assert poly.n_points == 409 and len(a) + len(b) == 409
     # independently: the identical prefix, the repeated points inside a line, and
-    # the further points of line b within 0.05 r of line a before the first that is not
+    # the further points of line b within 0.05 r of line a as a curve (distance to its
+    # segments, r the smaller of the point's and the segment's interpolated radius)
+    # before the first that is not
     shared = 0
     while (pts[a[shared]] == pts[b[shared]]).all():
         shared += 1
     repeats = sum(int((pts[line[1:]] == pts[line[:-1]]).all(axis=1).sum()) for line in (a, b))
+    seg_a, seg_b = pts[a[:-1]], pts[a[1:]]
+    step = seg_b - seg_a
+    length2 = np.maximum((step * step).sum(axis=1), 1e-300)
     near = 0
     for j in b[shared:]:
-        d = np.linalg.norm(pts[a] - pts[j], axis=1)
-        if not (d <= 0.05 * np.minimum(r[a], r[j])).any():
+        t = np.clip(((pts[j] - seg_a) * step).sum(axis=1) / length2, 0, 1)
+        d = np.linalg.norm(seg_a + t[:, None] * step - pts[j], axis=1)
+        r_seg = (1 - t) * r[a[:-1]] + t * r[a[1:]]
+        if not (d <= 0.05 * np.minimum(r_seg, r[j])).any():
             break
         near += 1
-    assert (shared, repeats, near) == (62, 1, 2)
+    assert (shared, repeats, near) == (62, 1, 5)
     assert len(np.unique(pts, axis=0)) == 409 - shared - repeats == 346
 
     tree = vv.read_tree(path)
-    assert tree.n_nodes == 409 - shared - repeats - near == 344
+    assert tree.n_nodes == 409 - shared - repeats - near == 341
     assert int((tree.n_children == 2).sum()) == 1
     assert int((tree.n_children == 0).sum()) == 2
     assert int((tree.n_children > 2).sum()) == 0

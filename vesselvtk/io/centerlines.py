@@ -19,22 +19,29 @@ never by position, so zero-length edges and nodes that happen to coincide surviv
 (this is the ``to_polydata`` case). Otherwise (a "soup" of lines with a copy of the
 points each, as VMTK writes) points are merged by position:
 
-Two points *coincide* when their distance is at most ``tolerance * min(r_p, r_q)``
-(``r`` the radius at each point; never less than ``1e-9`` times the size of the
-bounding box, so exact copies always coincide). The lines are taken in cell order;
-the points of the first line become nodes. For each later line:
+A point of a later line *lies on* the tree built so far when its distance to the
+tree as a curve (to the nearest of its segments, point to segment) is at most
+``tolerance * min(r_p, r_s)`` (``r_p`` the point's radius, ``r_s`` the radius
+interpolated along the segment; never less than ``1e-9`` times the size of the
+bounding box, so exact copies always lie on it). Sample to sample matching is not
+enough: resampled VMTK lines share the trunk's curve to within a few hundredths of
+the radius while their samples drift out of step by up to a quarter of it. The lines
+are taken in cell order; the points of the first line become nodes. For each later
+line:
 
-1. the *prefix*: from its first point on, as long as each point coincides with a node
-   made by an earlier line and that node continues the previous one (it is the same
-   node or lies within a few edges of it in the graph built so far), the point maps to
-   that node. The prefix stops at the first point that does not follow; that is where
-   the line diverges, so the shared trunk appears once and never as a ladder of
-   cross-links, however slightly the copies differ;
+1. the *prefix*: from its first point on, as long as each point lies on the tree and
+   its segment continues the previous point's (they share a node or lie within a few
+   edges of each other in the graph built so far), the point merges into the tree
+   (it names the nearer end of its segment). The prefix stops at the first point that
+   does not; that is where the line diverges, so the shared trunk appears once and
+   never as a ladder of cross-links or a second copy beside the first;
 2. the *suffix*: the same from the last point backwards (a line that ends on the tree,
    as branch-split segments do);
-3. the points in between become new nodes, a chain from the last prefix node to the
-   first suffix node. Points of one line never merge with other points of the same
-   line, except consecutive exact copies (which become one node).
+3. the points in between become new nodes, a chain joined to the tree at each end
+   that merged: at the end of the last prefix point's segment through which the path
+   (along the segment from that point, then straight to the first new point) is
+   shortest, and the same for the suffix. Points of one line never merge with other
+   points of the same line, except consecutive exact copies (which become one node).
 
 The result must be a tree: a cycle raises :class:`~vesselvtk.TreeError` naming the
 point ids on it. The root is ``root`` if given; otherwise, when the lines read as
@@ -213,6 +220,137 @@ def _find_cycle(adj, start):
     return []
 
 
+def _segments(graph):
+    """Edges of the graph as (a, b) node arrays, plus (v, v) for isolated nodes."""
+    a, b = [], []
+    for u, nbrs in enumerate(graph.adj):
+        if not nbrs:
+            a.append(u)
+            b.append(u)
+        for v in nbrs:
+            if u < v:
+                a.append(u)
+                b.append(v)
+    return np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+
+
+class _Curve:
+    """The tree built so far as a set of segments, for point-to-curve distances."""
+
+    def __init__(self, graph, points, radii):
+        from scipy.spatial import cKDTree
+
+        self.a, self.b = _segments(graph)
+        reps = np.asarray(graph.rep, dtype=np.int64)
+        self.pa, self.pb = points[reps[self.a]], points[reps[self.b]]
+        self.ra, self.rb = radii[reps[self.a]], radii[reps[self.b]]
+        mid = 0.5 * (self.pa + self.pb)
+        self.half = 0.5 * np.linalg.norm(self.pb - self.pa, axis=1)
+        self.hmax = float(self.half.max()) if len(self.half) else 0.0
+        self.kd = cKDTree(mid)
+
+    def locate(self, p, r, tolerance, eps):
+        """Segments that point p (radius r) lies on: (distance, a, b, t), nearest first."""
+        reach = max(tolerance * r, eps)
+        idx = np.asarray(self.kd.query_ball_point(p, self.hmax + reach), dtype=np.int64)
+        if not idx.size:
+            return []
+        pa, pb = self.pa[idx], self.pb[idx]
+        ab = pb - pa
+        den = np.einsum("ij,ij->i", ab, ab)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = np.where(den > 0, np.einsum("ij,ij->i", p - pa, ab) / den, 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        d = np.linalg.norm(pa + t[:, None] * ab - p, axis=1)
+        r_seg = (1 - t) * self.ra[idx] + t * self.rb[idx]
+        ok = d <= np.maximum(tolerance * np.minimum(r, r_seg), eps)
+        order = np.argsort(d[ok], kind="stable")
+        sel = idx[ok][order]
+        return [(float(dd), int(self.a[j]), int(self.b[j]), float(tt))
+                for dd, j, tt in zip(d[ok][order], sel, t[ok][order])]
+
+
+def _continues(graph, prev, loc):
+    """Whether location ``loc`` follows ``prev`` on the graph (shared or nearby nodes)."""
+    pa, pb = prev[1], prev[2]
+    a, b = loc[1], loc[2]
+    if {pa, pb} & {a, b}:
+        return True
+    return any(graph.near(x, y) for x in (pa, pb) for y in (a, b))
+
+
+def _walk(graph, locs, order):
+    """Longest run of points (in ``order``) that lie on the tree, each one's location
+    following the previous one's; returns the chosen locations."""
+    chosen = []
+    for i in order:
+        options = locs[i]
+        if not chosen:
+            pick = options[0] if options else None
+        else:
+            pick = next((o for o in options if _continues(graph, chosen[-1], o)), None)
+        if pick is None:
+            break
+        chosen.append(pick)
+    return chosen
+
+
+def _attach(loc, q, curve_points):
+    """Node of the segment ``loc`` through which point q joins: the end that makes the
+    path (along the segment from the located point, then straight to q) shortest."""
+    _, a, b, t = loc
+    pa, pb = curve_points(a), curve_points(b)
+    proj = pa + t * (pb - pa)
+    cost_a = np.linalg.norm(proj - pa) + np.linalg.norm(q - pa)
+    cost_b = np.linalg.norm(proj - pb) + np.linalg.norm(q - pb)
+    return a if cost_a <= cost_b else b
+
+
+def _merge_line(graph, node_of, cell, line_no, points, radii, tolerance, eps):
+    """Add one line of a soup (each line its own copy of the points) to the graph:
+    its start and its end, as far as they lie on the curve of the earlier lines,
+    merge into it; the points in between become a chain of new nodes."""
+    m = len(cell)
+    curve = _Curve(graph, points, radii)
+    locs = [curve.locate(points[p], radii[p], tolerance, eps) for p in cell]
+    prefix = _walk(graph, locs, range(m))
+    k = len(prefix)
+    suffix = _walk(graph, locs, range(m - 1, k - 1, -1)) if k < m else []
+    s = m - len(suffix)
+
+    def pos(node):
+        return points[graph.rep[node]]
+
+    def nearest_end(loc):
+        return loc[1] if loc[3] < 0.5 else loc[2]
+
+    for i, loc in zip(range(k), prefix):
+        node_of[cell[i]] = nearest_end(loc)
+    for i, loc in zip(range(m - 1, s - 1, -1), suffix):
+        node_of[cell[i]] = nearest_end(loc)
+    if k == s:
+        if 0 < k < m:   # the line lies on the tree but jumps between two places of it
+            a, b = nearest_end(prefix[-1]), nearest_end(suffix[-1])
+            if not _continues(graph, prefix[-1], suffix[-1]):
+                graph.add_edge(a, b)
+        return
+    prev = _attach(prefix[-1], points[cell[k]], pos) if k > 0 else -1
+    for i in range(k, s):
+        p = cell[i]
+        if node_of[p] >= 0:      # the same point id again within this line
+            node = node_of[p]
+        elif i > k and np.linalg.norm(points[p] - points[cell[i - 1]]) <= eps:
+            node = prev          # consecutive exact copy
+        else:
+            node = graph.add_node(p, line_no)
+        node_of[p] = node
+        if prev >= 0:
+            graph.add_edge(prev, node)
+        prev = node
+    if s < m:
+        graph.add_edge(prev, _attach(suffix[-1], points[cell[s - 1]], pos))
+
+
 def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=None,
                        forest="error", min_radius=None):
     """Build a :class:`~vesselvtk.VesselTree` from the line cells of a polydata.
@@ -229,8 +367,9 @@ def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=N
         Point id of the root. Default: see the module notes (the unique point no line
         enters, else the first point of the first line).
     tolerance : float, default: 0.05
-        Points of different lines closer than ``tolerance`` times the smaller of their
-        radii are merged (see the module notes). ``0`` merges only exact copies.
+        A point of a later line within ``tolerance`` times the radius of the earlier
+        lines as a curve (point to segment) merges into them (see the module notes).
+        ``0`` merges only points lying exactly on the earlier lines.
     source : str, optional
         File name for error messages.
     forest : {'error', 'largest'}, default: 'error'
@@ -299,50 +438,25 @@ def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=N
     span = np.ptp(points[used], axis=0).max() if used.size else 0.0
     eps = 1e-9 * max(span, 1.0)
 
-    # candidate coincident points for every used point (any line)
-    from scipy.spatial import cKDTree
-
-    kd = cKDTree(points[used])
-    reach = np.maximum(tolerance * radii[used], eps)
-    near_lists = kd.query_ball_point(points[used], r=reach)
-    slot = np.full(n_points, -1, dtype=np.int64)
-    slot[used] = np.arange(used.size)
-
     graph = _Graph()
     node_of = np.full(n_points, -1, dtype=np.int64)
 
-    def soft_match(p, line_no):
-        """Nearest node made by an earlier line that point p coincides with."""
-        best, best_d = -1, np.inf
-        for j in near_lists[slot[p]]:
-            q = used[j]
-            node = node_of[q]
-            if node < 0 or graph.line[node] >= line_no or q == p:
-                continue
-            d = float(np.linalg.norm(points[p] - points[q]))
-            if d <= max(tolerance * min(radii[p], radii[q]), eps) and d < best_d:
-                best, best_d = node, d
-        return best
-
     for line_no, cell in enumerate(cells):
+        if by_position and line_no > 0:
+            _merge_line(graph, node_of, cell, line_no, points, radii, tolerance, eps)
+            continue
+        # explicit connectivity (shared point ids), or the first line of a soup
         m = len(cell)
         hard = node_of[cell] >= 0
         match = np.where(hard, node_of[cell], -1)
-        if line_no > 0 and by_position:
-            for i in range(m):
-                if match[i] < 0:
-                    match[i] = soft_match(cell[i], line_no)
-        # prefix
         k = 0
-        while k < m and match[k] >= 0 and (k == 0 or hard[k] or graph.near(match[k - 1], match[k])):
-            if hard[k] and k > 0:
+        while k < m and hard[k]:
+            if k > 0:
                 graph.add_edge(match[k - 1], match[k])
             k += 1
-        # suffix (from the end, not into the prefix)
         s = m
-        while s - 1 >= k and match[s - 1] >= 0 and (
-                s == m or hard[s - 1] or graph.near(match[s], match[s - 1])):
-            if hard[s - 1] and s < m:
+        while s - 1 >= k and hard[s - 1]:
+            if s < m:
                 graph.add_edge(match[s - 1], match[s])
             s -= 1
         prev = match[k - 1] if k > 0 else -1
@@ -359,15 +473,8 @@ def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=N
             if prev >= 0:
                 graph.add_edge(prev, node)
             prev = node
-        if s < m:
-            if prev >= 0:
-                if k == s and k > 0 and not hard[s] and graph.near(prev, match[s]):
-                    pass     # prefix and suffix meet on the existing tree
-                else:
-                    graph.add_edge(prev, match[s])
-        for i in range(m):   # every point of the line now names its node
-            if node_of[cell[i]] < 0:
-                node_of[cell[i]] = match[i]
+        if s < m and prev >= 0:
+            graph.add_edge(prev, match[s])
 
     n_nodes = len(graph.adj)
     # number nodes by the smallest point id merged into each
