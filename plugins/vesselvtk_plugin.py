@@ -1,14 +1,28 @@
-"""ParaView plugin for vesselvtk: read vessel trees, build their exact distance field and
-surface, their 2D layout, and the wall distances to a tumour.
+"""ParaView plugin for vesselvtk: read vessel trees; build their exact distance field (by
+extent, so that ``mpirun -np N pvbatch`` builds one piece a rank), its zero surface, the
+convolution surface, the 2D layout, a branch table and the wall distances to a tumour.
 
-Load it in ParaView with Tools > Manage Plugins > Load New (this file), or in ``pvpython``
-with ``LoadPlugin("plugins/vesselvtk_plugin.py", remote=False, ns=globals())``. ParaView's
-Python must import ``vesselvtk`` and what it needs (pyvista, pyopencl with its PoCL):
-put the virtual environment's ``site-packages`` on ``PYTHONPATH`` and let OpenCL find the
-bundled PoCL (``OCL_ICD_VENDORS`` and ``LD_LIBRARY_PATH`` = ``site-packages/pyopencl/.libs``).
-pyvista needs VTK >= 9.3.1, that is ParaView >= 5.12; Debian's ParaView 5.11 (VTK 9.2)
-loads the plugin (after ``inspect.getargspec = inspect.getfullargspec``, which its
-``paraview.detail.pythonalgorithm`` still imports) but cannot import pyvista.
+Start ParaView with ``vesselvtk paraview [pvpython|pvbatch|paraview]`` (see
+``vesselvtk/cli/paraview.py``): it prepares what ParaView's Python lacks (pyvista for its
+VTK, pyopencl, PoCL) in the user's cache, puts this plugin on ``PV_PLUGIN_PATH`` and its
+proxies are then in ``paraview.simple`` (``VesselTreeReader``, ``VesselSDF``...). Loading
+the file by hand (Tools > Manage Plugins, or ``LoadPlugin(path, remote=False,
+ns=globals())``) works where ParaView's Python can import vesselvtk and, on ParaView 5.11
+with Python 3.11, where ``inspect.getargspec`` exists before ParaView reads any Python
+plugin (ParaView's own loader imports it; the launcher's ``sitecustomize.py`` provides it).
+
+The plugin itself, when it runs inside ParaView:
+
+* puts ``$VESSELVTK_PARAVIEW_SITE`` (set by the launcher) or the plugin's source tree on
+  ``sys.path`` if vesselvtk is not importable yet;
+* points the OpenCL ICD loader at the PoCL that ships in pyopencl's wheel
+  (``OCL_ICD_VENDORS``, a folder with an absolute-path ``pocl.icd`` plus the system's
+  vendors), unless ``OCL_ICD_VENDORS`` is already set;
+* keeps ParaView's output window when pyvista is imported (pyvista redirects VTK's output
+  window to Python logging on import, which hides every message and even ``print`` in
+  pvpython);
+* reports bad input (a malformed file, an empty input, bad parameters) as one error line
+  in ParaView's output window, naming the filter, and produces no output.
 
 Every class is a plain ``VTKPythonAlgorithmBase`` algorithm, so the same filters also run in
 a VTK pipeline without ParaView (the ParaView decorators are then no-ops):
@@ -20,25 +34,42 @@ a VTK pipeline without ParaView (the ParaView decorators are then no-ops):
 >>> r.Update(); r.GetOutputDataObject(0).GetNumberOfLines()                   # doctest: +SKIP
 1000
 
-Filters (the names ParaView shows): "Vessel Tree Reader" (.swc .tre .json; .vtp / .vtk
-centerlines open with ParaView's own readers and go through the filters below, which
-merge VMTK's overlapping centerlines), "Vessel SDF" (the signed distance volume: point
-arrays ``sdf`` and ``segment``), "Vessel Surface" (its zero level set), "Vessel Layout"
-(the 2D graph of Algorithm 1, linear or radial, with the HSV colours), "Vessel Risk" (input
-0 the tree, input 1 a tumour surface: per-edge cell arrays ``surface`` (wall distance) and
-``at_risk`` within a margin).
+Filters (the names ParaView shows, under the "vesselvtk" category):
+
+* "Vessel Tree Reader" (.swc .tre .json .vtp: VMTK centerlines are merged into one tree):
+  lines, point data ``Radius``, cell data ``segment``.
+* "Vessel SDF" (Resolution or Spacing, Padding, Device): the signed distance volume,
+  point arrays ``sdf`` and ``segment``. RequestInformation announces the whole extent;
+  RequestData returns the requested extent (with the ghost layers asked for).
+* "Vessel Surface" (the zero level set), "Vessel Convolution Surface" (Oeltze & Preim),
+  "Vessel Layout" (the 2D graph of Algorithm 1, linear or radial, weights), "Vessel Risk"
+  (input 1 a tumour surface: per-edge ``surface`` and ``at_risk`` within Margin), "Vessel
+  Branch Table" (a vtkTable, one row a branch).
+
+Under MPI the tree filters need the whole tree: they ask their inputs for piece 0 of 1 on
+every rank and produce their output on the first piece only (empty elsewhere), so nothing
+is drawn or written twice; Vessel SDF gives every rank its own extent.
 """
 
+import functools
+import importlib.util
 import inspect
+import os
+import sys
+from pathlib import Path
 
 if not hasattr(inspect, "getargspec"):  # Debian's ParaView 5.11 on Python 3.11
     inspect.getargspec = inspect.getfullargspec
 
 from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase  # noqa: E402
+from vtkmodules.vtkCommonCore import vtkOutputWindow  # noqa: E402
 
 try:
     from paraview.util.vtkAlgorithm import smdomain, smhint, smproperty, smproxy  # noqa: E402
+    IN_PARAVIEW = True
 except ImportError:  # plain VTK: the decorators do nothing
+    IN_PARAVIEW = False
+
     class _NoOp:
         def __getattr__(self, name):
             def factory(*args, **kwargs):
@@ -48,20 +79,108 @@ except ImportError:  # plain VTK: the decorators do nothing
     smproxy = smproperty = smdomain = smhint = _NoOp()
 
 paraview_plugin_name = "vesselvtk"
-paraview_plugin_version = "0.1"
+paraview_plugin_version = "0.2"
+
+
+# -- environment (only inside ParaView) -------------------------------------------------------
+def _ensure_importable():
+    """vesselvtk on sys.path: the launcher's folder, else this plugin's source tree."""
+    if importlib.util.find_spec("vesselvtk") is not None:
+        return
+    for cand in (os.environ.get("VESSELVTK_PARAVIEW_SITE"), str(Path(__file__).resolve().parents[1])):
+        if cand and (Path(cand) / "vesselvtk" / "__init__.py").is_file() and cand not in sys.path:
+            sys.path.insert(0, cand)
+            importlib.invalidate_caches()
+            return
+
+
+def _opencl_icd():
+    """OCL_ICD_VENDORS -> a folder with pyopencl's bundled PoCL (absolute path) and the
+    system's ICDs. ParaView's process has the system's ICD loader (libOpenCL.so.1) loaded
+    already; it reads the variable at the first clGetPlatformIDs, so setting it here, before
+    pyopencl is imported, is enough (LD_LIBRARY_PATH would have to be set before start)."""
+    if os.environ.get("OCL_ICD_VENDORS"):
+        return
+    spec = importlib.util.find_spec("pyopencl")
+    if spec is None or not spec.origin:
+        return
+    libs = Path(spec.origin).parent / ".libs"
+    pocl = sorted(libs.glob("libpocl*.so*"))
+    if not pocl:
+        return
+    site = os.environ.get("VESSELVTK_PARAVIEW_SITE")
+    base = Path(site).parent if site else Path(libs).parent.parent.parent
+    for folder in (base / "icd", Path.home() / ".cache" / "vesselvtk" / "icd"):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / "pocl.icd").write_text(str(pocl[0]) + "\n")
+            system = Path("/etc/OpenCL/vendors")
+            if system.is_dir():
+                for icd in system.glob("*.icd"):
+                    if icd.name != "pocl.icd":
+                        (folder / icd.name).write_text(icd.read_text())
+        except OSError:
+            continue
+        os.environ["OCL_ICD_VENDORS"] = str(folder)
+        return
+
+
+if IN_PARAVIEW:
+    _ensure_importable()
+    _opencl_icd()
+
+
+def _vv():
+    """The vesselvtk package, imported with pyvista so that ParaView keeps its output
+    window (pyvista's import sends VTK's messages to Python logging)."""
+    if "pyvista" not in sys.modules and IN_PARAVIEW:
+        window = vtkOutputWindow.GetInstance()
+        import pyvista  # noqa: F401
+        vtkOutputWindow.SetInstance(window)
+    import vesselvtk
+
+    return vesselvtk
+
+
+def _report(text):
+    """One error line in ParaView's output window (stderr in pvpython / pvbatch)."""
+    vtkOutputWindow.GetInstance().DisplayErrorText(text + "\n")
+
+
+def _guarded(method):
+    """A pipeline pass that reports a bad input as one line naming the filter (and keeps it
+    in ``error_message``) instead of a traceback; the pass then fails (returns 0)."""
+    @functools.wraps(method)
+    def run(self, request, inInfo, outInfo):
+        try:
+            self.error_message = None
+            return method(self, request, inInfo, outInfo)
+        except (ValueError, RuntimeError, OSError, MemoryError, KeyError, TypeError) as err:
+            self.error_message = f"{self.label}: {err}"
+            _report(self.error_message)
+            return 0
+    return run
+
+
+def _sddp():
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
+
+    return vtkStreamingDemandDrivenPipeline
 
 
 def _tree(poly):
     """A VesselTree from the input polydata (lines + a radius array)."""
-    import vesselvtk as vv
-
+    vv = _vv()
     if poly is None or poly.GetNumberOfPoints() == 0:
-        raise RuntimeError("vesselvtk: the input has no points")
+        raise ValueError("the input tree has no points")
     return vv.VesselTree.from_polydata(poly)
 
 
 class _Algorithm(VTKPythonAlgorithmBase):
-    """What every filter here shares: property setters and the data in and out."""
+    """What every filter here shares: property setters, whole inputs, the data out."""
+
+    label = "vesselvtk"
+    error_message = None
 
     def _set(self, name, value):
         if getattr(self, name, None) != value:
@@ -74,17 +193,48 @@ class _Algorithm(VTKPythonAlgorithmBase):
 
         return vtkPolyData.GetData(inInfo[port], 0)
 
+    def RequestUpdateExtent(self, request, inInfo, outInfo):
+        # the whole tree (and the whole tumour surface) on every rank
+        sddp = _sddp()
+        for port in range(self.GetNumberOfInputPorts()):
+            for k in range(inInfo[port].GetNumberOfInformationObjects()):
+                info = inInfo[port].GetInformationObject(k)
+                info.Set(sddp.UPDATE_PIECE_NUMBER(), 0)
+                info.Set(sddp.UPDATE_NUMBER_OF_PIECES(), 1)
+                info.Set(sddp.UPDATE_NUMBER_OF_GHOST_LEVELS(), 0)
+        return 1
+
+    @staticmethod
+    def _first_piece(outInfo):
+        info = outInfo.GetInformationObject(0)
+        sddp = _sddp()
+        return (not info.Has(sddp.UPDATE_PIECE_NUMBER())
+                or info.Get(sddp.UPDATE_PIECE_NUMBER()) <= 0)
+
     def _output(self, outInfo, data):
         self.GetOutputData(outInfo, 0).ShallowCopy(data)
         return 1
 
 
+def _grid_kwargs(resolution, spacing, padding, device):
+    kw = {"resolution": int(resolution)}
+    if spacing > 0:
+        kw["spacing"] = float(spacing)
+    if padding >= 0:
+        kw["padding"] = float(padding)
+    if device:
+        kw["device"] = device
+    return kw
+
+
 @smproxy.reader(name="VesselTreeReader", label="Vessel Tree Reader",
-                extensions="swc tre json", file_description="Vessel tree (vesselvtk)")
+                extensions="swc tre json vtp", file_description="Vessel tree (vesselvtk)")
 class VesselTreeReader(_Algorithm):
-    """SWC, TubeTK .tre or vesselvtk JSON to polydata (one line a vessel edge, point data
-    ``Radius``, cell data ``segment``), with vesselvtk's checks (a bad file raises a message
-    naming its line)."""
+    """SWC, TubeTK .tre, vesselvtk JSON or VTP centerlines (VMTK's overlapping centerlines
+    are merged) to polydata: one line a vessel edge, point data ``Radius``, cell data
+    ``segment``; a bad file gives a message naming its line."""
+
+    label = "Vessel Tree Reader"
 
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=0, nOutputPorts=1,
@@ -93,16 +243,16 @@ class VesselTreeReader(_Algorithm):
 
     @smproperty.stringvector(name="FileName")
     @smdomain.filelist()
-    @smhint.filechooser(extensions="swc tre json", file_description="Vessel tree")
+    @smhint.filechooser(extensions="swc tre json vtp", file_description="Vessel tree")
     def SetFileName(self, name):
         self._set("_filename", name)
 
+    @_guarded
     def RequestData(self, request, inInfo, outInfo):
-        import vesselvtk as vv
-
         if not self._filename:
-            raise RuntimeError("Vessel Tree Reader: no file name")
-        return self._output(outInfo, vv.read_tree(self._filename).to_polydata())
+            raise ValueError("no file name")
+        # without CAN_HANDLE_PIECE_REQUEST the executive runs this for piece 0 only
+        return self._output(outInfo, _vv().read_tree(self._filename).to_polydata())
 
 
 @smproxy.filter(name="VesselSDF", label="Vessel SDF")
@@ -110,44 +260,126 @@ class VesselTreeReader(_Algorithm):
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
 class VesselSDF(_Algorithm):
     """The exact signed distance volume of the tree (vesselvtk.SkeletonSDF, OpenCL): point
-    arrays ``sdf`` (negative inside) and ``segment`` (nearest edge id)."""
+    arrays ``sdf`` (negative inside) and ``segment`` (nearest edge id). Streams by extent:
+    RequestInformation announces the whole extent of the grid, RequestData returns the
+    requested extent (plus the ghost layers asked for, marked in ``vtkGhostType``)."""
+
+    label = "Vessel SDF"
 
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, nOutputPorts=1,
                                         outputType="vtkImageData")
-        self._resolution = 128
-        self._volume = None
+        self._resolution, self._spacing, self._padding, self._device = 128, 0.0, -1.0, ""
+        self._key = None
+        self._sdf = None
+        self.last_extent = None
 
     @smproperty.intvector(name="Resolution", default_values=128)
-    @smdomain.intrange(min=8, max=512)
+    @smdomain.intrange(min=8, max=1024)
     def SetResolution(self, n):
         self._set("_resolution", int(n))
 
+    @smproperty.doublevector(name="Spacing", default_values=0.0)
+    @smdomain.doublerange(min=0.0, max=100.0)
+    def SetSpacing(self, h):
+        """Voxel size in data units; 0 uses Resolution."""
+        self._set("_spacing", float(h))
+
+    @smproperty.doublevector(name="Padding", default_values=-1.0)
+    @smdomain.doublerange(min=-1.0, max=100.0)
+    def SetPadding(self, p):
+        """Margin around the tree; -1 is the default (twice the largest radius)."""
+        self._set("_padding", float(p))
+
+    @smproperty.stringvector(name="Device", default_values="")
+    def SetDevice(self, d):
+        """OpenCL device (a substring of its platform or name); empty: the default."""
+        self._set("_device", str(d or ""))
+
     def _build(self, inInfo):
-        import vesselvtk as vv
+        """The whole grid's SkeletonSDF for the current input and properties (cached)."""
+        poly = self._input(inInfo)
+        key = (poly.GetMTime() if poly is not None else None, self._resolution,
+               self._spacing, self._padding, self._device)
+        if self._sdf is None or key != self._key:
+            self._sdf = None
+            tree = _tree(poly)
+            kw = _grid_kwargs(self._resolution, self._spacing, self._padding, self._device)
+            self._sdf = _vv().SkeletonSDF(tree, **kw)
+            self._key = key
+        return self._sdf
 
-        tree = _tree(self._input(inInfo))
-        self._volume = vv.SkeletonSDF(tree, resolution=self._resolution).volume
-
+    @_guarded
     def RequestInformation(self, request, inInfo, outInfo):
-        # the grid follows the tree: bring the input up to date and build the volume here,
-        # so that the output's extent, origin and spacing are known downstream
+        # the grid follows the tree: bring the (whole) input up to date first
         from vtkmodules.vtkCommonDataModel import vtkDataObject
-        from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
+        from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm
 
-        self.GetInputAlgorithm(0, 0).Update()
-        self._build(inInfo)
-        v = self._volume
+        sddp = _sddp()
+        self.GetInputAlgorithm(0, 0).UpdatePiece(0, 1, 0)
+        sdf = self._build(inInfo)
+        nx, ny, nz = sdf.dims
         info = outInfo.GetInformationObject(0)
-        info.Set(sddp.WHOLE_EXTENT(), *v.GetExtent())
-        info.Set(vtkDataObject.ORIGIN(), *v.GetOrigin())
-        info.Set(vtkDataObject.SPACING(), *v.GetSpacing())
+        info.Set(sddp.WHOLE_EXTENT(), 0, nx - 1, 0, ny - 1, 0, nz - 1)
+        info.Set(vtkDataObject.ORIGIN(), *sdf.origin)
+        info.Set(vtkDataObject.SPACING(), *sdf.spacing)
+        info.Set(vtkAlgorithm.CAN_PRODUCE_SUB_EXTENT(), 1)
         return 1
 
+    @_guarded
     def RequestData(self, request, inInfo, outInfo):
-        if self._volume is None:
-            self._build(inInfo)
-        return self._output(outInfo, self._volume)
+        import numpy as np
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        from vtkmodules.vtkCommonDataModel import vtkImageData
+
+        sddp = _sddp()
+        sdf = self._build(inInfo)
+        nx, ny, nz = sdf.dims
+        whole = (0, nx - 1, 0, ny - 1, 0, nz - 1)
+        info = outInfo.GetInformationObject(0)
+        ext = tuple(info.Get(sddp.UPDATE_EXTENT())) if info.Has(sddp.UPDATE_EXTENT()) else whole
+        ext = tuple(max(ext[2 * a], 0) if b == 0 else min(ext[2 * a + 1], whole[2 * a + 1])
+                    for a in range(3) for b in range(2))
+        self.last_extent = ext
+        out = vtkImageData.GetData(outInfo)
+        out.Initialize()
+        if any(ext[2 * a] > ext[2 * a + 1] for a in range(3)):  # an empty request
+            return 1
+        out.SetExtent(*ext)
+        out.SetOrigin(*sdf.origin)
+        out.SetSpacing(*sdf.spacing)
+        vol = sdf.volume
+        sl = (slice(ext[4], ext[5] + 1), slice(ext[2], ext[3] + 1), slice(ext[0], ext[1] + 1))
+        for name in ("sdf", "segment"):
+            full = np.asarray(vol.point_data[name]).reshape(nz, ny, nx)
+            arr = numpy_to_vtk(np.ascontiguousarray(full[sl]).ravel(), deep=1)
+            arr.SetName(name)
+            out.GetPointData().AddArray(arr)
+        out.GetPointData().SetActiveScalars("sdf")
+        ghosts = info.Get(sddp.UPDATE_NUMBER_OF_GHOST_LEVELS()) or 0
+        if ghosts > 0:
+            self._mark_ghosts(out, ext, whole, ghosts)
+        return 1
+
+    @staticmethod
+    def _mark_ghosts(out, ext, whole, ghosts):
+        """The executive grew the piece by ``ghosts`` layers on every side inside the whole
+        extent; the cells of those layers are marked DUPLICATECELL in ``vtkGhostType``."""
+        import numpy as np
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        from vtkmodules.vtkCommonDataModel import vtkDataSetAttributes as attrs
+
+        inside = []
+        for a in range(3):
+            lo = ext[2 * a] + (ghosts if ext[2 * a] > whole[2 * a] else 0)
+            hi = ext[2 * a + 1] - (ghosts if ext[2 * a + 1] < whole[2 * a + 1] else 0)
+            cells = np.arange(ext[2 * a], max(ext[2 * a + 1], ext[2 * a] + 1))
+            inside.append((cells >= lo) & (cells < max(hi, lo + 1)))
+        mask = inside[2][:, None, None] & inside[1][None, :, None] & inside[0][None, None, :]
+        ghost = np.where(mask, 0, attrs.DUPLICATECELL).astype(np.uint8)
+        arr = numpy_to_vtk(ghost.ravel(), deep=1)
+        arr.SetName(attrs.GhostArrayName())
+        out.GetCellData().AddArray(arr)
 
 
 @smproxy.filter(name="VesselSurface", label="Vessel Surface")
@@ -157,21 +389,78 @@ class VesselSurface(_Algorithm):
     """The zero level set of the exact distance (SkeletonSDF.to_mesh): a closed triangle
     surface with point array ``segment``."""
 
+    label = "Vessel Surface"
+
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, nOutputPorts=1,
                                         outputType="vtkPolyData")
-        self._resolution = 128
+        self._resolution, self._spacing, self._device = 128, 0.0, ""
 
     @smproperty.intvector(name="Resolution", default_values=128)
-    @smdomain.intrange(min=8, max=512)
+    @smdomain.intrange(min=8, max=1024)
     def SetResolution(self, n):
         self._set("_resolution", int(n))
 
-    def RequestData(self, request, inInfo, outInfo):
-        import vesselvtk as vv
+    @smproperty.doublevector(name="Spacing", default_values=0.0)
+    @smdomain.doublerange(min=0.0, max=100.0)
+    def SetSpacing(self, h):
+        """Voxel size in data units; 0 uses Resolution."""
+        self._set("_spacing", float(h))
 
-        sdf = vv.SkeletonSDF(_tree(self._input(inInfo)), resolution=self._resolution)
+    @smproperty.stringvector(name="Device", default_values="")
+    def SetDevice(self, d):
+        self._set("_device", str(d or ""))
+
+    @_guarded
+    def RequestData(self, request, inInfo, outInfo):
+        if not self._first_piece(outInfo):
+            return 1
+        kw = _grid_kwargs(self._resolution, self._spacing, -1.0, self._device)
+        sdf = _vv().SkeletonSDF(_tree(self._input(inInfo)), **kw)
         return self._output(outInfo, sdf.to_mesh())
+
+
+@smproxy.filter(name="VesselConvolutionSurface", label="Vessel Convolution Surface")
+@smproperty.input(name="Input", port_index=0)
+@smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+class VesselConvolutionSurface(_Algorithm):
+    """The convolution surface of the tree (Oeltze & Preim; vesselvtk.convolution_surface),
+    point array ``segment``: the comparison reference of the seed paper's Fig. 7."""
+
+    label = "Vessel Convolution Surface"
+
+    def __init__(self):
+        VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, nOutputPorts=1,
+                                        outputType="vtkPolyData")
+        self._resolution, self._spacing, self._iso = 128, 0.0, 0.5
+
+    @smproperty.intvector(name="Resolution", default_values=128)
+    @smdomain.intrange(min=8, max=1024)
+    def SetResolution(self, n):
+        self._set("_resolution", int(n))
+
+    @smproperty.doublevector(name="Spacing", default_values=0.0)
+    @smdomain.doublerange(min=0.0, max=100.0)
+    def SetSpacing(self, h):
+        self._set("_spacing", float(h))
+
+    @smproperty.doublevector(name="Iso", default_values=0.5)
+    @smdomain.doublerange(min=0.01, max=0.99)
+    def SetIso(self, v):
+        self._set("_iso", float(v))
+
+    @_guarded
+    def RequestData(self, request, inInfo, outInfo):
+        if not self._first_piece(outInfo):
+            return 1
+        tree = _tree(self._input(inInfo))
+        kw = {"resolution": self._resolution, "iso": self._iso}
+        if self._spacing > 0:
+            kw["spacing"] = self._spacing
+        return self._output(outInfo, _vv().convolution_surface(tree, **kw))
+
+
+_WEIGHTS = ("reduced", "nodes", "distance")
 
 
 @smproxy.filter(name="VesselLayout", label="Vessel Layout")
@@ -181,10 +470,12 @@ class VesselLayout(_Algorithm):
     """The 2D graph of the tree's branching (Algorithm 1 of the seed paper): one line a tree
     edge, cell data ``segment`` and ``rgb`` (the HSV colours that link it to the 3D view)."""
 
+    label = "Vessel Layout"
+
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, nOutputPorts=1,
                                         outputType="vtkPolyData")
-        self._radial = 0
+        self._radial, self._weights, self._point = 0, 0, (0.0, 0.0, 0.0)
 
     @smproperty.xml("""<IntVectorProperty name="Radial" command="SetRadial"
                         number_of_elements="1" default_values="0">
@@ -194,10 +485,34 @@ class VesselLayout(_Algorithm):
     def SetRadial(self, radial):
         self._set("_radial", int(radial))
 
-    def RequestData(self, request, inInfo, outInfo):
-        import vesselvtk as vv
+    @smproperty.xml("""<IntVectorProperty name="Weights" command="SetWeights"
+                        number_of_elements="1" default_values="0">
+                        <EnumerationDomain name="enum">
+                          <Entry value="0" text="reduced tree nodes"/>
+                          <Entry value="1" text="tree nodes"/>
+                          <Entry value="2" text="closeness to Reference Point"/>
+                        </EnumerationDomain>
+                        <Documentation>The subtree weight that shares out the range: node
+                        counts of the reduced tree (the paper), of the full tree, or the
+                        closeness to a point (Fig. 12).</Documentation></IntVectorProperty>""")
+    def SetWeights(self, w):
+        w = int(w)
+        if not 0 <= w < len(_WEIGHTS):
+            raise ValueError(f"Vessel Layout: Weights must be 0, 1 or 2, got {w}")
+        self._set("_weights", w)
 
-        layout = vv.layout_tree(_tree(self._input(inInfo)))
+    @smproperty.doublevector(name="ReferencePoint", default_values=[0.0, 0.0, 0.0])
+    def SetReferencePoint(self, x, y, z):
+        self._set("_point", (float(x), float(y), float(z)))
+
+    @_guarded
+    def RequestData(self, request, inInfo, outInfo):
+        if not self._first_piece(outInfo):
+            return 1
+        tree = _tree(self._input(inInfo))
+        weights = _WEIGHTS[self._weights]
+        kw = {"reference_point": self._point} if weights == "distance" else {}
+        layout = _vv().layout_tree(tree, weights=weights, **kw)
         return self._output(outInfo, layout.to_polydata("radial" if self._radial else "linear"))
 
 
@@ -210,6 +525,8 @@ class VesselRisk(_Algorithm):
     """The tree with per-edge cell arrays ``surface`` (vessel wall to the surface of input 1,
     e.g. a tumour; negative inside it) and ``at_risk`` (closer than Margin)."""
 
+    label = "Vessel Risk"
+
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=2, nOutputPorts=1,
                                         outputType="vtkPolyData")
@@ -220,11 +537,45 @@ class VesselRisk(_Algorithm):
     def SetMargin(self, m):
         self._set("_margin", float(m))
 
+    @_guarded
     def RequestData(self, request, inInfo, outInfo):
+        if not self._first_piece(outInfo):
+            return 1
         from vesselvtk.analysis import risk_polydata
 
         tree = _tree(self._input(inInfo, 0))
         surface = self._input(inInfo, 1)
         if surface is None or surface.GetNumberOfPoints() == 0:
-            raise RuntimeError("Vessel Risk: the surface (input 1) is empty")
+            raise ValueError("the surface (input 1) is empty")
         return self._output(outInfo, risk_polydata(tree, surfaces=[surface], margin=self._margin))
+
+
+@smproxy.filter(name="VesselBranchTable", label="Vessel Branch Table")
+@smproperty.input(name="Input", port_index=0)
+@smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+class VesselBranchTable(_Algorithm):
+    """One row a branch (VesselTree.branch_table): start and end node, edge count,
+    length, chord, tortuosity, mean and minimum radius, Strahler order, parent branch."""
+
+    label = "Vessel Branch Table"
+
+    def __init__(self):
+        VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, nOutputPorts=1,
+                                        outputType="vtkTable")
+
+    @_guarded
+    def RequestData(self, request, inInfo, outInfo):
+        if not self._first_piece(outInfo):
+            return 1
+        import numpy as np
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        from vtkmodules.vtkCommonDataModel import vtkTable
+
+        table = _tree(self._input(inInfo)).branch_table()
+        out = vtkTable.GetData(outInfo)
+        out.Initialize()
+        for name, values in table.items():
+            arr = numpy_to_vtk(np.ascontiguousarray(values), deep=1)
+            arr.SetName(name)
+            out.AddColumn(arr)
+        return 1

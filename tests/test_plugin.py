@@ -1,18 +1,16 @@
 """The ParaView plugin's algorithms in a plain VTK pipeline (ParaView's decorators are then
-no-ops), and loaded in ParaView's pvpython where that is installed (skipped otherwise)."""
+no-ops): every filter's output equals the library's, Vessel SDF returns the extent asked
+for, bad input is one error line naming the filter. ParaView itself: tests/test_paraview.py."""
 
 from __future__ import annotations
 
 import importlib.util
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import pyvista as pv
+from vtkmodules.vtkCommonDataModel import vtkDataSetAttributes
 
 import vesselvtk as vv
 
@@ -34,111 +32,155 @@ def swc(tmp_path_factory):
     return path
 
 
-def _reader(vp, path):
+@pytest.fixture(scope="module")
+def reader(vp, swc):
     r = vp.VesselTreeReader()
-    r.SetFileName(str(path))
+    r.SetFileName(str(swc))
     r.Update()
     return r
 
 
-def test_reader_and_filters_in_a_vtk_pipeline(vp, swc):
-    tree = vv.read_tree(swc)
-    r = _reader(vp, swc)
-    poly = pv.wrap(r.GetOutputDataObject(0))
-    assert poly.n_lines == tree.n_edges and "Radius" in poly.point_data
+def _run(alg, reader, **props):
+    for name, value in props.items():
+        getattr(alg, f"Set{name}")(*np.atleast_1d(value))
+    alg.SetInputConnection(0, reader.GetOutputPort())
+    alg.Update()
+    assert alg.error_message is None, alg.error_message
+    return pv.wrap(alg.GetOutputDataObject(0))
 
+
+def test_reader_equals_read_tree(reader, swc):
+    tree = vv.read_tree(swc)
+    poly = pv.wrap(reader.GetOutputDataObject(0))
+    ref = tree.to_polydata()
+    assert poly.n_lines == tree.n_edges == 60
+    np.testing.assert_array_equal(poly.points, ref.points)
+    np.testing.assert_array_equal(poly.point_data["Radius"], ref.point_data["Radius"])
+    np.testing.assert_array_equal(poly.cell_data["segment"], ref.cell_data["segment"])
+
+
+def test_sdf_whole_and_sub_extents(vp, reader, swc):
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
+
+    tree = vv.read_tree(swc)
+    s = vp.VesselSDF()
+    img = _run(s, reader, Resolution=40, Padding=3.0)
+    ref = vv.SkeletonSDF(tree, resolution=40, padding=3.0).volume
+    assert img.dimensions == ref.dimensions
+    np.testing.assert_allclose(img.origin, ref.origin)
+    for name in ("sdf", "segment"):
+        np.testing.assert_array_equal(img.point_data[name], ref.point_data[name])
+    nx, ny, nz = ref.dimensions
+    assert tuple(s.GetOutputInformation(0).Get(sddp.WHOLE_EXTENT())) == (0, nx - 1, 0, ny - 1,
+                                                                         0, nz - 1)
+    # a sub-extent (a fresh filter: VTK keeps a larger output that contains the request)
+    ext = (3, nx - 5, 2, ny - 1, 6, 17)
     s = vp.VesselSDF()
     s.SetResolution(40)
-    s.SetInputConnection(r.GetOutputPort())
-    s.Update()
-    img = pv.wrap(s.GetOutputDataObject(0))
-    ref = vv.SkeletonSDF(tree, resolution=40).volume
-    assert img.dimensions == ref.dimensions
-    np.testing.assert_allclose(img.point_data["sdf"], ref.point_data["sdf"])
-    info = s.GetOutputInformation(0)
-    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
-    assert tuple(info.Get(sddp.WHOLE_EXTENT())) == ref.extent
+    s.SetPadding(3.0)
+    s.SetInputConnection(reader.GetOutputPort())
+    s.UpdateExtent(ext)
+    sub = pv.wrap(s.GetOutputDataObject(0))
+    assert tuple(sub.extent) == ext and s.last_extent == ext
+    full = np.asarray(ref.point_data["sdf"]).reshape(nz, ny, nx)
+    np.testing.assert_array_equal(np.asarray(sub.point_data["sdf"]).reshape(12, ny - 2, nx - 7),
+                                  full[6:18, 2:, 3:nx - 4])
+    # pieces 0 and 1 of 2, with a ghost layer: they overlap by one plane more than
+    # without, the extra layer's cells are marked as duplicates, the values are the whole's
+    exts, cells = [], []
+    for piece in (0, 1):
+        s = vp.VesselSDF()
+        s.SetResolution(40)
+        s.SetPadding(3.0)
+        s.SetInputConnection(reader.GetOutputPort())
+        s.UpdatePiece(piece, 2, 1)
+        out = s.GetOutputDataObject(0)
+        e = out.GetExtent()
+        exts.append(e)
+        sl = (slice(e[4], e[5] + 1), slice(e[2], e[3] + 1), slice(e[0], e[1] + 1))
+        np.testing.assert_array_equal(pv.wrap(out).point_data["sdf"], full[sl].ravel())
+        ghost = out.GetCellData().GetArray(vtkDataSetAttributes.GhostArrayName())
+        g = np.array([ghost.GetValue(i) for i in range(ghost.GetNumberOfTuples())])
+        cells.append((g == 0).sum())
+        assert 0 < (g == vtkDataSetAttributes.DUPLICATECELL).sum() < g.size
+    axis = next(a for a in range(3) if exts[0][2 * a + 1] < nx - 1 + (ny - nx) * (a == 1)
+                + (nz - nx) * (a == 2))
+    assert exts[0][2 * axis + 1] - exts[1][2 * axis] == 2, exts   # 1 shared + 1 ghost plane
+    assert sum(cells) == (nx - 1) * (ny - 1) * (nz - 1)          # the own cells tile the grid
+    # the spacing property
+    img = _run(vp.VesselSDF(), reader, Spacing=2.5)
+    ref = vv.SkeletonSDF(tree, spacing=2.5).volume
+    np.testing.assert_array_equal(img.point_data["sdf"], ref.point_data["sdf"])
 
-    m = vp.VesselSurface()
-    m.SetResolution(40)
-    m.SetInputConnection(r.GetOutputPort())
-    m.Update()
-    assert pv.wrap(m.GetOutputDataObject(0)).n_cells > 100
 
-    lay = vp.VesselLayout()
-    lay.SetRadial(1)
-    lay.SetInputConnection(r.GetOutputPort())
-    lay.Update()
-    lp = pv.wrap(lay.GetOutputDataObject(0))
-    assert lp.n_lines == tree.n_edges and "rgb" in lp.cell_data
+def test_surfaces_layout_table_equal_the_library(vp, reader, swc):
+    tree = vv.read_tree(swc)
+    m = _run(vp.VesselSurface(), reader, Resolution=40)
+    ref = vv.SkeletonSDF(tree, resolution=40).to_mesh()
+    np.testing.assert_array_equal(m.points, ref.points)
+    np.testing.assert_array_equal(m.point_data["segment"], ref.point_data["segment"])
 
+    c = _run(vp.VesselConvolutionSurface(), reader, Resolution=40)
+    cref = vv.convolution_surface(tree, resolution=40)
+    assert c.n_cells == cref.n_cells > 100
+    np.testing.assert_allclose(c.points, cref.points, atol=1e-5)
+
+    for radial, weights, mode in ((0, 0, "linear"), (1, 1, "radial")):
+        lp = _run(vp.VesselLayout(), reader, Radial=radial, Weights=weights)
+        lref = vv.layout_tree(tree, weights=("reduced", "nodes")[weights]).to_polydata(mode)
+        np.testing.assert_array_equal(lp.points, lref.points)
+        np.testing.assert_array_equal(lp.cell_data["rgb"], lref.cell_data["rgb"])
+        np.testing.assert_array_equal(lp.cell_data["segment"], lref.cell_data["segment"])
+    point = np.asarray(tree.points)[10]
+    lp = _run(vp.VesselLayout(), reader, Weights=2, ReferencePoint=point)
+    lref = vv.layout_tree(tree, weights="distance", reference_point=point).to_polydata()
+    np.testing.assert_array_equal(lp.points, lref.points)
+
+    t = vp.VesselBranchTable()
+    t.SetInputConnection(reader.GetOutputPort())
+    t.Update()
+    table = t.GetOutputDataObject(0)
+    ref = tree.branch_table()
+    assert table.GetNumberOfColumns() == len(ref) and table.GetNumberOfRows() == len(ref["branch"])
+    for name, values in ref.items():
+        col = table.GetColumnByName(name)
+        got = np.array([col.GetValue(i) for i in range(col.GetNumberOfTuples())])
+        np.testing.assert_array_equal(got, values)
+
+
+def test_risk_equals_surface_distance(vp, reader, swc):
+    from vesselvtk.analysis import surface_distance
+
+    tree = vv.read_tree(swc)
     ball = pv.Sphere(radius=10.0, center=np.asarray(tree.points).mean(0))
     risk = vp.VesselRisk()
     risk.SetMargin(5.0)
-    risk.SetInputConnection(0, r.GetOutputPort())
+    risk.SetInputConnection(0, reader.GetOutputPort())
     risk.SetInputDataObject(1, ball)
     risk.Update()
     out = pv.wrap(risk.GetOutputDataObject(0))
-    from vesselvtk.analysis import surface_distance
     d = surface_distance(tree, ball)
     seg = np.asarray(out.cell_data["segment"])
     np.testing.assert_allclose(out.cell_data["surface"], d[seg])
     assert np.array_equal(out.cell_data["at_risk"] > 0, d[seg] < 5.0)
+    assert ball.n_points == pv.Sphere(radius=10.0).n_points  # the input is untouched
 
 
-def test_reader_error_names_the_file(vp, tmp_path):
+def test_bad_input_is_one_error_naming_the_filter(vp, tmp_path):
     bad = tmp_path / "bad.swc"
     bad.write_text("1 1 0 0 0 1 -1\n2 1 0 0 nan 1 1\n")
     r = vp.VesselTreeReader()
     r.SetFileName(str(bad))
-    with pytest.raises(Exception, match="bad.swc"):
-        r.RequestData(None, None, None)
+    r.Update()
+    assert r.error_message.startswith("Vessel Tree Reader: ")
+    assert "bad.swc:2" in r.error_message and "non-finite" in r.error_message
+    assert r.GetOutputDataObject(0).GetNumberOfPoints() == 0
 
-
-def _paraview_vtk():
-    """(pvpython, its VTK version) or None."""
-    exe = shutil.which("pvpython")
-    if exe is None:
-        return None
-    res = subprocess.run([exe, "-c", "import vtkmodules; print(vtkmodules.__version__)"],
-                         capture_output=True, text=True, timeout=120)
-    try:
-        return exe, tuple(int(v) for v in res.stdout.strip().split(".")[:3])
-    except ValueError:
-        return None
-
-
-PARAVIEW = _paraview_vtk()
-
-
-@pytest.mark.skipif(PARAVIEW is None or PARAVIEW[1] < (9, 3, 1),
-                    reason="needs ParaView's pvpython with VTK >= 9.3.1 (pyvista's minimum; "
-                           "Debian's ParaView 5.11 has VTK 9.2)")
-def test_plugin_loads_in_paraview(swc, tmp_path):
-    site = next(p for p in sys.path if p.endswith("site-packages"))
-    libs = Path(site) / "pyopencl" / ".libs"
-    script = tmp_path / "s.py"
-    script.write_text(f"""
-import inspect, sys
-if not hasattr(inspect, "getargspec"):
-    inspect.getargspec = inspect.getfullargspec
-sys.path.append({str(Path(__file__).resolve().parents[1])!r})
-sys.path.append({site!r})
-from paraview.simple import *
-LoadPlugin({str(PLUGIN)!r}, remote=False, ns=globals())
-r = VesselTreeReader(FileName={str(swc)!r})
-lay = VesselLayout(Input=r)
-lay.UpdatePipeline()
-print("LINES", servermanager.Fetch(lay).GetNumberOfLines())
-s = VesselSDF(Input=r)
-s.Resolution = 40
-s.UpdatePipeline()
-print("DIMS", servermanager.Fetch(s).GetDimensions())
-""")
-    env = dict(os.environ, OCL_ICD_VENDORS=str(libs),
-               LD_LIBRARY_PATH=f"{libs}:{os.environ.get('LD_LIBRARY_PATH', '')}")
-    res = subprocess.run([PARAVIEW[0], str(script)], capture_output=True, text=True,
-                         timeout=300, env=env)
-    assert "LINES 60" in res.stdout, res.stdout[-2000:] + res.stderr[-2000:]
-    dims = vv.SkeletonSDF(vv.read_tree(swc), resolution=40).dims
-    assert f"DIMS {tuple(dims)}" in res.stdout, res.stdout[-2000:] + res.stderr[-2000:]
+    empty = pv.PolyData()
+    s = vp.VesselSDF()
+    s.SetInputDataObject(0, empty)
+    s.Update()
+    assert s.error_message == "Vessel SDF: the input tree has no points"
+    lay = vp.VesselLayout()
+    with pytest.raises(ValueError, match="Weights must be 0, 1 or 2, got 7"):
+        lay.SetWeights(7)
