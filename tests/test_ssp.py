@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from vesselvtk.testing import scene_camera, synthetic_gbuffer
-from vesselvtk.render.ssp import (ScreenSpaceParameterization, estimate_period, parameterize,
-                                  ssp_energy, ssp_reference)
+from vesselvtk.render.ssp import ScreenSpaceParameterization, estimate_period, parameterize
+from vesselvtk.render.ssp_reference import ssp_energy, ssp_reference
 
 
 def circ(a):
