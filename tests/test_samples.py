@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import filecmp
-import time
 
 import numpy as np
 import pytest
@@ -35,10 +34,11 @@ def written(tmp_path_factory):
 
 
 def test_counts_and_speed():
-    start = time.perf_counter()
+    # pytest asserts no wall-clock time: the cost is in benchmarks/bench_scale.py; here
+    # the value that the speed depends on, the number of terminals joined (n_edges // 6)
     t = liver_tree(1000)
-    assert time.perf_counter() - start < 2.0  # well under 1 s on a normal machine
     assert t.n_edges == 1000
+    assert 50 <= (t.kind == vv.NodeKind.LEAF).sum() <= 1000 // 6
     for n in (12, 50, 333, 2000):
         assert liver_tree(n, seed=3).n_edges == n
     with pytest.raises(ValueError):

@@ -45,7 +45,7 @@ import numpy as np
 
 from .tree import VesselTree
 
-__all__ = ["liver_sdf", "liver_tree", "liver_scene", "tumour_spheres", "sample_path",
+__all__ = ["liver_sdf", "liver_tree", "large_liver_tree", "liver_scene", "tumour_spheres", "sample_path",
            "write_samples", "SAMPLE_FILES", "ROOT_RADIUS", "LEAF_RADIUS", "MURRAY_EXPONENT",
            "EDGE_LENGTH", "HILUM"]
 
@@ -461,6 +461,309 @@ def _murray_radii(points, parents, g=MURRAY_EXPONENT):
                 hi = mid
         r = radii_for(0.5 * (lo + hi))
     return np.round(r, 4)
+
+
+# --------------------------------------------------------------------------------------
+# whole-organ trees: a second generator, O(n log n)
+
+
+def _domain_points(rng, inside, m, margin):
+    """``m`` points uniform in the growth domain (rejection sampling in its box)."""
+    lo = np.array([-110.0, -80.0, -65.0])
+    hi = np.array([110.0, 85.0, 65.0])
+    out, have = [], 0
+    while have < m:
+        cand = rng.uniform(lo, hi, size=(5 * (m - have) + 64, 3))
+        keep = cand[inside(cand, margin)][: m - have]
+        out.append(keep)
+        have += len(keep)
+    return np.concatenate(out)
+
+
+def _split_clusters(rng, pts, split):
+    """Recursive spatial bisection of the terminals, one level of the cluster tree at a time.
+
+    Every cluster of two or more terminals is cut across its longest extent; the first
+    ``k`` terminals along that axis (``k / size`` uniform in ``split``) form its first
+    child. Returns per cluster: parent, size, centroid, the terminal of a one-terminal
+    cluster (else -1), and the two children (-1 for a leaf cluster). Cluster ids are
+    parents-first.
+    """
+    m = len(pts)
+    lab = np.zeros(m, np.int64)
+    parent, size, cent = [np.array([-1])], [np.array([m])], [pts.mean(axis=0)[None]]
+    n_clusters = 1
+    kids = []
+    active = np.arange(m)  # terminals of clusters with >= 2 terminals
+    while active.size:
+        la = lab[active]
+        order = np.lexsort((active, la))  # group by cluster (stable by terminal id)
+        act, la = active[order], la[order]
+        start = np.flatnonzero(np.r_[True, la[1:] != la[:-1]])
+        cl = la[start]
+        cnt = np.diff(np.r_[start, len(act)])
+        p = pts[act]
+        ext = np.maximum.reduceat(p, start, axis=0) - np.minimum.reduceat(p, start, axis=0)
+        axis = np.argmax(ext, axis=1)
+        key = p[np.arange(len(act)), np.repeat(axis, cnt)]
+        grp = np.repeat(np.arange(len(cl)), cnt)
+        order = np.lexsort((act, key, grp))
+        act = act[order]
+        rank = np.arange(len(act)) - np.repeat(start, cnt)
+        frac = rng.uniform(split[0], split[1], size=len(cl))
+        k = np.clip(np.rint(frac * cnt), 1, cnt - 1).astype(np.int64)
+        first = rank < np.repeat(k, cnt)
+        left = n_clusters + 2 * np.arange(len(cl))
+        new_lab = np.repeat(left, cnt) + (~first)
+        lab[act] = new_lab
+        nn = 2 * len(cl)
+        csize = np.empty(nn, np.int64)
+        csize[0::2], csize[1::2] = k, cnt - k
+        sums = np.zeros((nn, 3))
+        np.add.at(sums, new_lab - n_clusters, pts[act])
+        parent.append(np.repeat(cl, 2))
+        size.append(csize)
+        cent.append(sums / csize[:, None])
+        kids.append(np.stack([cl, left, left + 1], axis=1))
+        n_clusters += nn
+        active = act[csize[new_lab - n_clusters + nn] >= 2]
+    parent = np.concatenate(parent)
+    size = np.concatenate(size)
+    cent = np.concatenate(cent)
+    children = np.full((n_clusters, 2), -1, np.int64)
+    for kk in kids:
+        children[kk[:, 0]] = kk[:, 1:]
+    term = np.full(n_clusters, -1, np.int64)
+    term[lab] = np.arange(m)  # the final label of every terminal is its one-terminal cluster
+    return parent, size, cent, term, children
+
+
+def _push_out_of_spheres(x, centres, radii):
+    """Move points that lie inside any sphere radially onto its surface (nearest first)."""
+    if centres is None:
+        return x
+    x = x.copy()
+    for c, r in zip(centres, radii):
+        v = x - c
+        d = np.linalg.norm(v, axis=1)
+        bad = d < r
+        if bad.any():
+            x[bad] = c + v[bad] / np.maximum(d[bad], 1e-9)[:, None] * r
+    return x
+
+
+def _murray_radii_reduced(bparent, kids, depth, arc, first_arc, g=MURRAY_EXPONENT):
+    """Vectorised :func:`_murray_radii` on the reduced tree (branches parents-first).
+
+    ``arc[b]``: edge length summed over branch ``b``; ``first_arc[b]``: the same less its
+    first edge (the arc from the branch's first node to its end). Returns the radius at
+    each branch's end node and ``beta``.
+    """
+    nb = len(bparent)
+    levels = [np.flatnonzero(depth == d) for d in range(int(depth.max()), -1, -1)]
+    inner = [lv[kids[lv, 0] >= 0] for lv in levels]
+
+    def ends(beta):
+        r_end = np.full(nb, LEAF_RADIUS)
+        r_first = np.zeros(nb)
+        for lv, inn in zip(levels, inner):
+            if inn.size:
+                r1 = r_first[kids[inn, 0]]
+                r2 = r_first[kids[inn, 1]]
+                r_end[inn] = (r1 ** g + r2 ** g) ** (1.0 / g)
+            r_first[lv] = r_end[lv] + beta * first_arc[lv]
+        return r_end
+
+    def root(beta):  # the root node continues the first branch: r = r_end + beta * arc
+        return ends(beta)[0] + beta * arc[0]
+
+    lo, hi = 0.0, 0.2
+    r0 = root(lo)
+    if r0 >= ROOT_RADIUS:
+        # so many leaves that Murray's law alone makes the root thicker than ROOT_RADIUS:
+        # no taper, thinner leaves (all radii scale with the leaf radius)
+        return ends(0.0) * (ROOT_RADIUS / r0), 0.0
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        if root(mid) < ROOT_RADIUS:
+            lo = mid
+        else:
+            hi = mid
+    beta = 0.5 * (lo + hi)
+    return ends(beta), beta
+
+
+def large_liver_tree(n_edges: int = 100_000, *, seed: int = 0, avoid_tumours: bool = True,
+                     split: tuple = (0.3, 0.7)) -> VesselTree:
+    """A deterministic portal-vein-like tree of up to millions of edges, in O(n log n).
+
+    The whole-organ companion of :func:`liver_tree` (which joins terminals one by one
+    and is quadratic): the same kind of tree, grown top-down instead of by
+    constrained joins.
+
+    1. ``n_edges // 6`` terminals uniform in the liver (outside the tumours, 3 mm
+       inside the domain of :func:`liver_tree`), as :func:`liver_tree` has.
+    2. Recursive spatial bisection: a cluster of terminals is cut across its longest
+       extent at a random fraction (uniform in ``split``) of its terminals, so the tree
+       is binary and unbalanced as vascular trees are. The first cluster (all terminals)
+       bifurcates at the portal bifurcation behind the hilum root; every other cluster
+       bifurcates halfway from its parent's bifurcation to its centroid (pushed out of the
+       tumours), a one-terminal cluster ends at its terminal.
+    3. Branches become the Hermite curves of :func:`liver_tree` (same tangents, same
+       wiggle, a straight chord where the curve would leave the liver), cut into edges
+       allotted by largest remainders: **exactly** ``n_edges`` edges.
+    4. Radii as in :func:`liver_tree`: ``LEAF_RADIUS`` leaves, exact Murray
+       (``MURRAY_EXPONENT``) at every branch node, a linear taper along branches with
+       ``beta`` bisected to make the root ``ROOT_RADIUS``; computed level by level on the
+       reduced tree. Past about 8000 edges Murray's law alone would make the root thicker
+       than ``ROOT_RADIUS`` (1667 leaves of 0.3 mm): then there is no taper and all leaves
+       share the smaller radius that gives the root ``ROOT_RADIUS`` (0.12 mm at 10^5
+       edges), as capillary-scale models do.
+
+    Every step is vectorised over a level of the cluster tree (about 2 log2 of the number
+    of terminals levels), so the cost grows as n log n: 10^5 edges in about a second,
+    10^6 in about 15 s on one core. Nothing is shipped as a file.
+
+    Parameters
+    ----------
+    n_edges : int, default: 100000
+        The number of edges (the tree has ``n_edges + 1`` nodes); at least 12.
+    seed : int, default: 0
+        Seed of ``np.random.default_rng``; the same seed gives the same tree.
+    avoid_tumours : bool, default: True
+        Keep terminals out of the tumours of ``tumour_spheres(seed)`` (with a 4 mm
+        margin) and bifurcations out of the tumours themselves.
+    split : (float, float), default: (0.3, 0.7)
+        Range of the fraction of a cluster's terminals that go to its first child
+        (``(0.5, 0.5)``: balanced).
+
+    Returns
+    -------
+    VesselTree
+        Parents-first node ids (the branches in breadth-first order of the cluster
+        tree, each branch's nodes consecutive); point data ``type`` (SWC: 1 root, 3 rest).
+
+    Raises
+    ------
+    ValueError
+        For ``n_edges < 12`` or a ``split`` range outside (0, 1).
+
+    Examples
+    --------
+    >>> from vesselvtk.samples import large_liver_tree
+    >>> tree = large_liver_tree(3000)
+    >>> tree.n_edges, tree.is_binary, round(float(tree.radii[tree.root]), 3)
+    (3000, True, 5.0)
+    """
+    n_edges = int(n_edges)
+    if n_edges < 12:
+        raise ValueError(f"n_edges must be at least 12, got {n_edges}")
+    s0, s1 = (float(v) for v in split)
+    if not 0.0 < s0 <= s1 < 1.0:
+        raise ValueError(f"split must be a range inside (0, 1), got {split}")
+    rng = np.random.default_rng([seed, 15])
+    if avoid_tumours:
+        centres, radii_t = tumour_spheres(seed)
+    else:
+        centres, radii_t = None, None
+
+    def inside(p, margin):
+        return _domain_sdf(p, centres, radii_t, 4.0) < -margin
+
+    def in_liver(p, margin):
+        return liver_sdf(p) < -margin
+
+    n_leaves = max(2, n_edges // 6)
+    terminals = _domain_points(rng, inside, n_leaves, 3.0)
+    cpar, csize, cent, cterm, ckids = _split_clusters(rng, terminals, (s0, s1))
+    nc = len(cpar)
+    # bifurcation positions, parents first (cluster ids are)
+    x = np.empty((nc, 3))
+    x[0] = _PORTAL_BIFURCATION
+    leaf = csize == 1
+    x[leaf] = terminals[cterm[leaf]]
+    order = np.flatnonzero(~leaf)[1:]
+    # parents-first levels of the inner clusters: the parent of a level is on an earlier one
+    depth = np.zeros(nc, np.int64)
+    depth[1:] = -1
+    todo = np.arange(1, nc)
+    while todo.size:
+        ready = depth[cpar[todo]] >= 0
+        depth[todo[ready]] = depth[cpar[todo[ready]]] + 1
+        todo = todo[~ready]
+    for d in range(1, int(depth[order].max(initial=0)) + 1):
+        lv = order[depth[order] == d]
+        xp = x[cpar[lv]]
+        q = xp + 0.5 * (cent[lv] - xp)
+        x[lv] = _push_out_of_spheres(q, centres, None if radii_t is None else radii_t + 1.0)
+    # the reduced tree: node 0 the hilum, reduced node c + 1 the end of cluster c's branch
+    bpar = np.r_[-1, cpar + 1]
+    bpar[1] = 0
+    pos = np.concatenate([HILUM[None], x])
+    nb = nc  # branches: one per cluster, branch c ends at reduced node c + 1
+    a_pos = pos[bpar[1:]]
+    b_pos = pos[1:]
+    chord = b_pos - a_pos
+    ell = np.linalg.norm(chord, axis=1)
+    c_dir = chord / np.maximum(ell, 1e-12)[:, None]
+    k_edges = _allot(ell, n_edges)
+    # tangents as liver_tree: t0 along 0.55 (parent chord) + chord, t1 towards the children
+    d_in = np.where((cpar >= 0)[:, None], c_dir[np.maximum(cpar, 0)], c_dir)
+    t0 = 0.55 * d_in + c_dir
+    t0 /= np.maximum(np.linalg.norm(t0, axis=1), 1e-12)[:, None]
+    inner = ckids[:, 0] >= 0
+    kid_sum = np.zeros((nb, 3))
+    kid_sum[inner] = c_dir[ckids[inner, 0]] + c_dir[ckids[inner, 1]]
+    ks = kid_sum / np.maximum(np.linalg.norm(kid_sum, axis=1), 1e-12)[:, None]
+    t1 = np.where(inner[:, None], c_dir + 0.5 * ks, c_dir)
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1), 1e-12)[:, None]
+    side = np.cross(c_dir, rng.normal(size=(nb, 3)))
+    side /= np.maximum(np.linalg.norm(side, axis=1), 1e-12)[:, None]
+    amp = np.minimum(0.05 * ell, 2.5) * rng.normal(size=nb)
+    amp[k_edges == 1] = 0.0
+    # all edge end points at once: branch of each new node and its parameter u = i / k
+    bi = np.repeat(np.arange(nb), k_edges)
+    first = np.zeros(nb + 1, np.int64)
+    np.cumsum(k_edges, out=first[1:])
+    step = np.arange(len(bi)) - first[bi] + 1
+    u = (step / k_edges[bi])[:, None]
+    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+    h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+    L = ell[bi][:, None]
+    curve = (h00 * a_pos[bi] + h10 * t0[bi] * L + h01 * b_pos[bi] + h11 * t1[bi] * L
+             + np.sin(np.pi * u) * amp[bi][:, None] * side[bi])
+    straight = a_pos[bi] + u * chord[bi]
+    interior = step < k_edges[bi]
+    bad = np.zeros(len(bi), bool)
+    bad[interior] = ~in_liver(curve[interior], 0.3)
+    bad_branch = np.zeros(nb, bool)
+    np.logical_or.at(bad_branch, bi, bad)
+    curve[bad_branch[bi]] = straight[bad_branch[bi]]
+    if centres is not None:  # chords may still cut a tumour: push those points out of it
+        curve[interior] = _push_out_of_spheres(curve[interior], centres, radii_t + 1.0)
+    points = np.round(np.concatenate([HILUM[None], curve]), 3)
+    # parents: node ids 1 + first[b] .. first[b] + k[b]; branch b ends at first[b] + k[b]
+    end_id = first[1:]
+    parents = np.arange(-1, len(points) - 1, dtype=np.int64)
+    start_par = np.where(cpar >= 0, end_id[np.maximum(cpar, 0)], 0)
+    parents[1 + first[:-1]] = start_par
+    # radii
+    edge_len = np.zeros(len(points))
+    edge_len[1:] = np.linalg.norm(points[1:] - points[parents[1:]], axis=1)
+    arc = np.bincount(bi, weights=edge_len[1:], minlength=nb)
+    first_arc = arc - edge_len[1 + first[:-1]]
+    r_end, beta = _murray_radii_reduced(cpar, ckids, depth, arc, first_arc)
+    # arc from each node to its branch's end: (branch arc) - (cumulative arc up to the node)
+    cum = np.cumsum(edge_len[1:])
+    before = np.r_[0.0, cum][first[:-1]]  # arc of all earlier branches
+    to_end = arc[bi] - (cum - before[bi])
+    radii = np.empty(len(points))
+    radii[1:] = r_end[bi] + beta * to_end
+    radii[0] = r_end[0] + beta * arc[0]
+    radii = np.round(radii, 4)
+    types = np.full(len(points), 3, dtype=np.int64)
+    types[0] = 1
+    return VesselTree(points, radii, parents, point_data={"type": types})
 
 
 # --------------------------------------------------------------------------------------
