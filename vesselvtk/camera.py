@@ -227,11 +227,16 @@ class Camera:
         ((2, 4, 3), True)
         """
         w, h = self.size
-        j, i = np.meshgrid(np.arange(h, dtype=float), np.arange(w, dtype=float), indexing="ij")
-        near = self.unproject(i, j, np.zeros_like(i))
-        far = self.unproject(i, j, np.ones_like(i))
-        d = far - near
-        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        inv = np.linalg.inv(self.view_projection)
+        x = 2.0 * (np.arange(w) + 0.5) / w - 1.0
+        y = 2.0 * (np.arange(h) + 0.5) / h - 1.0
+        # homogeneous points are affine in the NDC x and y: one outer sum per plane
+        rows = (x[None, :, None] * inv[:, 0] + y[:, None, None] * inv[:, 1])   # (h, w, 4)
+        near = rows + (inv[:, 3] - inv[:, 2])
+        far = rows + (inv[:, 3] + inv[:, 2])
+        near = near[..., :3] / near[..., 3:]
+        d = far[..., :3] / far[..., 3:] - near
+        d /= np.sqrt(np.einsum("...c,...c->...", d, d))[..., None]
         return near, d
 
     def depth_of_distance(self, origins, directions, t) -> np.ndarray:

@@ -112,14 +112,18 @@ def _check_params(k, push, pull_h):
     return k
 
 
-def _as_inputs(values, weights, dtype):
-    values = np.asarray(values)
-    weights = np.asarray(weights)
+def _check_shapes(values, weights):
     if values.ndim not in (2, 3):
         raise ValueError(f"values must be (H, W) or (H, W, C), got shape {values.shape}")
     if weights.shape != values.shape[:2]:
         raise ValueError(f"weights must have shape {values.shape[:2]} (that of values' first "
                          f"two axes), got {weights.shape}")
+
+
+def _as_inputs(values, weights, dtype):
+    values = np.asarray(values)
+    weights = np.asarray(weights)
+    _check_shapes(values, weights)
     scalar = values.ndim == 2
     g = values.reshape(values.shape[:2] + (-1,)).astype(dtype, copy=True)
     w = np.clip(np.nan_to_num(weights.astype(dtype, copy=True), nan=0.0), 0.0, 1.0)
@@ -402,6 +406,20 @@ class PullPush:
         self.events = evs
         return evs
 
+    def io_buffers(self):
+        """Device buffers (values, weights, positions or None) of this pyramid's shape for
+        one-shot callers (:func:`pull_push`), allocated on first use and kept."""
+        if getattr(self, "_io", None) is None:
+            import pyopencl as cl
+            h, w = self.shapes[0]
+            mf = cl.mem_flags
+            ctx = self.rt.context
+            self._io = (cl.Buffer(ctx, mf.READ_WRITE, 4 * h * w * self.channels),
+                        cl.Buffer(ctx, mf.READ_WRITE, 4 * h * w),
+                        cl.Buffer(ctx, mf.READ_ONLY, 4 * h * w * self.npos) if self.npos
+                        else None)
+        return self._io
+
     def kernel_ms(self):
         """Device time of the last :meth:`run`, in milliseconds (event profiling)."""
         from vesselvtk.cl import profile_ms
@@ -467,25 +485,35 @@ def pull_push(values, weights, k=1.0, push="bspline", pull_h="sum", *, positions
     """
     import pyopencl as cl
 
-    g, w, scalar = _as_inputs(values, weights, np.float32)
+    # The kernels clamp the weights to [0, 1] (NaN counts as 0) and never read a value
+    # under zero weight, so the host only converts to float32 (no copy when it already is).
+    values = np.asarray(values)
+    weights = np.asarray(weights)
+    _check_shapes(values, weights)
+    scalar = values.ndim == 2
+    g_in = np.ascontiguousarray(values, dtype=np.float32).reshape(values.shape[:2] + (-1,))
+    w_in = np.ascontiguousarray(weights, dtype=np.float32)
     npos = 0
-    pbuf = None
-    pp = None
+    pos = None
     if positions is not None:
         pos = np.ascontiguousarray(positions, dtype=np.float32)
         pos = pos.reshape(pos.shape[:2] + (-1,))
-        if pos.shape[:2] != w.shape:
-            raise ValueError(f"positions must have shape {w.shape} + (P,), got {pos.shape}")
+        if pos.shape[:2] != w_in.shape:
+            raise ValueError(f"positions must have shape {w_in.shape} + (P,), got {pos.shape}")
         npos = pos.shape[2]
-    pp = _cached(w.shape, g.shape[2], k, push, pull_h, npos, eps)
-    mf = cl.mem_flags
-    ctx = pp.rt.context
-    gbuf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(g))
-    wbuf = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(w))
+    pp = _cached(w_in.shape, g_in.shape[2], k, push, pull_h, npos, eps)
+    q = pp.queue
+    g = np.empty(g_in.shape, np.float32)
+    w = np.empty(w_in.shape, np.float32)
+    # one upload and one read-back into the pyramid's kept buffers (the vector kernels need
+    # the device's 64-byte alignment, which numpy's arrays do not promise)
+    gbuf, wbuf, pbuf = pp.io_buffers()
+    cl.enqueue_copy(q, gbuf, g_in, is_blocking=False)
+    cl.enqueue_copy(q, wbuf, w_in, is_blocking=False)
     if npos:
-        pbuf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pos)
-    pp.run(gbuf, wbuf, positions=pbuf)
-    cl.enqueue_copy(pp.queue, g, gbuf)
-    cl.enqueue_copy(pp.queue, w, wbuf)
-    pp.queue.finish()
+        cl.enqueue_copy(q, pbuf, pos, is_blocking=False)
+    pp.run(gbuf, wbuf, positions=pbuf if npos else None, wait=False)
+    cl.enqueue_copy(q, g, gbuf, is_blocking=False)
+    cl.enqueue_copy(q, w, wbuf, is_blocking=False)
+    q.finish()
     return (g[..., 0] if scalar else g), w

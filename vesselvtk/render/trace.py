@@ -40,6 +40,11 @@ _FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float
            ("normal", np.float32, 3), ("segment", np.int32, 1), ("dmin", np.float32, 1),
            ("dmin_t", np.float32, 1), ("contour_dmin", np.float32, 1),
            ("contour_t", np.float32, 1), ("steps", np.int32, 1))
+# the G-buffer arrays that gbuffer_finish (kernels/gbuffer.cl) writes
+_GBUFFER = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float32, 3),
+            ("mask", np.uint8, 1), ("dmin", np.float32, 1), ("dmin_t", np.float32, 1),
+            ("dmin_position", np.float32, 3), ("contour_dmin", np.float32, 1),
+            ("contour_t", np.float32, 1), ("contour_position", np.float32, 3))
 _BIG = 1.0e38
 _KERNELS = ("cast", "grid", "tile", "pixel")
 GRID_NEAR = 0.5  # kernel "grid": exact steps where the cell bound is below this many |h|
@@ -332,6 +337,7 @@ class Tracer:
         self.camera_buffer = self._cam_buf  # the frame's camera_coefficients (shading reads it)
         self.camera = None
         self.last_event = None
+        self._finish_bufs = None
 
     def run(self, camera, wait_for=None):
         """Enqueue one frame for ``camera`` (anything :func:`as_camera` takes); returns the
@@ -435,38 +441,46 @@ class Tracer:
         return out
 
     def gbuffer(self):
-        """The last frame as a ``pyvista.ImageData`` (w x h x 1, spacing 1), see :func:`trace`."""
+        """The last frame as a ``pyvista.ImageData`` (w x h x 1, spacing 1), see :func:`trace`.
+
+        The arrays are assembled on the device (``gbuffer_finish`` in ``kernels/gbuffer.cl``:
+        background values, the closest-approach points on each pixel's ray) and only copied
+        here; positions become world coordinates in float64.
+        """
+        import pyopencl as cl
         import pyvista as pv
 
-        a = self.read()
         w, h = self.size
+        n = w * h
+        rt, q = self.runtime, self.runtime.queue
+        if self._finish_bufs is None:
+            mf = cl.mem_flags
+            self._finish_bufs = {name: (cl.Buffer(rt.context, mf.WRITE_ONLY | mf.ALLOC_HOST_PTR,
+                                                  np.dtype(dt).itemsize * k * n), dt, k)
+                                 for name, dt, k in _GBUFFER}
+            self._kfinish = rt.kernel(rt.program("gbuffer.cl"), "gbuffer_finish")
+        b, o = self.buffers, self._finish_bufs
+        ev = self._kfinish(q, (w, h), None, np.int32(w), np.int32(h), self._cam_buf,
+                           np.float32(1e37), b["segment"], b["depth"], b["t"], b["position"],
+                           b["dmin"], b["dmin_t"], b["contour_dmin"], b["contour_t"],
+                           *(o[name][0] for name, _, _ in _GBUFFER), wait_for=[self.last_event])
         img = pv.ImageData(dimensions=(w, h, 1))
-        big = np.float32(1e37)
-        seg = a["segment"]
-        hit = seg >= 0
-        t = np.where(hit, a["t"], np.inf).astype(np.float32)
-        img.point_data["depth"] = np.where(hit, a["depth"], 1.0).astype(np.float32)
-        img.point_data["t"] = t
-        img.point_data["position"] = a["position"]
-        img.point_data["normal"] = a["normal"]
-        img.point_data["segment"] = seg
-        img.point_data["mask"] = hit.astype(np.uint8)
-        o, d = self.camera.rays()
-        o = o.reshape(-1, 3)
-        d = d.reshape(-1, 3)
-        for key, tkey, out, pout in (("dmin", "dmin_t", "dmin", "dmin_position"),
-                                     ("contour_dmin", "contour_t", "contour_dmin",
-                                      "contour_position")):
-            dm = a[key]
-            tm = a[tkey].astype(np.float64)
-            valid = dm < big
-            img.point_data[out] = np.where(valid, dm, np.inf).astype(np.float32)
-            img.point_data[tkey] = np.where(valid, tm, np.inf).astype(np.float32)
-            p = o + np.where(valid, tm, np.nan)[:, None] * d
-            img.point_data[pout] = p
-        img.point_data["steps"] = a["steps"]
+        host = {}
+        for name, src, dt, k in [(nm, o[nm][0], dt, k) for nm, dt, k in _GBUFFER] + \
+                [(nm, b[nm], dt, k) for nm, dt, k in _FIELDS if nm in ("normal", "segment",
+                                                                     "steps")]:
+            arr = np.empty((n, k) if k > 1 else n, dt)
+            cl.enqueue_copy(q, arr, src, wait_for=[ev], is_blocking=False)
+            host[name] = arr
+        q.finish()
+        origin = np.asarray(self.sdf.origin, np.float64)
+        for name in ("position", "dmin_position", "contour_position"):
+            host[name] = host[name] + origin          # float64 world (NaN stays NaN)
+        for name in ("depth", "t", "position", "normal", "segment", "mask", "dmin", "dmin_t",
+                     "dmin_position", "contour_dmin", "contour_t", "contour_position", "steps"):
+            img.point_data[name] = host[name]
         img.set_active_scalars("depth")
-        img.field_data["camera"] = camera_coefficients(self.camera, self.sdf.origin)
+        img.field_data["camera"] = self._cam_host.copy()
         return img
 
     @property
