@@ -141,11 +141,21 @@ def test_reference_image(small_tree):
     check(sdf, small_tree)
 
 
-def test_volume_cached_and_saved(small_tree, tmp_path):
+def test_volume_is_a_copy_and_saved(small_tree, tmp_path):
+    """`sdf.volume` hands out a copy: changing it changes neither the SDF's later volumes
+    nor what the tracer reads."""
     import pyvista as pv
     sdf = SkeletonSDF(small_tree, resolution=32)
     vol = sdf.volume
-    assert sdf.volume is vol
+    before = np.array(vol.point_data["sdf"])
+    vol.point_data["sdf"][:] = 99.0
+    vol.point_data["extra"] = np.zeros(vol.n_points)
+    vol.origin = (1.0, 2.0, 3.0)
+    again = sdf.volume
+    assert again is not vol and "extra" not in again.point_data
+    assert np.array_equal(np.asarray(again.point_data["sdf"]), before)
+    assert np.allclose(again.origin, sdf.origin)
+    vol = again
     assert vol.point_data["sdf"].dtype == np.float32
     assert vol.point_data["segment"].dtype == np.int32
     assert set(np.unique(vol.point_data["segment"])) <= set(np.asarray(small_tree.parents).nonzero()[0]) | set(range(1, 60))
@@ -262,8 +272,9 @@ def test_portable_kernel_path(small_tree, monkeypatch):
 
 
 def test_zero_copy_volume_and_peak_memory(tmp_path):
-    """The volume wraps the device memory (no copy); peak memory of a 256^3-class build
-    stays below 3x the output volume (measured in a fresh process)."""
+    """The volume is a copy of the device memory (changing it cannot change the SDF the
+    tracer reads); peak memory of a 256^3-class build with that copy stays below 3x the
+    output volume (measured in a fresh process)."""
     import subprocess
     import sys
     import textwrap
@@ -279,14 +290,15 @@ def test_zero_copy_volume_and_peak_memory(tmp_path):
         vol = sdf.volume
         after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
         out = 8 * sdf.n_voxels
-        shared = np.shares_memory(vol.point_data["sdf"], sdf._host[0]) if sdf.runtime.is_cpu else True
-        print(after - before, out, int(shared))
+        shared = np.shares_memory(vol.point_data["sdf"], sdf._host[0]) if sdf.runtime.is_cpu else False
+        vol.point_data["sdf"][:] = 0
+        print(after - before, out, int(shared) + 2 * int(float(sdf.volume["sdf"].min()) < 0))
     """) % str(os.path.dirname(__file__))
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                          cwd=os.path.dirname(os.path.dirname(__file__)))
     assert res.returncode == 0, res.stderr[-2000:]
-    grow, out, shared = (int(v) for v in res.stdout.split()[-3:])
-    assert shared == 1
+    grow, out, flags = (int(v) for v in res.stdout.split()[-3:])
+    assert flags == 2                       # not shared; the SDF unchanged by the change
     assert grow <= 3 * out, (grow / out)
 
 

@@ -61,7 +61,7 @@ import weakref
 
 import numpy as np
 
-from .cl import get_runtime, profile_ms
+from .cl import DeviceMemoryError, get_runtime, gib, profile_ms
 from .geometry import exact_sdf, tree_segments
 
 __all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
@@ -69,7 +69,7 @@ __all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
 CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
 
 
-class VolumeTooLargeError(MemoryError, ValueError):
+class VolumeTooLargeError(DeviceMemoryError):
     """The requested volume would not fit in memory; raised before anything is allocated."""
 
 
@@ -109,21 +109,6 @@ def segment_records(a, b, ra, rb, ids, origin):
     return rec
 
 
-def _available_memory():
-    """Bytes of host memory available now (MemAvailable), or None if unknown."""
-    try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
 def _aligned_empty(n, dtype, align=4096):
     """An uninitialised 1D array whose data starts on an ``align``-byte boundary."""
     dtype = np.dtype(dtype)
@@ -140,10 +125,6 @@ def _release(event, keep):
     except Exception:  # noqa: BLE001 - at interpreter exit the context may be gone
         pass
     del keep
-
-
-def _gib(n):
-    return f"{n / 2**30:.1f} GiB"
 
 
 class SkeletonSDF:
@@ -320,23 +301,16 @@ class SkeletonSDF:
     def _check_memory(self, device):
         need = self.memory_estimate()
         nvox = self.n_voxels
-        where = f"SkeletonSDF with dims {self.dims} ({nvox:,} voxels) needs {_gib(need)}"
-        avail = _available_memory()
-        if avail is not None and need > 0.8 * avail:
-            raise VolumeTooLargeError(f"{where}, but only {_gib(avail)} of memory is available; "
-                                      "lower the resolution or increase the spacing")
+        what = f"SkeletonSDF with dims {self.dims} ({nvox:,} voxels)"
+        where = f"{what} needs {gib(need)}"
         if nvox >= 2**31 - 64:
             raise VolumeTooLargeError(f"{where}: more than 2^31 voxels is not supported")
         if self._box_info[2] >= 2**32:
             raise VolumeTooLargeError(f"{where}: the segments' boxes cover more than 2^32 cells")
         if max(self.cell_dims) > 1024:
             raise VolumeTooLargeError(f"{where}: at most {CELL * 1024} voxels per axis")
-        # device limits, checked without creating a context
-        dev = get_runtime(device).device
-        if need > 0.9 * dev.global_mem_size or 4 * nvox > dev.max_mem_alloc_size:
-            raise VolumeTooLargeError(f"{where}, more than the device {dev.name.strip()!r} "
-                                      f"allows ({_gib(dev.global_mem_size)}, at most "
-                                      f"{_gib(dev.max_mem_alloc_size)} per buffer)")
+        get_runtime(device).check_memory(what, need, 4 * nvox, error=VolumeTooLargeError,
+                                         hint="lower the resolution or increase the spacing")
 
     # -- device build ----------------------------------------------------------------------
     @property
@@ -497,14 +471,13 @@ class SkeletonSDF:
 
     @property
     def arrays(self):
-        """``(sdf, segment)`` as flat numpy arrays in VTK order (views of the mapped buffers
-        on a CPU device)."""
-        return self.volume.point_data["sdf"], self.volume.point_data["segment"]
+        """``(sdf, segment)`` as flat numpy arrays in VTK order: copies, as :attr:`volume`."""
+        sdf, seg = self._read()
+        return sdf.copy(), seg.copy()
 
-    @property
-    def volume(self):
-        """pyvista.ImageData with point data ``sdf`` (float32, negative inside) and
-        ``segment`` (int32 edge id); computed on the device, read back once and cached."""
+    def _image(self):
+        """The cached ImageData over the mapped device memory, for this module's own reads
+        (never handed out: :attr:`volume` copies it)."""
         if self._volume is None:
             import pyvista as pv
             sdf, seg = self._read()
@@ -515,6 +488,17 @@ class SkeletonSDF:
             img.set_active_scalars("sdf")
             self._volume = img
         return self._volume
+
+    @property
+    def volume(self):
+        """pyvista.ImageData with point data ``sdf`` (float32, negative inside) and
+        ``segment`` (int32 edge id), computed on the device.
+
+        A new deep copy on every access, so that changing it (its arrays, origin or added
+        arrays) never changes this SDF, whose device buffers the tracer keeps reading; keep
+        the returned image rather than asking again in a loop.
+        """
+        return self._image().copy(deep=True)
 
     def to_mesh(self, level=0.0):
         """The zero level set (or the ``level`` offset surface) as a ``pyvista.PolyData``.
@@ -534,7 +518,7 @@ class SkeletonSDF:
 
     def save(self, filename):
         """Write :attr:`volume` to a VTK image file (``.vti``)."""
-        self.volume.save(str(filename))
+        self._image().save(str(filename))
         return filename
 
     def points(self):
@@ -661,7 +645,7 @@ def sdf_mesh(sdf_or_volume, level=0.0):
     >>> mesh.point_data["segment"][:3]                          # doctest: +SKIP
     pyvista_ndarray([1, 1, 1], dtype=int32)
     """
-    img = getattr(sdf_or_volume, "volume", sdf_or_volume)
+    img = sdf_or_volume._image() if isinstance(sdf_or_volume, SkeletonSDF) else sdf_or_volume
     mesh = img.contour([float(level)], scalars="sdf", method="flying_edges",
                        compute_normals=True, compute_scalars=False)
     if "segment" in img.point_data and mesh.n_points:

@@ -18,6 +18,9 @@ from .errors import TreeError
 
 __all__ = ["VesselTree", "ReducedTree", "NodeKind", "DEFAULT_MIN_RADIUS_FRACTION"]
 
+# the largest |coordinate| and radius accepted: squares of distances stay finite in float32
+MAX_COORDINATE = 1e15
+
 #: Radii of 0 are raised to this fraction of the smallest positive radius of the tree
 #: (or to 1e-3 data units where every radius is 0), with a warning that counts them.
 DEFAULT_MIN_RADIUS_FRACTION = 0.5
@@ -146,9 +149,17 @@ class VesselTree:
         bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
         if bad.size:
             raise self._error("non-finite coordinates", bad)
+        bad = np.flatnonzero(np.abs(points).max(axis=1) > MAX_COORDINATE)
+        if bad.size:
+            raise self._error(f"coordinates beyond +-{MAX_COORDINATE:g} (the kernels compute "
+                              "in float32)", bad)
         bad = np.flatnonzero(~np.isfinite(radii))
         if bad.size:
             raise self._error("non-finite radius", bad)
+        bad = np.flatnonzero(radii > MAX_COORDINATE)
+        if bad.size:
+            raise self._error(f"radius above {MAX_COORDINATE:g} (the kernels compute in "
+                              "float32)", bad)
         bad = np.flatnonzero(radii < 0)
         if bad.size:
             raise self._error("negative radius", bad)

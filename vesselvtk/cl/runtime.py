@@ -20,8 +20,8 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["KernelBuildError", "Runtime", "get_runtime", "kernel_source", "list_devices",
-           "profile_ms"]
+__all__ = ["KernelBuildError", "DeviceMemoryError", "Runtime", "get_runtime", "kernel_source",
+           "list_devices", "profile_ms", "available_memory", "gib"]
 
 ENV_DEVICE = "VESSELVTK_DEVICE"
 _NO_PLATFORM = ("no OpenCL platform found. Install the portable CPU driver with "
@@ -178,6 +178,38 @@ def kernel_source(name):
     return load(name, set())
 
 
+class DeviceMemoryError(MemoryError, ValueError):
+    """A request would not fit in host or device memory (or in a kernel's index range);
+    raised before anything is allocated, with the size asked for and the limit."""
+
+
+def gib(n: float) -> str:
+    """``n`` bytes as text in GiB (``'1.5 GiB'``)."""
+    return f"{n / 2**30:.1f} GiB"
+
+
+def available_memory():
+    """Bytes of host memory available now (MemAvailable), or None if unknown.
+
+    Examples
+    --------
+    >>> from vesselvtk.cl import available_memory
+    >>> available_memory() is None or available_memory() > 0
+    True
+    """
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
 def profile_ms(*events):
     """Sum of the device execution times (end - start) of the events, in milliseconds.
 
@@ -280,6 +312,33 @@ class Runtime:
     def program(self, name, options=()):
         """Build (once per process) ``kernels/<name>`` with ``options`` (e.g. ``-DN=4``)."""
         return self.build(kernel_source(name), options)
+
+    def check_memory(self, what: str, total: int, largest: int = 0,
+                     error: type = DeviceMemoryError, hint: str = "") -> None:
+        """Raise ``error`` (a :class:`DeviceMemoryError` by default) naming ``what`` when
+        ``total`` bytes would not fit in the host's available memory (80 %) or the device's
+        (90 %), or a single buffer of ``largest`` bytes exceeds the device's largest
+        allocation. Call it before allocating. ``hint`` ends the message (what to change).
+
+        Examples
+        --------
+        >>> from vesselvtk.cl import get_runtime, DeviceMemoryError
+        >>> try:
+        ...     get_runtime().check_memory("a 200000 x 200000 image", 2**45, 2**44)
+        ... except DeviceMemoryError as err:
+        ...     print(str(err).split(",")[0])
+        a 200000 x 200000 image needs 32768.0 GiB
+        """
+        where = f"{what} needs {gib(total)}"
+        tail = f"; {hint}" if hint else ""
+        avail = available_memory()
+        if avail is not None and total > 0.8 * avail:
+            raise error(f"{where}, but only {gib(avail)} of memory is available{tail}")
+        dev = self.device
+        if total > 0.9 * dev.global_mem_size or largest > dev.max_mem_alloc_size:
+            raise error(f"{where}, more than the device {dev.name.strip()!r} allows "
+                        f"({gib(dev.global_mem_size)}, at most {gib(dev.max_mem_alloc_size)} "
+                        f"per buffer){tail}")
 
     def exclusive_scan(self, counts, offsets, n):
         """Enqueue the exclusive prefix sum of the first ``n`` entries of ``counts`` into

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..camera import Camera, as_camera, default_camera
 
-__all__ = ["Tracer", "trace"]
+__all__ = ["Tracer", "trace", "check_image_size"]
 
 _FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float32, 3),
            ("normal", np.float32, 3), ("segment", np.int32, 1), ("dmin", np.float32, 1),
@@ -134,6 +134,40 @@ def fine_grid(sdf) -> FineGrid:
             _GRIDS.clear()
         g = _GRIDS[key] = (sdf, FineGrid(sdf))
     return g[1]
+
+
+MAX_IMAGE_SIDE = 32768  # pixels per image axis that the tracers and frame passes accept
+BYTES_PER_PIXEL = 200  # device + host bytes of one traced pixel (buffers, G-buffer, copies)
+
+
+def check_image_size(size, runtime, what: str = "an image",
+                     bytes_per_pixel: int = BYTES_PER_PIXEL) -> tuple:
+    """``size`` as ``(w, h)`` ints, after checking it before anything is allocated: both
+    sides in 1..:data:`MAX_IMAGE_SIDE` (``ValueError``) and ``bytes_per_pixel * w * h`` within
+    the host's and the device's memory (:class:`~vesselvtk.cl.DeviceMemoryError`, a
+    ``MemoryError`` naming the size and the memory it needs).
+
+    Examples
+    --------
+    >>> from vesselvtk.cl import get_runtime
+    >>> from vesselvtk.render.trace import check_image_size
+    >>> check_image_size((640, 480), get_runtime())
+    (640, 480)
+    >>> check_image_size((0, 480), get_runtime())
+    Traceback (most recent call last):
+    ...
+    ValueError: an image of 0 x 480 pixels: each side must be between 1 and 32768
+    """
+    try:
+        w, h = (int(size[0]), int(size[1]))
+    except (TypeError, ValueError, IndexError) as err:
+        raise ValueError(f"size must be (width, height), got {size!r}") from err
+    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
+        raise ValueError(f"{what} of {w} x {h} pixels: each side must be between 1 and "
+                         f"{MAX_IMAGE_SIDE}")
+    runtime.check_memory(f"{what} of {w} x {h} pixels", bytes_per_pixel * w * h,
+                         16 * w * h, hint="use a smaller size")
+    return w, h
 
 
 def camera_coefficients(cam: Camera, origin) -> np.ndarray:
@@ -270,9 +304,7 @@ class Tracer:
         import pyopencl as cl
 
         self.sdf = sdf
-        self.size = (int(size[0]), int(size[1]))
-        if self.size[0] < 1 or self.size[1] < 1:
-            raise ValueError(f"size must be positive, got {size}")
+        self.size = check_image_size(size, sdf.runtime, "a traced image")
         if kernel not in _KERNELS:
             raise ValueError(f"kernel must be one of {_KERNELS}, got {kernel!r}")
         if not eps > 0:

@@ -14,7 +14,8 @@
  * and after it (the x - 1 / x + 16 loads of the border lanes read zeros). Padding lanes are
  * always stored as 0, and 0 is neutral in every sum (weights and phases are 0 there).
  *   G  10 planes  p.x p.y p.z m  z.x z.y z.z  y.x y.y y.z
- *      position, foreground fraction m (box-mean pull), unit tangent z (U) and y = n x z (V)
+ *      position, foreground fraction m (box-mean pull), unit tangents z (U) and y (V;
+ *      y = n x z for the surface lift)
  *   S   4 planes  U.re U.im V.re V.im: the phases as unit complex numbers
  *   EA 12 planes  rotations e^{i omega} of the +x and +y edges (cUx sUx cUy sUy cVx sVx cVy sVy)
  *                 then the signed weights sigma |<f_i, f_j>| / (|p_i - p_j|^2 + EPS) of those
@@ -238,12 +239,19 @@ __kernel void lift(const int W, const int H, const int PW, const int PS,
     TANGENT(zx, zy, zz, dx, dy, dz, nx, ny, nz);
     CROSS(yx, yy, yz, nx, ny, nz, zx, zy, zz);
 #else
-    /* "screen" lift: Y = tangent(-gy dp/dx + gx dp/dy) (the perpendicular of the guide
-     * lifted), Z = Y x n, so that <Z, dp/dx> : <Z, dp/dy> = gx : gy and the screen gradient
-     * of U is parallel to the guide on foreshortened surfaces too. */
-    const float16 dx = gx * dyx - gy * dxx, dy = gx * dyy - gy * dxy, dz = gx * dyz - gy * dxz;
-    TANGENT(yx, yy, yz, dx, dy, dz, nx, ny, nz);
-    CROSS(zx, zy, zz, yx, yy, yz, nx, ny, nz);
+    /* "screen" lift, one for each field: Z = tangent(-gy dp/dx + gx dp/dy) x n (the guide's
+     * perpendicular lifted, turned by -90 degrees), so that <Z, dp/dx> : <Z, dp/dy> = gx : gy
+     * and the screen gradient of U is parallel to the guide on foreshortened surfaces too;
+     * Y = n x tangent(gx dp/dx + gy dp/dy) (the guide lifted, turned by +90 degrees), so
+     * that the screen gradient of V is parallel to the guide's normal. Z and Y are orthogonal
+     * only where dp/dx, dp/dy are (then Y = n x Z as in the surface lift). */
+    const float16 ax = gx * dyx - gy * dxx, ay = gx * dyy - gy * dxy, az = gx * dyz - gy * dxz;
+    float16 tx, ty, tz;
+    TANGENT(tx, ty, tz, ax, ay, az, nx, ny, nz);
+    CROSS(zx, zy, zz, tx, ty, tz, nx, ny, nz);
+    const float16 bx = gx * dxx + gy * dyx, by = gx * dxy + gy * dyy, bz = gx * dxz + gy * dyz;
+    TANGENT(tx, ty, tz, bx, by, bz, nx, ny, nz);
+    CROSS(yx, yy, yz, nx, ny, nz, tx, ty, tz);
 #endif
     ST(PL(G, 4, PS), i, valid ? zx : 0.0f);
     ST(PL(G, 5, PS), i, valid ? zy : 0.0f);
@@ -255,7 +263,9 @@ __kernel void lift(const int W, const int H, const int PW, const int PS,
 
 /* Coarse geometry from the in-image children: c_j = m_j + 1e-3; p = sum c p / sum c;
  * n = normalize(sum c n_j) with n_j = z_j x y_j; z = tangent(sum c sigma_j z_j) with
- * sigma_j = sign <z_j, z_first>; y = n x z; m = plain mean of m_j. */
+ * sigma_j = sign <z_j, z_first>; y = n x z (surface lift) or, as z, y = tangent(sum c
+ * sigma'_j y_j) with sigma'_j = sign <y_j, y_first> (screen lift: y is not n x z there);
+ * m = plain mean of m_j. */
 #define CHILD4(k, v0, v1, v2, v3) {                                                        \
     __global const float* _p = PL(Gf, k, PSf);                                              \
     const float16 _a = LD(_p, r0), _b = LD(_p, r0 + 16), _c = LD(_p, r1), _d = LD(_p, r1 + 16); \
@@ -312,7 +322,19 @@ __kernel void pull_geom(__global const float* Gf, const int Wf, const int Hf, co
     const float16 sz = (c0 * zz0 + s1 * zz1) + (s2 * zz2 + s3 * zz3);
     float16 zx, zy, zz, yx, yy, yz;
     TANGENT(zx, zy, zz, sx, sy, sz, nx, ny, nz);
+#ifdef VV_LIFT_SURFACE
     CROSS(yx, yy, yz, nx, ny, nz, zx, zy, zz);
+#else
+    {
+        const float16 t1 = D3(yx1, yy1, yz1, yx0, yy0, yz0) < 0.0f ? -c1 : c1;
+        const float16 t2 = D3(yx2, yy2, yz2, yx0, yy0, yz0) < 0.0f ? -c2 : c2;
+        const float16 t3 = D3(yx3, yy3, yz3, yx0, yy0, yz0) < 0.0f ? -c3 : c3;
+        const float16 ux = (c0 * yx0 + t1 * yx1) + (t2 * yx2 + t3 * yx3);
+        const float16 uy = (c0 * yy0 + t1 * yy1) + (t2 * yy2 + t3 * yy3);
+        const float16 uz = (c0 * yz0 + t1 * yz1) + (t2 * yz2 + t3 * yz3);
+        TANGENT(yx, yy, yz, ux, uy, uz, nx, ny, nz);
+    }
+#endif
     ST(PL(Gc, 4, PSc), o, valid ? zx : 0.0f);
     ST(PL(Gc, 5, PSc), o, valid ? zy : 0.0f);
     ST(PL(Gc, 6, PSc), o, valid ? zz : 0.0f);
