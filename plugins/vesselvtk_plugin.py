@@ -15,9 +15,9 @@ The plugin itself, when it runs inside ParaView:
 
 * puts ``$VESSELVTK_PARAVIEW_SITE`` (set by the launcher) or the plugin's source tree on
   ``sys.path`` if vesselvtk is not importable yet;
-* points the OpenCL ICD loader at the PoCL that ships in pyopencl's wheel
-  (``OCL_ICD_VENDORS``, a folder with an absolute-path ``pocl.icd`` plus the system's
-  vendors), unless ``OCL_ICD_VENDORS`` is already set;
+* imports pyopencl with ``RTLD_DEEPBIND``, so that it uses the OpenCL ICD loader of its
+  own wheel, which finds the PoCL beside it (ParaView's executables link the system's
+  loader, which read its vendor list at start-up: see :func:`_import_pyopencl`);
 * keeps ParaView's output window when pyvista is imported (pyvista redirects VTK's output
   window to Python logging on import, which hides every message and even ``print`` in
   pvpython);
@@ -94,45 +94,33 @@ def _ensure_importable():
             return
 
 
-def _opencl_icd():
-    """OCL_ICD_VENDORS -> a folder with pyopencl's bundled PoCL (absolute path) and the
-    system's ICDs. ParaView's process has the system's ICD loader (libOpenCL.so.1) loaded
-    already; it reads the variable at the first clGetPlatformIDs, so setting it here, before
-    pyopencl is imported, is enough (LD_LIBRARY_PATH would have to be set before start)."""
-    if os.environ.get("OCL_ICD_VENDORS"):
+def _import_pyopencl():
+    """Import pyopencl so that it talks to the OpenCL ICD loader bundled in its wheel
+    (``pyopencl/.libs``, which finds the PoCL next to it and the system's ICDs), not to the
+    system's ``libOpenCL.so.1`` that ParaView's executables link: that one read its
+    (empty) vendor list when ParaView started, so neither the ICD there nor an
+    ``OCL_ICD_VENDORS`` set now would be seen (``LD_LIBRARY_PATH`` / ``OCL_ICD_VENDORS``
+    would have to be set before ParaView starts). ``RTLD_DEEPBIND`` makes pyopencl's
+    extension resolve its OpenCL calls in its own dependencies first."""
+    if "pyopencl" in sys.modules or importlib.util.find_spec("pyopencl") is None:
         return
-    spec = importlib.util.find_spec("pyopencl")
-    if spec is None or not spec.origin:
-        return
-    libs = Path(spec.origin).parent / ".libs"
-    pocl = sorted(libs.glob("libpocl*.so*"))
-    if not pocl:
-        return
-    site = os.environ.get("VESSELVTK_PARAVIEW_SITE")
-    base = Path(site).parent if site else Path(libs).parent.parent.parent
-    for folder in (base / "icd", Path.home() / ".cache" / "vesselvtk" / "icd"):
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            (folder / "pocl.icd").write_text(str(pocl[0]) + "\n")
-            system = Path("/etc/OpenCL/vendors")
-            if system.is_dir():
-                for icd in system.glob("*.icd"):
-                    if icd.name != "pocl.icd":
-                        (folder / icd.name).write_text(icd.read_text())
-        except OSError:
-            continue
-        os.environ["OCL_ICD_VENDORS"] = str(folder)
-        return
+    flags = sys.getdlopenflags()
+    sys.setdlopenflags(flags | getattr(os, "RTLD_DEEPBIND", 0))
+    try:
+        import pyopencl  # noqa: F401
+    finally:
+        sys.setdlopenflags(flags)
 
 
 if IN_PARAVIEW:
     _ensure_importable()
-    _opencl_icd()
 
 
 def _vv():
     """The vesselvtk package, imported with pyvista so that ParaView keeps its output
     window (pyvista's import sends VTK's messages to Python logging)."""
+    if IN_PARAVIEW:
+        _import_pyopencl()
     if "pyvista" not in sys.modules and IN_PARAVIEW:
         window = vtkOutputWindow.GetInstance()
         import pyvista  # noqa: F401

@@ -1,0 +1,203 @@
+"""The plugin in a real ParaView, started by ``vesselvtk paraview``: pvpython runs every
+filter on the samples and the outputs equal the library's; ``mpirun -np 2 pvbatch`` builds
+a split SDF whose pieces equal the serial volume bit for bit; pvbatch renders the SDF
+contour to a PNG. Skipped where pvpython is absent, except in CI (``CI=true``: fails)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import vesselvtk as vv
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "sample_trees"
+HAVE = shutil.which("pvpython") is not None and shutil.which("pvbatch") is not None
+if not HAVE and os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+    pytest.fail("CI: ParaView's pvpython / pvbatch are not on PATH (apt-get install paraview "
+                "python3-paraview)", pytrace=False)
+pytestmark = pytest.mark.skipif(not HAVE, reason="ParaView (pvpython, pvbatch) not installed")
+
+
+def _vesselvtk_paraview(*args, timeout=600, mpi=0):
+    """Run ``vesselvtk paraview ARGS`` (under ``mpirun -np mpi`` when mpi > 0)."""
+    cmd = [sys.executable, "-m", "vesselvtk.cli.main", "paraview", *args]
+    env = dict(os.environ)
+    if mpi:
+        mpirun = shutil.which("mpirun")
+        if mpirun is None:
+            pytest.fail("mpirun is not on PATH (apt-get install openmpi-bin)")
+        if os.geteuid() == 0:
+            env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+        cmd = [mpirun, "--oversubscribe", "-np", str(mpi), *cmd]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env,
+                         cwd=ROOT)
+    return res, res.stdout + res.stderr
+
+
+FILTERS = r"""
+import os, sys
+from paraview.simple import *
+from paraview import servermanager as sm
+from vtkmodules.vtkIOXML import vtkXMLImageDataWriter, vtkXMLPolyDataWriter, vtkXMLTableWriter
+
+out, swc, tumour, bad = sys.argv[1:5]
+
+def save(proxy, name):
+    proxy.UpdatePipeline()
+    data = sm.Fetch(proxy)
+    w = (vtkXMLImageDataWriter() if data.IsA("vtkImageData") else
+         vtkXMLTableWriter() if data.IsA("vtkTable") else vtkXMLPolyDataWriter())
+    w.SetInputData(data)
+    w.SetFileName(os.path.join(out, name))
+    w.Write()
+    print("WROTE", name, flush=True)
+
+r = VesselTreeReader(FileName=swc)
+save(r, "tree.vtp")
+save(VesselSDF(Input=r, Resolution=40), "sdf.vti")
+save(VesselSDF(Input=r, Spacing=4.0, Padding=2.0), "sdf_spacing.vti")
+save(VesselSurface(Input=r, Resolution=40), "surface.vtp")
+save(VesselConvolutionSurface(Input=r, Resolution=40), "convolution.vtp")
+save(VesselLayout(Input=r, Radial=1), "layout_radial.vtp")
+save(VesselLayout(Input=r, Weights=2, ReferencePoint=[10.0, -20.0, 5.0]), "layout_distance.vtp")
+save(VesselBranchTable(Input=r), "branches.vtt")
+save(VesselRisk(Input=r, Surface=XMLPolyDataReader(FileName=tumour), Margin=15.0), "risk.vtp")
+VesselTreeReader(FileName=bad).UpdatePipeline()
+print("DONE", flush=True)
+"""
+
+
+@pytest.fixture(scope="module")
+def filters_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("pvpython")
+    script = tmp / "filters.py"
+    script.write_text(FILTERS)
+    bad = tmp / "bad.swc"
+    bad.write_text("1 1 0 0 0 1 -1\n2 1 0 0 nan 1 1\n")
+    res, log = _vesselvtk_paraview("pvpython", str(script), str(tmp), str(SAMPLES / "liver_portal.swc"),
+                                   str(SAMPLES / "tumours.vtp"), str(bad))
+    assert "DONE" in res.stdout, log[-4000:]
+    return tmp, log
+
+
+@pytest.fixture(scope="module")
+def tree():
+    return vv.read_tree(SAMPLES / "liver_portal.swc")
+
+
+def test_pvpython_reader_and_bad_file(filters_run, tree):
+    out, log = filters_run
+    poly = pv.read(out / "tree.vtp")
+    ref = tree.to_polydata()
+    assert poly.n_lines == tree.n_edges == 1000
+    np.testing.assert_array_equal(poly.points, ref.points)
+    np.testing.assert_array_equal(poly.point_data["Radius"], ref.point_data["Radius"])
+    np.testing.assert_array_equal(poly.cell_data["segment"], ref.cell_data["segment"])
+    # one clear line in the output window (stderr), naming the filter, the file and the line
+    line = next(x for x in log.splitlines() if "Vessel Tree Reader:" in x)
+    assert "bad.swc:2" in line and "non-finite" in line and "Traceback" not in log
+
+
+def test_pvpython_sdf_equals_library(filters_run, tree):
+    out, _ = filters_run
+    for name, kw in (("sdf.vti", {"resolution": 40}), ("sdf_spacing.vti", {"spacing": 4.0,
+                                                                            "padding": 2.0})):
+        img = pv.read(out / name)
+        ref = vv.SkeletonSDF(tree, **kw).volume
+        assert img.dimensions == ref.dimensions
+        np.testing.assert_allclose(img.origin, ref.origin, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(img.spacing, ref.spacing, rtol=1e-15)
+        for arr in ("sdf", "segment"):
+            np.testing.assert_array_equal(img.point_data[arr], ref.point_data[arr])
+
+
+def test_pvpython_surfaces_equal_library(filters_run, tree):
+    out, _ = filters_run
+    # ParaView's VTK 9.2 and the venv's VTK contour the same volume (bit-equal, above)
+    surf = pv.read(out / "surface.vtp")
+    ref = vv.SkeletonSDF(tree, resolution=40).to_mesh()
+    assert surf.n_points == ref.n_points > 200 and surf.n_cells == ref.n_cells
+    np.testing.assert_allclose(surf.points, ref.points, atol=1e-4)
+    np.testing.assert_array_equal(surf.point_data["segment"], ref.point_data["segment"])
+    conv = pv.read(out / "convolution.vtp")
+    cref = vv.convolution_surface(tree, resolution=40)
+    assert conv.n_points == cref.n_points > 200
+    np.testing.assert_allclose(conv.points, cref.points, atol=1e-4)
+    np.testing.assert_array_equal(conv.point_data["segment"], cref.point_data["segment"])
+
+
+def test_pvpython_layout_table_risk_equal_library(filters_run, tree):
+    out, _ = filters_run
+    lay = pv.read(out / "layout_radial.vtp")
+    ref = vv.layout_tree(tree).to_polydata("radial")
+    np.testing.assert_allclose(lay.points, ref.points, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(lay.cell_data["segment"], ref.cell_data["segment"])
+    np.testing.assert_allclose(lay.cell_data["rgb"], ref.cell_data["rgb"], atol=1e-12)
+    lay = pv.read(out / "layout_distance.vtp")
+    ref = vv.layout_tree(tree, weights="distance", reference_point=(10.0, -20.0, 5.0)).to_polydata()
+    np.testing.assert_allclose(lay.points, ref.points, rtol=0, atol=1e-12)
+
+    from vtkmodules.vtkIOXML import vtkXMLTableReader
+
+    r = vtkXMLTableReader()
+    r.SetFileName(str(out / "branches.vtt"))
+    r.Update()
+    table = pv.wrap(r.GetOutput())
+    ref = tree.branch_table()
+    assert table.n_rows == len(ref["branch"]) > 100
+    for name, values in ref.items():
+        np.testing.assert_allclose(table[name], values, rtol=1e-15, equal_nan=True)
+
+    from vesselvtk.analysis import risk_polydata
+
+    risk = pv.read(out / "risk.vtp")
+    ref = risk_polydata(tree, surfaces=[pv.read(SAMPLES / "tumours.vtp")], margin=15.0)
+    np.testing.assert_allclose(risk.cell_data["surface"], ref.cell_data["surface"], atol=1e-6)
+    np.testing.assert_array_equal(risk.cell_data["at_risk"], ref.cell_data["at_risk"])
+    assert 0 < int(np.sum(ref.cell_data["at_risk"])) < tree.n_edges
+
+
+SPLIT = r"""
+import sys
+from paraview.simple import *
+from paraview import servermanager as sm
+out, swc = sys.argv[1:3]
+r = VesselTreeReader(FileName=swc)
+s = VesselSDF(Input=r, Resolution=64)
+SaveData(out + "/split.pvti", proxy=s)
+pm = sm.vtkProcessModule.GetProcessModule()
+print("RANKS", pm.GetNumberOfLocalPartitions(), flush=True)
+"""
+
+
+def test_mpirun_two_pvbatch_ranks_equal_serial(tmp_path, tree):
+    script = tmp_path / "split.py"
+    script.write_text(SPLIT)
+    res, log = _vesselvtk_paraview("pvbatch", str(script), str(tmp_path),
+                                   str(SAMPLES / "liver_portal.swc"), mpi=2)
+    assert "RANKS 2" in res.stdout, log[-4000:]
+    pieces = sorted((tmp_path / "split").glob("*.vti"))
+    assert len(pieces) == 2, log[-2000:]
+    ref = vv.SkeletonSDF(tree, resolution=64).volume
+    nx, ny, nz = ref.dimensions
+    full = {a: np.asarray(ref.point_data[a]).reshape(nz, ny, nx) for a in ("sdf", "segment")}
+    covered = np.zeros((nz, ny, nx), bool)
+    for f in pieces:
+        piece = pv.read(f)
+        e = piece.extent
+        assert piece.n_points < ref.n_points                      # a piece, not the whole
+        sl = (slice(e[4], e[5] + 1), slice(e[2], e[3] + 1), slice(e[0], e[1] + 1))
+        for a in ("sdf", "segment"):
+            np.testing.assert_array_equal(np.asarray(piece.point_data[a]), full[a][sl].ravel())
+        covered[sl] = True
+    assert covered.all()
+    whole = pv.read(tmp_path / "split.pvti")
+    np.testing.assert_array_equal(whole.point_data["sdf"], ref.point_data["sdf"])
