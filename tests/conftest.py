@@ -18,6 +18,12 @@ def shared_data_dir() -> Path:
     return Path(env) if env else REPO.parent / "shared" / "data"
 
 
+def pytest_configure(config):
+    # pytest-pyvista's image cache (tests/test_views.py), unless given on the command line
+    if hasattr(config.option, "image_cache_dir") and config.option.image_cache_dir is None:
+        config.option.image_cache_dir = "tests/image_cache"
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The folder of real trees; tests that use it skip where it does not exist."""

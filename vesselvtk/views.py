@@ -120,8 +120,10 @@ def branch_labels(tree, labels=None) -> dict:
     src = getattr(tree, "source", None)
     if src and str(src).lower().endswith(".swc") and Path(str(src)).is_file():
         ids = tree.point_data.get("swc_id")
-        index = ({int(v): k for k, v in enumerate(np.asarray(ids))} if ids is not None
-                 else None)
+        if ids is not None:
+            index = {int(v): k for k, v in enumerate(np.asarray(ids))}
+        else:  # SWC ids 1..N in file order
+            index = {int(v) + 1: k for k, v in enumerate(np.asarray(tree.original_ids))}
         with open(src, encoding="utf-8", errors="replace") as fh:
             for line in fh:
                 if not line.lstrip().startswith("#"):
@@ -130,7 +132,7 @@ def branch_labels(tree, labels=None) -> dict:
                 if not m:
                     continue
                 sid = int(m.group(1))
-                node = index.get(sid) if index is not None else sid
+                node = index.get(sid)
                 if node is not None and 0 <= node < tree.n_nodes and tree.parents[node] >= 0:
                     put(node, m.group(2))
     return out
@@ -694,7 +696,7 @@ class LinkedViews:
         btp.SetColor(0.1, 0.1, 0.1)
         btp.SetJustificationToCentered()
         self._bar_title.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
-        self._bar_title.SetPosition(0.5, 0.125)
+        self._bar_title.SetPosition(0.5, 0.14)
         self._bar_title.VisibilityOff()
         ren.AddViewProp(self._bar_title)
         self._hover = vtkTextActor()
@@ -1049,6 +1051,15 @@ class LinkedViews:
         self._lines_2d()
         self._update_bar()
 
+    def add_mesh(self, mesh, **kwargs):
+        """Add a mesh to the 3D view (``pyvista.Plotter.add_mesh`` on ``renderers[0]``,
+        without resetting the camera); it composites with the traced vessels by depth."""
+        self.plotter.subplot(0, 0)
+        kwargs.setdefault("reset_camera", False)
+        actor = self.plotter.add_mesh(mesh, **kwargs)
+        self._request_render()
+        return actor
+
     # -- picking and selection -------------------------------------------------------------
     def view_at(self, x, y):
         """0 (3D view), 1 (2D view) or None for window pixel (x, y), VTK display
@@ -1250,6 +1261,7 @@ class LinkedViews:
     def render(self):
         """Render the window now (re-tracing the 3D view if its camera changed)."""
         self._dirty = False
+        self._ensure_style()
         self.plotter.render_window.Render()
 
     def _request_render(self):
@@ -1294,6 +1306,14 @@ class LinkedViews:
         style.AddObserver("CharEvent", self._on_char)
         style.AddObserver("KeyPressEvent", lambda *a: None)
         self._live = False
+
+    def _ensure_style(self):
+        """pyvista's ``show`` installs its own interactor style: put ours back."""
+        iren = getattr(getattr(self.plotter, "iren", None), "interactor", None)
+        if iren is not None and iren is not self._iren:
+            self._iren = iren
+        if self._iren is not None and self._iren.GetInteractorStyle() is not self._style:
+            self._iren.SetInteractorStyle(self._style)
 
     def _deferred(self, func):
         """Run a style handler with rendering off; the render happens once, later."""
@@ -1359,9 +1379,12 @@ class LinkedViews:
         While the window is open, mouse moves and wheel steps only move the cameras; a
         timer renders every 15 ms if something changed, so a slow trace never queues
         renders for cameras already left behind."""
+        self._ensure_style()
         iren = self._iren
         self._live = not self.off_screen
         if self._live:
+            # pyvista's show sets its own style once the window opens: ours again then
+            self._style_obs = iren.AddObserver("StartEvent", lambda *a: self._ensure_style())
             iren.AddObserver("TimerEvent", self._on_timer)
             self._timer = iren.CreateRepeatingTimer(15)
         try:

@@ -3,7 +3,8 @@
 Vessels are coloured by the wall distance to the tumours and stippled where it is within
 15 mm, in both views; the tumours and the access path are drawn in the 3D view, composited
 by depth with the traced vessels. Scenarios (seed paper, Lichtenberg et al., VCBM 2019):
-``tumour`` (Fig. 2, 15 mm), ``path`` (Fig. 10: wall distance to the access path, 20 mm) and
+``tumour`` (Fig. 2, 15 mm), ``path`` (Fig. 10: wall distance to the access path; 30 mm here, since the
+sample's path keeps 22.8 mm from every vessel wall, where the seed used 20 mm) and
 ``focus`` (Fig. 12: layout weights by closeness to the largest tumour).
 
 Headless (no display, or ``-o OUT.png``) it writes the whole window as a PNG
@@ -28,7 +29,8 @@ __all__ = ["cmd_demo", "demo_views", "SCENARIOS"]
 #: scenario -> what it shows
 SCENARIOS = {
     "tumour": "wall distance to the tumours, stippled within 15 mm (seed Fig. 2)",
-    "path": "wall distance to the access path, stippled within 20 mm (seed Fig. 10)",
+    "path": "wall distance to the access path, stippled within 30 mm (seed Fig. 10: 20 mm; "
+            "the sample's path keeps 22.8 mm from every vessel wall)",
     "focus": "layout weighted by closeness to the largest tumour (seed Fig. 12)",
 }
 
@@ -66,8 +68,8 @@ def demo_views(scenario="tumour", *, size=(1024, 512), linear=False, off_screen=
                          title=f"{src.name}: wall to tumours, stippled < 15 mm", **kw)
     elif scenario == "path":
         lv = LinkedViews(tree, tumours=tumours[:1], path=path, color_by="path",
-                         pattern_where="path<20", clim=(0.0, 80.0),
-                         title=f"{src.name}: wall to the access path, stippled < 20 mm", **kw)
+                         pattern_where="path<30", clim=(0.0, 80.0),
+                         title=f"{src.name}: wall to the access path, stippled < 30 mm", **kw)
     else:
         centres, _ = tumour_spheres(0)
         centre = np.asarray(centres[0], float)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .common import UsageError, check_output, read_input
 
-__all__ = ["cmd_view", "add_view_command", "has_display", "split_surfaces"]
+__all__ = ["cmd_view", "add_view_command", "views_from_args", "has_display", "split_surfaces"]
 
 
 def has_display() -> bool:
@@ -80,14 +80,10 @@ def _read_mesh(path, what):
         raise UsageError(f"{path}: cannot read the {what} ({err})") from err
 
 
-def cmd_view(args):
+def views_from_args(args, *, off_screen=None):
+    """The :class:`~vesselvtk.LinkedViews` that ``vesselvtk view`` opens for ``args``."""
     from ..views import LinkedViews
 
-    out = args.screenshot
-    if out is None and not has_display():
-        out = "vesselvtk_view.png"
-    if out is not None:
-        check_output(args.file, out, {".png"})
     w, h = args.size
     if w < 64 or h < 32:
         raise UsageError(f"--size {w} {h}: too small (at least 64 x 32)")
@@ -104,8 +100,19 @@ def cmd_view(args):
                      color_by=color_by, tumours=tumours, path=path, organ=organ,
                      path_radius=args.path_radius, pattern=args.pattern,
                      pattern_where=args.pattern_where, resolution=args.resolution,
-                     off_screen=out is not None, title=f"{Path(args.file).name}: "
+                     off_screen=off_screen, title=f"{Path(args.file).name}: "
                      f"{tree.n_edges} edges")
+    return lv
+
+
+def cmd_view(args):
+    out = args.screenshot
+    if out is None and not has_display():
+        out = "vesselvtk_view.png"
+    if out is not None:
+        check_output(args.file, out, {".png"})
+    lv = views_from_args(args, off_screen=out is not None)
+    tree, color_by = lv.tree, lv.color_by
     try:
         if out is not None:
             lv.screenshot(out)
