@@ -65,6 +65,7 @@ import time
 import numpy as np
 
 from .geometry import label_points, tree_segments
+from .progress import progress
 
 __all__ = ["convolution_field", "convolution_volume", "convolution_surface",
            "convolution_segments", "cutoff_radius"]
@@ -447,7 +448,7 @@ def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=
 
 def convolution_surface(tree, resolution=128, *, spacing=None, padding=None, iso=0.5,
                         cutoff=1e-3, radius="branch", label=True, device=None,
-                        timings=None):
+                        timings=None, progress_bar=False):
     """Convolution surface of a vessel tree (Oeltze & Preim 2004, 2005) as a triangle mesh.
 
     Parameters
@@ -478,6 +479,8 @@ def convolution_surface(tree, resolution=128, *, spacing=None, padding=None, iso
         Filled with the stages' times in ms and sizes (``bin_ms``, ``kernel_ms``,
         ``field_wall_ms``, ``contour_ms``, ``label_ms``, ``total_ms``, ``segments``,
         ``active_cells``, ``pairs``).
+    progress_bar : bool, default False
+        Show a progress bar over the stages (field, contour, labels; ``tqdm``).
 
     Returns
     -------
@@ -495,18 +498,23 @@ def convolution_surface(tree, resolution=128, *, spacing=None, padding=None, iso
     [1, 2, 3]
     """
     tim = {} if timings is None else timings
+    bar = progress(3, "convolution surface", enabled=progress_bar)
     t0 = time.perf_counter()
     img = convolution_volume(tree, resolution, spacing=spacing, padding=padding, iso=iso,
                              cutoff=cutoff, radius=radius, device=device, timings=tim)
+    bar.update(1)
     t1 = time.perf_counter()
     mesh = img.contour([float(iso)], scalars="field", method="flying_edges",
                        compute_normals=True, compute_scalars=False)
+    bar.update(1)
     t2 = time.perf_counter()
     tim["contour_ms"] = (t2 - t1) * 1e3
     if label:
         seg, rad = label_points(tree, mesh.points)
         mesh.point_data["segment"] = seg.astype(np.int32)
         mesh.point_data["Radius"] = rad.astype(np.float32)
+    bar.update(1)
+    bar.close()
     t3 = time.perf_counter()
     tim["label_ms"] = (t3 - t2) * 1e3
     tim["total_ms"] = (t3 - t0) * 1e3

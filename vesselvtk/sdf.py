@@ -63,6 +63,7 @@ import numpy as np
 
 from .cl import DeviceMemoryError, get_runtime, gib, profile_ms
 from .geometry import exact_sdf, tree_segments
+from .progress import progress
 
 __all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
 
@@ -153,6 +154,9 @@ class SkeletonSDF:
     device : str, optional
         OpenCL device (see :func:`vesselvtk.cl.get_runtime`); default ``VESSELVTK_DEVICE``,
         else the first GPU, else the CPU.
+    progress_bar : bool, default False
+        Show a progress bar over the build's stages (pyvista's keyword; ``tqdm``): worth it
+        for large trees and volumes (10^5 edges, 512^3 voxels take seconds).
 
     Attributes
     ----------
@@ -198,7 +202,8 @@ class SkeletonSDF:
     """
 
     def __init__(self, tree, resolution=128, *, dims=None, bounds=None, spacing=None,
-                 padding=None, reference_image=None, device=None):
+                 padding=None, reference_image=None, device=None, progress_bar=False):
+        bar = progress(8, "SkeletonSDF", enabled=progress_bar)
         a, b, ra, rb, ids = tree_segments(tree)
         self.tree = tree
         self.n_segments = len(ids)
@@ -208,7 +213,15 @@ class SkeletonSDF:
         self._check_memory(device)
         self.runtime = get_runtime(device)
         self._volume = None
+        bar.update(2)
         self._build(segment_records(a, b, ra, rb, ids, self.origin), a, b, ra, rb)
+        if progress_bar:  # wait stage by stage (the queue runs them in order anyway)
+            for name in ("upload", "bin_count", "scan", "bin_fill", "edt", "refine"):
+                bar.set_postfix_str(name)
+                last = self._events[name][-1]
+                (last[1] if isinstance(last, tuple) else last).wait()
+                bar.update(1)
+        bar.close()
 
     # -- grid ------------------------------------------------------------------------------
     def _grid(self, tree, a, b, ra, rb, resolution, dims, bounds, spacing, padding, ref):
