@@ -48,6 +48,16 @@ _LAZY = {
     "ScreenSpaceParameterization": "vesselvtk.render.ssp",
     "parameterize": "vesselvtk.render.ssp",
     "compare_surface": "vesselvtk.compare",
+    "mesh_sdf": "vesselvtk.mesh_sdf",
+    "MeshSDF": "vesselvtk.mesh_sdf",
+    "MeshError": "vesselvtk.mesh_sdf",
+    "Scene": "vesselvtk.scene",
+    "carve": "vesselvtk.scene",
+    "transfer": "vesselvtk.scene",
+    "sdf_union": "vesselvtk.scene",
+    "sdf_intersection": "vesselvtk.scene",
+    "sdf_difference": "vesselvtk.scene",
+    "sdf_smooth_union": "vesselvtk.scene",
     "LinkedViews": "vesselvtk.views",
 }
 
