@@ -201,3 +201,20 @@ def test_mpirun_two_pvbatch_ranks_equal_serial(tmp_path, tree):
     assert covered.all()
     whole = pv.read(tmp_path / "split.pvti")
     np.testing.assert_array_equal(whole.point_data["sdf"], ref.point_data["sdf"])
+
+
+def test_pvbatch_example_renders_the_contour(tmp_path):
+    """plugins/examples/sdf_mpi.py (small): a PNG of the SDF contour coloured by segment."""
+    prefix = tmp_path / "shot"
+    res, log = _vesselvtk_paraview("pvbatch", str(ROOT / "plugins" / "examples" / "sdf_mpi.py"),
+                                   "--tree", str(SAMPLES / "liver_portal.swc"), "--resolution",
+                                   "96", "--size", "320", "240", "-o", str(prefix))
+    assert "wrote" in res.stdout, log[-4000:]
+    img = np.asarray(pv.read(prefix.with_suffix(".png")).point_data["PNGImage"])
+    rgb = img[:, :3].astype(int)
+    assert len(rgb) == 320 * 240
+    vessel = np.abs(rgb - 255).sum(1) > 60                 # not the white background
+    assert 0.02 < vessel.mean() < 0.6, vessel.mean()
+    assert len(np.unique(rgb[vessel] // 32, axis=0)) > 8   # coloured by segment, not one hue
+    pieces = list((tmp_path / "shot").glob("*.vti"))
+    assert len(pieces) == 1 and pv.read(tmp_path / "shot.pvti").n_points > 10000
