@@ -90,14 +90,18 @@ def quality(g, cam, U, V):
         fy = wrap(aligned(F, up) - aligned(F, down)) / 2
         gn = np.hypot(fx, fy)
         ok = sel & (gn > 1e-6)
-        if name == "U":
-            cosang = np.abs(fx * ex + fy * ey) / np.maximum(gn, 1e-12)
-            out["angle"] = float(np.degrees(np.arccos(np.clip(cosang[ok], 0, 1))).mean())
+        cosang = np.abs(fx * ex + fy * ey) / np.maximum(gn, 1e-12)
+        out["angle" if name == "U" else "angle_V"] = float(
+            np.degrees(np.arccos(np.clip(cosang[ok], 0, 1))).mean())
         ux, uy = fx / np.maximum(gn, 1e-12), fy / np.maximum(gn, 1e-12)
         foot = np.linalg.norm(ux[..., None] * dpx + uy[..., None] * dpy, axis=-1)
         per = (foot / np.maximum(gn, 1e-12))[ok]
         out["cv_" + name] = float(per.std() / per.mean())
         out["period_" + name] = float(np.median(per))
+        # where the period is defined: one pixel of 10^4 next to a singularity, whose gradient
+        # vanishes, can be 200 medians and triple the plain CV
+        reg = per[per < 3.0 * np.median(per)]
+        out["cv_reg_" + name] = float(reg.std() / reg.mean())
     out["pixels"] = int(sel.sum())
     return out
 
@@ -275,8 +279,10 @@ def test_quality_liver_sample(liver_sdf, zoom):
     assert q["pixels"] > 500
     assert q["angle"] < 10.0
     assert q["cv_U"] < 0.25
-    assert q["cv_V"] < 0.5           # V (around the vessels) is less regular at junctions
+    # V: the same standard as U (issue 18) where its period is defined
+    assert q["cv_reg_V"] < 0.25 and q["cv_reg_U"] < 0.25 and q["angle_V"] < 10.0
     assert q["period_U"] == pytest.approx(period, rel=0.1)
+    assert q["period_V"] == pytest.approx(period, rel=0.1)
 
 
 def test_quality_brava(shared_data):

@@ -14,6 +14,7 @@ guide of a tube is its projected axis).
 from __future__ import annotations
 
 from ..camera import as_camera
+from .trace import check_image_size
 
 import numpy as np
 
@@ -31,6 +32,7 @@ class DeviceShade:
     Examples
     --------
     >>> import vesselvtk as vv
+    >>> from vesselvtk.camera import orbit_camera
     >>> from vesselvtk.render.frame import DeviceShade
     >>> from vesselvtk.render.trace import Tracer
     >>> sdf = vv.SkeletonSDF(vv.samples.liver_tree(n_edges=50), resolution=48)
@@ -136,8 +138,17 @@ class FramePipeline:
     sdf : vesselvtk.SkeletonSDF
     size : (2,) tuple of int, default: (512, 512)
     period : float, optional
-        Grid period (world units); default ``2 pi r / 4`` for the median edge radius ``r`` of
-        ``sdf.tree`` (four periods around a median vessel).
+        Grid period (world units), fixed. Default: chosen per frame by
+        :func:`vesselvtk.render.ssp.screen_period` (``2 pi r / 4`` for the median edge radius
+        ``r`` of ``sdf.tree``, four periods around a median vessel, but at least
+        ``period_pixels`` pixels at the focal point): on a whole-tree view the median vessel
+        is 3-4 px a period, where any parameterization aliases (issue 18). The period kept
+        from the previous frame is reused while it stays between 1 and ``period_hysteresis``
+        times the rule's value, so rotating and small zooms keep the reprojected phases
+        coherent; :attr:`period` is the last frame's.
+    period_pixels : float, default: 8.0
+        The default period's minimum size on screen (pixels at the focal point).
+    period_hysteresis : float, default: 1.25
     pattern : {"stipple", "hatch", "grid", None}, default: "stipple"
     lp : int or "auto", default: "auto"
         The pyramid level l_p the reprojected phases are pulled up to. ``"auto"`` follows
@@ -175,7 +186,8 @@ class FramePipeline:
 
     def __init__(self, sdf, size=(512, 512), *, period=None, pattern="stipple", lp="auto",
                  iterations=4, pattern_where=None, brightness=None, colors=None,
-                 silhouette=1.5, line_width=1.0, cross_below=0.5, min_cell=3.0, **trace_kw):
+                 silhouette=1.5, line_width=1.0, cross_below=0.5, min_cell=3.0,
+                 period_pixels=8.0, period_hysteresis=1.25, **trace_kw):
         import pyopencl as cl
 
         from vesselvtk.render.guiding import GuidingField
@@ -187,7 +199,8 @@ class FramePipeline:
             raise ValueError(f"pattern must be one of {tuple(self.STYLES)} or None, "
                              f"got {pattern!r}")
         self.sdf = sdf
-        self.size = (int(size[0]), int(size[1]))
+        # every pass's buffers (G-buffer, pyramids, guide, phases) and the read-back
+        self.size = check_image_size(size, sdf.runtime, "a frame", bytes_per_pixel=800)
         w, h = self.size
         # dmin is only read for the silhouettes: bin the segments with that band only
         trace_kw.setdefault("cull_band", max(2.0, float(silhouette) + 1.0))
@@ -195,16 +208,30 @@ class FramePipeline:
         self.rt = self.tracer.runtime
         self.queue = self.rt.queue
         tree = getattr(sdf, "tree", None)
+        if period is not None:
+            period = float(period)
+            if not np.isfinite(period) or period <= 0:
+                raise ValueError(f"period must be a positive length, got {period!r}")
+        if not (np.isfinite(period_pixels) and period_pixels >= 0):
+            raise ValueError(f"period_pixels must be >= 0, got {period_pixels!r}")
+        if not (np.isfinite(period_hysteresis) and period_hysteresis >= 1):
+            raise ValueError(f"period_hysteresis must be >= 1, got {period_hysteresis!r}")
+        self.fixed_period = period
+        self.period_pixels = float(period_pixels)
+        self.period_hysteresis = float(period_hysteresis)
+        # the world period of four periods around a median vessel (the rule's lower bound)
+        self.base_period = 0.0
+        radii = getattr(tree, "radii", None)
+        if radii is not None and len(radii):
+            r = np.asarray(radii, float)
+            r = r[r > 0]
+            if r.size:
+                self.base_period = 2 * np.pi * float(np.median(r)) / 4.0
+        if self.base_period <= 0 and self.period_pixels <= 0:
+            self.base_period = 0.05 * float(np.linalg.norm(
+                np.ptp(np.asarray(sdf.bounds, float).reshape(3, 2), axis=1)))
         if period is None:
-            radii = getattr(tree, "radii", None)
-            if radii is not None and len(radii):
-                r = np.asarray(radii, float)
-                r = r[r > 0]
-                if r.size:
-                    period = 2 * np.pi * float(np.median(r)) / 4.0
-        if period is None:
-            period = 0.05 * float(np.linalg.norm(np.ptp(np.asarray(sdf.bounds).reshape(3, 2),
-                                                          axis=1)))
+            period = self.base_period if self.base_period > 0 else 1.0  # set per frame
         if tree is not None:
             pts = np.asarray(tree.points, float)
             rr = np.asarray(tree.radii, float)[:, None]
@@ -246,6 +273,32 @@ class FramePipeline:
         self._prev_cam = None
         self.timings = {}
         self.events = {}
+
+    @property
+    def period(self):
+        """The grid period (world units) of the last frame (or the fixed one)."""
+        return float(self.ssp.period)
+
+    def frame_period(self, camera):
+        """The period a frame seen by ``camera`` uses: the fixed ``period`` if one was given,
+        else :func:`vesselvtk.render.ssp.screen_period`'s rule (at least ``period_pixels`` px
+        at the focal point), keeping the current period while it lies between 1 and
+        ``period_hysteresis`` times the rule's value (so that the reprojected phases of a
+        rotating or slightly zooming camera stay valid).
+
+        Examples
+        --------
+        >>> fp.frame_period(orbit_camera(sdf, (256, 256)))                   # doctest: +SKIP
+        1.93
+        """
+        if self.fixed_period is not None:
+            return self.fixed_period
+        cam = as_camera(camera, self.size)
+        want = max(self.base_period, self.period_pixels * cam.focal_footprint())
+        cur = float(self.ssp.period)
+        if self._prev_cam is not None and want <= cur <= self.period_hysteresis * want:
+            return cur
+        return want
 
     def level_p(self, camera):
         """The l_p of a frame: ``lp`` itself, or for ``"auto"`` the level whose pixels stay
@@ -317,6 +370,9 @@ class FramePipeline:
                                           tb["segment"], cam, bbox_size=self.bbox_size,
                                           origin=self.origin, wait=False)
         # S5
+        per = self.frame_period(cam)
+        if per != self.ssp.period:
+            self.ssp.set_period(per)
         static = (self._prev_cam is not None and previous and cam == self._prev_cam)
         ev["S5"] = list(self.ssp.run(b["position"], b["normal"], b["mask"], self.guide.field,
                                      view_projection=vp_local,

@@ -259,7 +259,7 @@ class ScreenSpaceParameterization:
         self._eps_arg, self._tol_arg = eps, reproject_tol
         self.period = None
         if period is not None:
-            self._set_period(period)
+            self.set_period(period)
         shapes = pyramid_shapes((h, w))
         self.nlevels = len(shapes) if levels is None else max(1, min(int(levels), len(shapes)))
         self.shapes = shapes[:self.nlevels]
@@ -309,8 +309,20 @@ class ScreenSpaceParameterization:
         self._tags = []
 
     # -- parameters ------------------------------------------------------------------------
-    def _set_period(self, period):
+    def set_period(self, period):
+        """Change the grid period (world units; ``nu``, ``eps`` and ``reproject_tol`` follow
+        unless given). The next coherent frame reprojects phases of the old period: the
+        pattern rescales about the image once.
+
+        Examples
+        --------
+        >>> from vesselvtk.render.ssp import ScreenSpaceParameterization
+        >>> ssp = ScreenSpaceParameterization((8, 8), period=1.0)
+        >>> ssp.set_period(2.0); round(ssp.nu, 4)
+        3.1416
+        """
         self.period = float(check_parameters(period, 0, "redblack", 0.0))
+        self.converged = False
         self.nu = 2 * np.pi / self.period
         self.eps = (1e-3 * self.period) ** 2 if self._eps_arg is None else float(self._eps_arg)
         self.reproject_tol = (0.5 * self.period if self._tol_arg is None
@@ -387,7 +399,7 @@ class ScreenSpaceParameterization:
         if self.period is None:
             if not isinstance(position, np.ndarray):
                 raise ValueError("period= is required when the inputs are device buffers")
-            self._set_period(estimate_period(position, normal, mask))
+            self.set_period(estimate_period(position, normal, mask))
         prev_vp = None
         if previous is not False and previous is not None:
             if not self._have_prev:
@@ -644,7 +656,7 @@ def parameterize(position, normal, mask, guide, period=None, *, iterations=4,
         ssp = _CACHE[key] = ScreenSpaceParameterization(
             (w, h), period, levels=levels, iterations=iterations, schedule=schedule,
             background_weight=background_weight, lift=lift)
-    ssp._set_period(period)
+    ssp.set_period(period)
     ssp._have_prev = False
     ssp.run(position, normal, mask, guide)
     return ssp.uv()

@@ -73,12 +73,15 @@ def lift_reference(position, normal, mask, guide, lift="surface"):
 
     ``lift="surface"`` (default): ``Z = tangent(g_x dp/dx + g_y dp/dy)`` (the guide's 3D
     image; on a tube whose guide is the projected axis this is the 3D axis).
-    ``lift="screen"`` (the frame pipeline's): ``Y = tangent(-g_y dp/dx + g_x dp/dy)`` (the
-    perpendicular lifted) and ``Z = Y x n``, so that ``<Z, dp/dx> : <Z, dp/dy> = g_x : g_y``:
-    the *screen* gradient of a U that follows Z
+    ``lift="screen"`` (the frame pipeline's), one lift per field:
+    ``Z = tangent(-g_y dp/dx + g_x dp/dy) x n`` (the perpendicular lifted, turned), so that
+    ``<Z, dp/dx> : <Z, dp/dy> = g_x : g_y``: the *screen* gradient of a U that follows Z
     is parallel to the guide also where the surface is foreshortened (issue 6: on the liver
     sample the surface lift leaves 12-13 degrees mean angle between grad U and the guide, the
-    screen lift 5-8). Both coincide where ``dp/dx``, ``dp/dy`` are orthogonal and equally long.
+    screen lift 5-8); and ``Y = n x tangent(g_x dp/dx + g_y dp/dy)``, so that the screen
+    gradient of V is parallel to the guide's normal (issue 18: ``Y = n x Z`` left V 10-14
+    degrees off on whole-tree views). Z and Y are then orthogonal only where ``dp/dx``,
+    ``dp/dy`` are; both lifts coincide where those are orthogonal and equally long.
 
     Examples
     --------
@@ -122,12 +125,12 @@ def lift_reference(position, normal, mask, guide, lift="surface"):
         return P, z, np.cross(n, z)
     if lift != "screen":
         raise ValueError(f"lift must be one of {LIFTS}, got {lift!r}")
-    y = _tangent(g[..., 0:1] * dy - g[..., 1:2] * dx, n)
-    z = np.cross(y, n)
-    return P, z, np.cross(n, z)
+    z = np.cross(_tangent(g[..., 0:1] * dy - g[..., 1:2] * dx, n), n)
+    y = np.cross(n, _tangent(g[..., 0:1] * dx + g[..., 1:2] * dy, n))
+    return P, z, y
 
 
-def _pull_geom(P, Z, Y):
+def _pull_geom(P, Z, Y, lift="surface"):
     h, w = P.shape[:2]
     hc, wc = (h + 1) // 2, (w + 1) // 2
 
@@ -151,7 +154,14 @@ def _pull_geom(P, Z, Y):
     sg[:, :, 0, 0] = 1.0
     zs = (c[..., None] * sg[..., None] * Zp).sum(axis=(2, 3))
     z = _tangent(zs, n)
-    return np.concatenate([p, m[..., None]], -1), z, np.cross(n, z)
+    if lift == "surface":
+        y = np.cross(n, z)
+    else:   # the screen lift's Y is not n x Z: pulled as Z is
+        y0 = Yp[:, :, 0:1, 0:1]
+        sy = np.where(_dot(Yp, y0) < 0, -1.0, 1.0)
+        sy[:, :, 0, 0] = 1.0
+        y = _tangent((c[..., None] * sy[..., None] * Yp).sum(axis=(2, 3)), n)
+    return np.concatenate([p, m[..., None]], -1), z, y
 
 
 def _acc(fi, fj, dij, d2, q, wj, nu, eps):
@@ -401,7 +411,7 @@ def ssp_reference(position, normal, mask, guide, period, *, iterations=4, schedu
     shapes = pyramid_shapes(P0.shape[:2])
     nlev = len(shapes) if levels is None else max(1, min(int(levels), len(shapes)))
     for _ in range(1, nlev):
-        geo.append(_pull_geom(*geo[-1]))
+        geo.append(_pull_geom(*geo[-1], lift=lift))
     top = nlev - 1
     R, r = None, None
     if previous is not None:

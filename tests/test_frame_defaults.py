@@ -1,0 +1,203 @@
+"""FramePipeline with the library's defaults (issue 18): the period from the screen-space rule
+(at least 8 px at the focal point, per frame) and the quality of both U and V on random views
+of random trees, through a plain ``FramePipeline(sdf, size)`` as a user would call it.
+
+Measured as ``tests/test_ssp.py`` ``quality()`` does (sign-aligned central differences,
+interior pixels), for V too: the mean angle of grad V to the guide's normal and the CV of V's
+world period.
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+import pytest
+
+from sdf_trees import random_tree
+from test_ssp import interior, wrap
+
+SIZE = (256, 256)
+
+
+def singularities(F, G, mask):
+    """Pixels next to a singularity of the line-field coordinate ``F`` (U or V): 2x2 blocks of
+    foreground pixels around which the sign-aligned (P5) phase winds (``|sum| > 1/2``
+    period). Stripe patterns have them where the field's topology needs them (Knoeppel et
+    al. 2015: at branchings, ends); there the gradient vanishes and the measured period is
+    unbounded. Returns an (H, W) bool array (the four pixels of every winding block)."""
+    ref = G[:-1, :-1]
+    corners = [(slice(None, -1), slice(None, -1)), (slice(None, -1), slice(1, None)),
+               (slice(1, None), slice(1, None)), (slice(1, None), slice(None, -1))]
+    vals = []
+    ok = np.ones(ref.shape[:2], bool)
+    for sl in corners:
+        flip = np.einsum("ijc,ijc->ij", G[sl], ref) < 0
+        vals.append(np.where(flip, -F[sl], F[sl]))
+        ok &= mask[sl]
+    wind = sum(wrap(vals[(k + 1) % 4] - vals[k]) for k in range(4))
+    blk = ok & (np.abs(wind) > 0.5)
+    out = np.zeros(F.shape, bool)
+    for sl in corners:
+        out[sl] |= blk
+    return out
+
+
+def dilate(m, r):
+    out = m.copy()
+    for _ in range(r):
+        e = out.copy()
+        e[1:] |= out[:-1]
+        e[:-1] |= out[1:]
+        e[:, 1:] |= out[:, :-1]
+        e[:, :-1] |= out[:, 1:]
+        out = e
+    return out
+
+
+def quality_uv(g, cam, U, V, away=1):
+    """Mean angle (deg) of grad U to the guide and of grad V to the guide's normal, CV and
+    median of both world periods, on interior pixels (pitfall P5 sign alignment), as
+    ``test_ssp.quality``; also the CV ``cv_reg_*`` where the period is defined: on the
+    interior pixels more than ``away`` px from the field's singularities (:func:`singularities`;
+    their number ``sing_*``) and with a period under 3 medians (a vanishing gradient: a fold or
+    a near-singularity; one such pixel of 10^4 can double the plain CV). ``dropped_*`` is the
+    fraction of interior pixels that leaves out."""
+    sel = interior(g, cam)[1:-1, 1:-1]
+    p = g["position"]
+    dpx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2
+    dpy = (p[2:, 1:-1] - p[:-2, 1:-1]) / 2
+    G = g["guide"]
+    gc = G[1:-1, 1:-1]
+    gx, gy = gc[..., 0], gc[..., 1]
+    right, left = (slice(1, -1), slice(2, None)), (slice(1, -1), slice(None, -2))
+    up, down = (slice(2, None), slice(1, -1)), (slice(None, -2), slice(1, -1))
+
+    def aligned(F, sl):
+        flip = np.einsum("ijc,ijc->ij", G[sl], gc) < 0
+        return np.where(flip, -F[sl], F[sl])
+
+    out = {"pixels": int(sel.sum())}
+    for name, F, (ex, ey) in (("U", U, (gx, gy)), ("V", V, (-gy, gx))):
+        fx = wrap(aligned(F, right) - aligned(F, left)) / 2
+        fy = wrap(aligned(F, up) - aligned(F, down)) / 2
+        gn = np.hypot(fx, fy)
+        ok = sel & (gn > 1e-6)
+        en = np.maximum(np.hypot(ex, ey), 1e-12)
+        cosang = np.abs(fx * ex + fy * ey) / np.maximum(gn, 1e-12) / en
+        out["angle_" + name] = float(np.degrees(np.arccos(np.clip(cosang[ok], 0, 1))).mean())
+        ux, uy = fx / np.maximum(gn, 1e-12), fy / np.maximum(gn, 1e-12)
+        foot = np.linalg.norm(ux[..., None] * dpx + uy[..., None] * dpy, axis=-1)
+        per = (foot / np.maximum(gn, 1e-12))[ok]
+        out["cv_" + name] = float(per.std() / per.mean())
+        out["period_" + name] = float(np.median(per))
+        sing = singularities(F, G, g["mask"])
+        out["sing_" + name] = int(sing.sum() // 4)
+        pall = foot / np.maximum(gn, 1e-12)
+        reg = ok & ~dilate(sing, away)[1:-1, 1:-1] & (pall < 3.0 * np.median(per))
+        pr = pall[reg]
+        out["dropped_" + name] = float(1.0 - reg.sum() / max(ok.sum(), 1))
+        out["cv_reg_" + name] = float(pr.std() / pr.mean())
+    return out
+
+
+def frame_arrays(img, size):
+    W, H = size
+    g = {k: np.asarray(img.point_data[k]).reshape(H, W, -1) for k in ("position", "normal", "guide")}
+    g["mask"] = np.asarray(img.point_data["mask"]).reshape(H, W) > 0
+    U = np.asarray(img.point_data["U"]).reshape(H, W)
+    V = np.asarray(img.point_data["V"]).reshape(H, W)
+    return g, U, V
+
+
+def _trees():
+    import vesselvtk as vv
+
+    return {"random 80 nodes seed 1": random_tree(80, seed=1),
+            "random 150 nodes seed 7": random_tree(150, seed=7, r_root=3.0),
+            "liver 300 edges": vv.samples.liver_tree(n_edges=300)}
+
+
+def _views(seed, n=2):
+    rng = np.random.default_rng(seed)
+    return [(float(rng.uniform(0, 360)), float(rng.uniform(-60, 60)), float(rng.choice([1.0, 2.5])))
+            for _ in range(n)]
+
+
+def default_quality(tree, view, size=SIZE, frames=3, resolution=96):
+    """quality_uv of a plain ``FramePipeline(sdf, size)`` (library defaults) after ``frames``
+    frames of the same view (reprojection on); returns (period, period px, quality)."""
+    import vesselvtk as vv
+    from vesselvtk.camera import default_camera
+    from vesselvtk.render.frame import FramePipeline
+
+    sdf = vv.SkeletonSDF(tree, resolution=resolution)
+    az, el, zoom = view
+    cam = default_camera(tree.surface_bounds, size, azimuth=az, elevation=el, zoom=zoom)
+    fp = FramePipeline(sdf, size)
+    for _ in range(frames):
+        img = fp.render(cam)
+    g, U, V = frame_arrays(img, size)
+    return fp.period, fp.period / cam.focal_footprint(), quality_uv(g, cam, U, V)
+
+
+@pytest.fixture(scope="module")
+def trees():
+    return _trees()
+
+
+def test_default_period_is_the_screen_rule(trees):
+    """No period given: at least 8 px at the focal point, per frame, and the median-radius rule
+    where that is larger (a close view)."""
+    import vesselvtk as vv
+    from vesselvtk.camera import default_camera
+    from vesselvtk.render.frame import FramePipeline
+    from vesselvtk.render.ssp import screen_period
+
+    tree = trees["random 80 nodes seed 1"]
+    sdf = vv.SkeletonSDF(tree, resolution=48)
+    fp = FramePipeline(sdf, (96, 96), pattern=None)
+    far = default_camera(tree.surface_bounds, (96, 96))
+    fp.render(far, readback=False)
+    assert fp.period == pytest.approx(screen_period(far, tree), rel=1e-9)
+    assert fp.period / far.focal_footprint() == pytest.approx(8.0, rel=1e-6)
+    # zooming in 4x: 8 px is now a quarter of the former period, so the period follows
+    near = default_camera(tree.surface_bounds, (96, 96), zoom=4.0)
+    fp.render(near, readback=False)
+    assert fp.period == pytest.approx(screen_period(near, tree), rel=1e-9)
+    assert fp.period / near.focal_footprint() >= 8.0 - 1e-6
+    # a small zoom keeps the period (hysteresis: the reprojected phases stay valid)
+    before = fp.period
+    fp.render(default_camera(tree.surface_bounds, (96, 96), zoom=4.2), readback=False)
+    assert fp.period == before
+    # an explicit period is kept whatever the view
+    fixed = FramePipeline(sdf, (96, 96), period=0.7, pattern=None)
+    fixed.render(far, readback=False)
+    assert fixed.period == 0.7
+    with pytest.raises(ValueError, match="period must be a positive"):
+        FramePipeline(sdf, (96, 96), period=-1.0)
+    with pytest.raises(ValueError, match="period_pixels"):
+        FramePipeline(sdf, (96, 96), period_pixels=-2)
+
+
+@pytest.mark.parametrize("name", ["random 80 nodes seed 1", "random 150 nodes seed 7",
+                                  "liver 300 edges"])
+def test_default_quality_random_views(trees, name):
+    """The issue's standard for U and V with the library's defaults on random views: mean
+    angle of grad U to the guide and of grad V to its normal under 10 deg, world-period CV
+    of both under 0.25, the measured period that of the pipeline."""
+    tree = trees[name]
+    for view in _views(zlib.crc32(name.encode())):
+        per, px, q = default_quality(tree, view)
+        print(f"{name}, view az/el/zoom {view[0]:.0f}/{view[1]:.0f}/{view[2]}: period "
+              f"{per:.3f} ({px:.1f} px): " + ", ".join(
+                  f"{f} {q['angle_' + f]:.1f} deg CV {q['cv_' + f]:.3f} (regular "
+                  f"{q['cv_reg_' + f]:.3f}, {100 * q['dropped_' + f]:.1f} % dropped)"
+                  for f in "UV") + f", {q['pixels']} px")
+        assert px >= 8.0 - 1e-6
+        assert q["pixels"] > 300
+        assert q["angle_U"] < 10.0 and q["angle_V"] < 10.0
+        assert q["cv_reg_U"] < 0.25 and q["cv_reg_V"] < 0.25
+        assert q["dropped_U"] < 0.1 and q["dropped_V"] < 0.1
+        assert q["period_U"] == pytest.approx(per, rel=0.15)
+        assert q["period_V"] == pytest.approx(per, rel=0.15)
