@@ -63,7 +63,7 @@ class TreeLayout:
     w: np.ndarray
     h_range: np.ndarray
     ph: float
-    _index: dict = field(default=None, init=False, compare=False)
+    _index: dict | None = field(default=None, init=False, compare=False)
 
     # -- lookup ---------------------------------------------------------------------------
     @property
@@ -571,14 +571,14 @@ def layout_tree(tree: VesselTree, weights=None, ph: float | None = None, *,
     new_index = np.full(m, -1, dtype=np.int64)
     new_index[idx] = np.arange(idx.size)
     parent = np.full(idx.size, -1, dtype=np.int64)
-    for j, i in enumerate(idx):
-        p = red.parent[i]
+    for j, i in enumerate(idx.tolist()):
+        p = int(red.parent[i])
         while p >= 0 and not keep[p]:
-            p = red.parent[p]
+            p = int(red.parent[p])
         parent[j] = new_index[p] if p >= 0 else -1
     chains = []
     given_parent = np.append(tree.parents, -1)      # index n_given: "added by binarized()"
-    for i in idx:
+    for i in idx.tolist():
         chain = red.chains[i]
         # keep the edges of the given tree; drop the zero-length edges binarized() added
         chain = chain[given_parent[np.minimum(chain, n_given)] >= 0]

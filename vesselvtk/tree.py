@@ -68,7 +68,7 @@ class ReducedTree:
     @cached_property
     def children(self) -> list:
         """Per reduced node, the indices of its reduced children (ascending)."""
-        out = [[] for _ in range(len(self.nodes))]
+        out: list[list[int]] = [[] for _ in range(len(self.nodes))]
         for i, p in enumerate(self.parent):
             if p >= 0:
                 out[p].append(i)
@@ -455,9 +455,8 @@ class VesselTree:
                 chain.append(q)
                 q = p[q]
             parent[i] = index[q]
-            chain = np.asarray(chain[::-1], dtype=np.int64)
-            chains[i] = chain
-            edge_of[chain] = i
+            chains[i] = np.asarray(chain[::-1], dtype=np.int64)
+            edge_of[chains[i]] = i
         return ReducedTree(nodes=keep.astype(np.int64), parent=parent, chains=chains, edge_of=edge_of)
 
     @cached_property
