@@ -61,7 +61,8 @@ _LAZY = {
     "LinkedViews": "vesselvtk.views",
 }
 
-_MODULES = {"samples", "analysis"}  # names that are modules, not objects inside them
+_LAZY["distributed"] = "vesselvtk.distributed"  # issue 15: the SDF as Dask bricks (a module)
+_MODULES = {"samples", "analysis", "distributed"}  # names that are modules, not objects inside them
 
 __all__ = ["TreeError", "VesselTree", "NodeKind", "ReducedTree", "__version__", *_LAZY]
 

@@ -92,8 +92,12 @@ def cmd_layout(args):
 def cmd_sdf(args):
     from .. import SkeletonSDF
 
-    check_output(args.file, args.output, {".vti"})
+    check_output(args.file, args.output, {".vti", ".zarr"})
     tree = read_input(args.file, args)
+    if Path(args.output).suffix.lower() == ".zarr":
+        return _sdf_zarr(tree, args)
+    if args.scheduler is not None:
+        raise UsageError("--scheduler needs a .zarr output")
     kwargs = {"device": args.device}
     if args.spacing is not None:
         kwargs["spacing"] = args.spacing
@@ -104,6 +108,38 @@ def cmd_sdf(args):
     dims = sdf.volume.dimensions
     print(f"wrote {args.output} ({dims[0]} x {dims[1]} x {dims[2]} voxels, "
           f"spacing {sdf.volume.spacing[0]:.4g})")
+    return 0
+
+
+def _sdf_zarr(tree, args):
+    """``sdf -o OUT.zarr``: :func:`vesselvtk.distributed.build_sdf`, a bar over the bricks."""
+    from ..distributed import build_sdf, resolution_spacing
+
+    spacing = args.spacing if args.spacing is not None else resolution_spacing(tree, args.resolution)
+    client = None
+    if args.scheduler is not None:
+        from distributed import Client
+
+        client = Client(args.scheduler)
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, unit="brick", desc="sdf bricks")
+
+    def progress(done, total):
+        bar.total = total
+        bar.update(done - bar.n)
+
+    try:
+        vol = build_sdf(tree, spacing=spacing, brick=args.brick, store=args.output,
+                        client=client, n_workers=args.workers, progress=progress,
+                        device=args.device)
+    finally:
+        bar.close()
+        if client is not None:
+            client.close()
+    nx, ny, nz = vol.dims
+    print(f"wrote {args.output} ({nx} x {ny} x {nz} voxels, spacing {vol.spacing[0]:.4g}, "
+          f"{len(vol.report)} bricks of {vol.brick}, {vol.levels} levels, {vol.seconds:.1f} s)")
     return 0
 
 

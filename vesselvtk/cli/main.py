@@ -65,9 +65,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="reference point for --weights distance")
     p.add_argument("--largest", action="store_true", help="keep the largest tree of a forest")
 
-    p = add("sdf", cmd_sdf, "signed distance volume of the vessel surface (OpenCL), as .vti")
+    p = add("sdf", cmd_sdf, "signed distance volume of the vessel surface (OpenCL), as .vti "
+            "or as OME-Zarr bricks built on a Dask cluster (.zarr)")
     p.add_argument("file")
-    p.add_argument("-o", "--output", required=True, help="OUT.vti")
+    p.add_argument("-o", "--output", required=True, help="OUT.vti or OUT.zarr (Dask bricks)")
+    p.add_argument("--brick", type=int, default=256, help="voxels per brick edge (.zarr only)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler address (.zarr only; default: a local cluster)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="workers of the local cluster (.zarr only, without --scheduler)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--resolution", type=int, default=128, help="voxels along the longest axis")
     group.add_argument("--spacing", type=float, help="voxel size in data units")
