@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import types
 import warnings
-from pathlib import Path
 
 import numpy as np
+from conftest import shared_data_dir
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+import vesselvtk as vv
+
+DATA = shared_data_dir()                      # $VESSELVTK_DATA or ../shared/data
 BRAVA = DATA / "brava" / "BH0002.CNG.swc"
 
 
@@ -36,11 +38,8 @@ def duck_tree(points, radii, parents):
 
 
 def make_tree(points, radii, parents):
-    try:
-        import vesselvtk as vv
-        return vv.VesselTree(points, radii, parents)
-    except Exception:  # noqa: BLE001 - tree model not available: duck typing
-        return duck_tree(points, radii, parents)
+    """A validated :class:`vesselvtk.VesselTree` (an invalid tree raises TreeError)."""
+    return vv.VesselTree(points, radii, parents)
 
 
 def random_tree(n_nodes=60, seed=0, offset=(0.0, 0.0, 0.0), **kw):
@@ -49,18 +48,7 @@ def random_tree(n_nodes=60, seed=0, offset=(0.0, 0.0, 0.0), **kw):
 
 
 def load_swc(path):
-    """Minimal SWC loader: ``id type x y z r parent`` -> tree (ids mapped to indices)."""
-    try:
-        import vesselvtk as vv
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return vv.read_tree(path)
-    except Exception:  # noqa: BLE001 - io not available yet: a numpy loader
-        pass
-    a = np.loadtxt(path, comments="#", ndmin=2)
-    ids = a[:, 0].astype(np.int64)
-    index = {int(v): k for k, v in enumerate(ids)}
-    par = np.array([index.get(int(p), -1) for p in a[:, 6]], np.int64)
-    rad = a[:, 5].copy()
-    rad[rad <= 0] = 0.5 * rad[rad > 0].min()
-    return make_tree(a[:, 2:5], rad, par)
+    """A real SWC file through the package's reader (its zero-radius warnings silenced)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return vv.read_tree(path)

@@ -46,7 +46,7 @@ def test_segments_branch_radius():
     assert np.all(r[e == 1] > tree.radii[1]) and np.all(r[e == 1] < tree.radii[0])
     _, _, ri, ei = convolution_segments(tree, radius="interpolate")
     assert ri[ei == 4].max() > tree.radii[2] * 0.9
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="radius must be 'branch'.*got 'nope'"):
         convolution_segments(tree, radius="nope")
 
 

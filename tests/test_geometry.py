@@ -122,12 +122,12 @@ def test_no_edges_raises():
     from vesselvtk.errors import TreeError
     with pytest.raises(TreeError, match="no edges"):
         exact_sdf(duck_tree([[0, 0, 0]], [1.0], [-1]), [[0, 0, 0]])
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="no edges"):
         exact_sdf(duck_tree(np.zeros((0, 3)), [], []), [[0, 0, 0]])
 
 
 def test_bad_points_shape():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"points must have shape \(M, 3\), got \(4, 2\)"):
         exact_sdf(random_tree(5), np.zeros((4, 2)))
     d, s = exact_sdf(random_tree(5), np.zeros((0, 3)))
     assert d.shape == (0,) and s.shape == (0,)

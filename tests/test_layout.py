@@ -14,7 +14,9 @@ from hypothesis import strategies as st
 import vesselvtk as vv
 from vesselvtk.layout import TreeLayout, closeness_weights, layout_tree
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import shared_data_dir
+
+DATA = shared_data_dir()  # $VESSELVTK_DATA or ../shared/data
 
 
 # -- helpers ------------------------------------------------------------------------------

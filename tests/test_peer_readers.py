@@ -54,7 +54,7 @@ def read_quiet(path, **options):
         return vv.read_tree(path, **options)
 
 
-# -- TubeTK .tre: the issue's minimal cases ---------------------------------------------------------
+# -- TubeTK .tre: the issue's minimal cases -------------------------------------------------------
 ISSUE_TRE = (PEERS / "issue_minimal.tre").read_text()
 
 
@@ -100,7 +100,8 @@ def test_tre_group_rotation_center_and_spacing(tmp_path):
 
 
 def test_tre_hierarchy_mode_composes_tube_transforms(tmp_path):
-    text = ISSUE_TRE.replace("ID = 0\n", "ID = 0\nOffset = 0 0 5\nTransformMatrix = 0 -1 0 1 0 0 0 0 1\n")
+    text = ISSUE_TRE.replace("ID = 0\n",
+                             "ID = 0\nOffset = 0 0 5\nTransformMatrix = 0 -1 0 1 0 0 0 0 1\n")
     path = write_text(tmp_path / "h.tre", text)
     # ITK's reader drops the tube's own transform (see the tre module notes)
     np.testing.assert_array_equal(vv.read_tree(path).points, [[100, 0, 0], [101, 0, 0]])
@@ -301,7 +302,7 @@ def test_line_off_the_curve_is_not_merged():
     assert tree_from_polydata(lines_poly([a, b]), tolerance=0.15).n_nodes == 6
 
 
-# -- VMTK centerlines written by vmtk 1.5.2 ----------------------------------------------------------
+# -- VMTK centerlines written by vmtk 1.5.2 -------------------------------------------------------
 VMTK_CASES = [(name, kind) for name in VMTK_EXPECTED for kind in ("raw", "resampled", "branches")]
 
 
@@ -359,8 +360,9 @@ def test_vmtk_live(tmp_path):
     python = os.environ.get("VESSELVTK_VMTK_PYTHON")
     if not python:
         pytest.skip("set VESSELVTK_VMTK_PYTHON to a Python with vmtk 1.5.2 to run vmtk")
-    subprocess.run([python, str(PEERS / "make_vmtk_fixtures.py"), str(tmp_path)], check=True,
-                   capture_output=True, timeout=1200)
+    done = subprocess.run([python, str(PEERS / "make_vmtk_fixtures.py"), str(tmp_path)],
+                          capture_output=True, text=True, timeout=1200)
+    assert done.returncode == 0, done.stderr[-2000:]
     expected = json.loads((tmp_path / "vmtk_expected.json").read_text())
     for name, entry in expected.items():
         for kind in ("raw", "resampled", "branches"):
@@ -370,7 +372,7 @@ def test_vmtk_live(tmp_path):
             assert total_length(tree) < 1.05 * entry["skeleton_length"]
 
 
-# -- MorphIO SWC ---------------------------------------------------------------------------------------
+# -- MorphIO SWC ----------------------------------------------------------------------------------
 def test_morphio_written_swc_loads_exactly():
     path = PEERS / "morphio_neuron.swc"
     tree = vv.read_tree(path)

@@ -42,7 +42,7 @@ def test_pyramid_shapes():
     assert pyramid_shapes((1024, 768))[-1] == (1, 1)
     assert len(pyramid_shapes((1024, 1024))) == 11
     assert pyramid_shapes((37, 53))[:3] == [(37, 53), (19, 27), (10, 14)]
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"at least 1x1, got \(0, 5\)"):
         pyramid_shapes((0, 5))
 
 

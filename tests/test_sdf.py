@@ -182,9 +182,9 @@ def test_distance_queries(small_tree):
 
 
 def test_no_edges():
-    with pytest.raises(TreeError):
+    with pytest.raises(TreeError, match="no edges"):
         SkeletonSDF(duck_tree([[0, 0, 0]], [1.0], [-1]))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="no edges"):
         SkeletonSDF(duck_tree(np.zeros((0, 3)), [], []))
 
 
@@ -196,11 +196,11 @@ def test_memory_refusal(small_tree):
 
 def test_bad_grid_arguments(small_tree):
     import pyvista as pv
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="resolution must be at least 7, got 2"):
         SkeletonSDF(small_tree, resolution=2)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="spacing must be positive, got -1.0"):
         SkeletonSDF(small_tree, spacing=-1.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="reference_image excludes dims"):
         SkeletonSDF(small_tree, reference_image=pv.ImageData(dimensions=(4, 4, 4)), dims=(8, 8, 8))
 
 

@@ -183,7 +183,7 @@ def test_shading(small):
     assert np.all(shadow[m, :3].astype(int) <= shade(g)[m, :3].astype(int))
     contour = shade(g, contours=True)
     assert contour.shape == plain.shape
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="color_by must be one of .* got 'nonsense'"):
         edge_colors(tree, "nonsense")
 
 

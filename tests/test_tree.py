@@ -47,8 +47,8 @@ def test_arrays_and_edges():
     assert Y.edge_ids.tolist() == [1, 2, 3]
     assert Y.edge_lengths[1] == 10.0 and Y.edge_lengths[0] == 0.0
     assert Y.is_binary
-    with pytest.raises(ValueError):
-        Y.points[0, 0] = 1.0  # read-only
+    with pytest.raises(ValueError, match="read-only"):
+        Y.points[0, 0] = 1.0
 
 
 @pytest.mark.parametrize(
