@@ -662,7 +662,9 @@ class VesselTree:
         root : int, optional
             Point id of the root. Default: the first point of the first line.
         tolerance : float, default: 0.05
-            Points closer than ``tolerance`` times their radius are merged.
+            A point of a later line merges into an earlier line when its distance to
+            that line as a curve (point to segment) is within ``tolerance`` times the
+            smaller of the two radii (VMTK's source-to-target lines share their trunk).
         source : str, optional
             File name for error messages.
         forest, min_radius

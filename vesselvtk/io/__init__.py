@@ -59,7 +59,9 @@ def read_tree(path, **options):
     **options
         Passed to the format's reader, e.g. ``forest='largest'`` and ``min_radius``
         (all formats), ``radius``, ``root`` and ``tolerance`` (``.vtp``/``.vtk``, see
-        :func:`vesselvtk.io.centerlines.tree_from_polydata`).
+        :func:`vesselvtk.io.centerlines.tree_from_polydata`), ``transforms`` (``.tre``:
+        ``'itk'``, the positions ITK's own reader gives, or ``'hierarchy'``, every object's
+        transform composed along ``ParentID``; see :mod:`vesselvtk.io.tre`).
 
     Returns
     -------
