@@ -352,7 +352,7 @@ class LinkedViews:
                  scalars=None, pattern=None, pattern_where=None, tumours=(), path=None,
                  organ=None, off_screen=None, labels=None, layout=None, sdf=None,
                  resolution=128, cmap=None, clim=None, path_radius=1.0, camera=None,
-                 title=None, **frame_kw):
+                 title=None, point=None, **frame_kw):
         import pyvista as pv
 
         size = _size2(size)
@@ -379,6 +379,11 @@ class LinkedViews:
         if self.tumours and "surface" not in self.scalars:
             self.scalars["surface"] = np.min([surface_distance(tree, t)
                                               for t in self.tumours], axis=0)
+        self.point = None if point is None else np.asarray(point, float).reshape(3)
+        if self.point is not None and "distance" not in self.scalars:
+            from .render.selection import edge_values
+
+            self.scalars["distance"] = edge_values(tree, "distance", self.point)
         if self.path is not None and "path" not in self.scalars:
             self.scalars["path"] = path_distance(tree, self.path, self.path_radius)
         self.cmap, self.clim = cmap, clim
@@ -615,11 +620,30 @@ class LinkedViews:
         size = self._view_size(self._ren3d)
         fp = self._pipeline(size)
         cam = Camera.from_vtk(self._ren3d.GetActiveCamera(), size)
-        img = fp.render(cam)
         w, h = size
-        self._seg = np.asarray(img.point_data["segment"]).reshape(h, w)
-        self._depth = np.asarray(img.point_data["depth"], np.float64).reshape(h, w)
-        self._rgba = np.asarray(img.point_data["rgba"]).reshape(h, w, 4)
+        try:  # only the three images the window needs come back from the device
+            import pyopencl as cl
+
+            fp.render(cam, readback=False)
+            seg = np.empty((h, w), np.int32)
+            depth = np.empty((h, w), np.float32)
+            traced = np.empty((h, w), np.float32)
+            rgba = np.empty((h, w, 4), np.uint8)
+            for a, b in ((seg, fp.tracer.buffers["segment"]), (depth, fp.buffers["full_depth"]),
+                         (traced, fp.tracer.buffers["depth"]), (rgba, fp.buffers["rgba"])):
+                cl.enqueue_copy(fp.queue, a, b, is_blocking=False)
+            fp.queue.finish()
+            depth = np.where(seg >= 0, traced, depth)  # exact on the vessels
+        except (AttributeError, KeyError, TypeError):  # another FramePipeline: its ImageData
+            img = fp.render(cam)
+            seg = np.asarray(img.point_data["segment"]).reshape(h, w)
+            depth = np.asarray(img.point_data["depth"]).reshape(h, w)
+            rgba = np.asarray(img.point_data["rgba"]).reshape(h, w, 4)
+        self._seg = seg
+        # "depth" is filled by pull-push off the vessels (S4): silhouettes drawn on missed
+        # rays take it, the depth of the vessel they outline
+        self._depth = depth.astype(np.float64)
+        self._rgba = rgba
         self.camera = cam
         self._state = self._camera_state()
         self.frames += 1
@@ -634,23 +658,25 @@ class LinkedViews:
         mask = seg >= 0
         # silhouettes: drawn on missed rays, at the depth of the vessel they outline
         ink = (~mask) & (self._rgba[..., 3] > 0)
-        d = np.where(mask, depth, 1.0)
-        if ink.any():
-            near = _min_filter(depth, mask, 2)
-            d = np.where(ink, np.minimum(near, 1.0 - 1e-7), d)
         show = mask | ink
+        d = np.where(show, np.minimum(depth, 1.0 - 1e-7), 1.0)
         if self._selected.size:
             lut = np.zeros(self.n_edges + 1, bool)
             lut[self._selected + 1] = True
             sel = lut[seg + 1]
-            if sel.any():
+            jj, ii = np.nonzero(sel)
+            if jj.size:  # the outline, on the selection's bounding box only
                 hi = np.asarray(HIGHLIGHT) * 255.0
                 rgb[sel] = np.clip(0.45 * rgb[sel] + 0.55 * (0.5 * hi + 127.5), 0, 255)
-                ring = _dilate(sel, 2) & ~sel
-                near = _min_filter(depth, sel, 2)
-                rgb[ring] = hi
-                d = np.where(ring, np.minimum(near, d) - 1e-6, d)
-                show = show | ring
+                h, w = sel.shape
+                box = (slice(max(jj.min() - 3, 0), min(jj.max() + 4, h)),
+                       slice(max(ii.min() - 3, 0), min(ii.max() + 4, w)))
+                sb = sel[box]
+                ring = _dilate(sb, 2) & ~sb
+                near = _min_filter(depth[box], sb, 2)
+                rgb[box][ring] = hi
+                d[box] = np.where(ring, np.minimum(near, d[box]) - 1e-6, d[box])
+                show[box] |= ring
         q = np.rint(np.clip(d, 0.0, 1.0) * 16777215.0).astype(np.uint32)
         packed = np.empty(seg.shape + (4,), np.uint8)
         packed[..., 0] = q >> 16
@@ -708,7 +734,9 @@ class LinkedViews:
         tp.SetFrame(True)
         tp.SetFrameColor(0.4, 0.4, 0.4)
         tp.SetFontFamilyToCourier()
-        self._hover.SetDisplayPosition(8, 8)
+        tp.SetVerticalJustificationToTop()
+        self._hover.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+        self._hover.SetPosition(0.015, 0.985)
         self._hover.VisibilityOff()
         ren.AddViewProp(self._hover)
         self._build_graph()
@@ -734,6 +762,7 @@ class LinkedViews:
         self._bg_lo, self._bg_hi = lo, hi
         self._px_per_unit = s * w / bw  # window pixels per layout unit at the reset zoom
         self._bg_nearest = None
+        self._bg_surface = self._bg_path = None
         plane = pv.Plane(center=(*(0.5 * (lo + hi)), -0.02), direction=(0, 0, 1),
                          i_size=hi[0] - lo[0], j_size=hi[1] - lo[1], i_resolution=1,
                          j_resolution=1)
@@ -895,10 +924,12 @@ class LinkedViews:
                                                                if L2 > 0 else flat - a, axis=1))
                     self._bg_path = (best - self.path_radius).reshape(h, w)
                 return self._bg_path
+            if name == "distance" and self.point is not None:
+                return np.linalg.norm(flat - self.point, axis=1).reshape(h, w)
             return None
 
         value = None
-        if self.color_by in ("surface", "path"):
+        if self.color_by in ("surface", "path", "distance"):
             value = spatial(self.color_by)
         flag = None
         if self.pattern is not None and self.where.any():
@@ -911,17 +942,31 @@ class LinkedViews:
                 near, _ = self._nearest_line()
                 flag = self.where[near]
         if value is None and self.color_by != "layout":
-            near, _ = self._nearest_line()
-            value = self.color_values()[near]
+            # a per-edge scalar: its values on the lines, filled by pull-push (smooth)
+            from .render.pyramid import pull_push
+
+            seg = self._bg_seg()
+            on = seg >= 0
+            v = np.where(on, self.color_values()[seg.clip(0)], 0.0)
+            filled, _ = pull_push(v.astype(np.float32), on.astype(np.float32), k=1.0)
+            value = np.where(on, v, np.asarray(filled, float))
         return value, flag
+
+    def _bg_seg(self):
+        if getattr(self, "_bg_seg_cache", None) is None or \
+                self._bg_seg_cache[0] != self.mode:
+            from .render.background import rasterize_layout
+
+            h, w = self._bg_mask.shape
+            self._bg_seg_cache = (self.mode, rasterize_layout(self.layout, (w, h),
+                                                              self.mode)[1])
+        return self._bg_seg_cache[1]
 
     def _nearest_line(self):
         if self._bg_nearest is None:
             from scipy.ndimage import distance_transform_edt
-            from .render.background import rasterize_layout
 
-            h, w = self._bg_mask.shape
-            _, seg, _ = rasterize_layout(self.layout, (w, h), self.mode)
+            seg = self._bg_seg()
             dist, (iy, ix) = distance_transform_edt(seg < 0, return_indices=True)
             self._bg_nearest = (seg[iy, ix].clip(0), dist)
         return self._bg_nearest

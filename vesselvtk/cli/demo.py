@@ -49,7 +49,6 @@ def demo_views(scenario="tumour", *, size=(1024, 512), linear=False, off_screen=
     import pyvista as pv
 
     from .. import layout_tree, read_tree
-    from ..render.selection import edge_values
     from ..samples import sample_path, tumour_spheres
     from ..views import LinkedViews
 
@@ -74,9 +73,8 @@ def demo_views(scenario="tumour", *, size=(1024, 512), linear=False, off_screen=
         centres, _ = tumour_spheres(0)
         centre = np.asarray(centres[0], float)
         layout = layout_tree(tree, weights="distance", reference_point=centre)
-        dist = edge_values(tree, "distance", centre)
         lv = LinkedViews(tree, tumours=tumours, layout=layout, color_by="distance",
-                         scalars={"distance": dist}, pattern_where="surface<15",
+                         point=centre, pattern_where="surface<15",
                          title=f"{src.name}: layout weighted by closeness to the largest "
                          "tumour", **kw)
     return lv
