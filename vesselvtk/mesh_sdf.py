@@ -31,9 +31,12 @@ Examples
 >>> import pyvista as pv
 >>> import vesselvtk as vv
 >>> ball = pv.Icosphere(radius=10.0, nsub=4)
->>> img = vv.mesh_sdf(ball, resolution=48)
->>> img.point_data["sdf"].dtype, img.point_data["sdf"].min() < -9.0
-(dtype('float32'), np.True_)
+>>> img = vv.mesh_sdf(ball, spacing=1.0)
+>>> d = img.point_data["sdf"]
+>>> d.dtype, float(d[img.find_closest_point((12, 0, 0))])   # exact in the band
+(dtype('float32'), 2.0)
+>>> float(d[img.find_closest_point((0, 0, 0))]) < 0          # far inside: a lower bound
+True
 """
 
 from __future__ import annotations

@@ -632,6 +632,39 @@ class SkeletonSDF:
                 f"spacing={tuple(round(float(v), 6) for v in self.spacing)})")
 
 
+    def closest_segment(self, points):
+        """The nearest vessel edge and its exact signed wall distance at arbitrary points.
+
+        The seed's closest-segment look-up (section 5, Fig. 11 left) made exact: each
+        point evaluates the segment list of its nearest cell on the device, which holds
+        the nearest edge of every point closer than ``T - |p - c|`` to the surface; points
+        the list cannot certify (farther away, or outside the grid) are refined by brute
+        force over all edges (on the device, float64 numpy far from the grid), as
+        :meth:`distance` does. Equal to brute force up to exact ties and float32 rounding.
+
+        Parameters
+        ----------
+        points : (M, 3) array_like
+
+        Returns
+        -------
+        ids : (M,) int64 ndarray
+            Edge ids (``tree`` child node ids), as in the volume's ``segment``.
+        distance : (M,) float64 ndarray
+            Signed distance to the nearest wall (negative inside a vessel).
+
+        Examples
+        --------
+        >>> import vesselvtk as vv
+        >>> tree = vv.VesselTree([[0, 0, 0], [10, 0, 0], [10, 10, 0]], [1.0, 1.0, 1.0], [-1, 0, 1])
+        >>> ids, d = vv.SkeletonSDF(tree, resolution=32).closest_segment([[5, 3, 0], [12, 8, 0]])
+        >>> ids.tolist(), d.round(3).tolist()
+        ([1, 2], [2.0, 1.0])
+        """
+        d, seg = self.distance(points, return_segment=True)
+        return seg, d
+
+
 def sdf_mesh(sdf_or_volume, level=0.0):
     """The zero level set of a SkeletonSDF volume as a mesh (VTK flying edges).
 
