@@ -4,6 +4,15 @@ S5, shading and the whole frame of vesselvtk.render.frame.FramePipeline (1000-ed
     python benchmarks/bench_frame.py [--sizes 512 1024] [--frames 10] [--no-sample]
                                      [--baseline DIR]
 
+The whole frame runs twice: "default" is FramePipeline(sdf, size) as a user gets it (l_p and
+the period chosen per frame by the pipeline), "lp=3" the paper's Table 1 setting with the
+older default period (four periods around a median vessel), the setting a --baseline older
+checkout ran. "(rgba depth segment)" rows read back only what an interactive view needs
+(FramePipeline.VIEW_ARRAYS). The roofline table gives, for each S5 kernel of the default
+frame, the bytes it moves and the operations it executes (S5_MODEL, counted from
+kernels/ssp.cl) against the copy bandwidth and the f16 throughput of pocl-facts.md, both
+scaled by the reference kernel's achieved rate in the same run.
+
 S5 alone runs on an analytic G-buffer (two crossing cylinders) so it does not depend on the
 other passes; times are OpenCL event-profiled kernel times (pitfall P10) and wall times of
 run() with the inputs already on the device. The whole frame is device-resident: stage times
@@ -63,22 +72,97 @@ def bench_s5(size, frames, schedule):
     return {"kernel_ms": float(k), "wall_ms": float(w), "ref_ms": float(np.median(refs))}
 
 
-def bench_pipeline(size, frames):
+# -- roofline ---------------------------------------------------------------------------------
+# The unloaded machine (pocl-facts.md): float16 arithmetic about 400 GFLOP/s, device copies about
+# 24 GB/s, host to buffer and back 12 GB/s. The reference kernel's work: a = a * 0.999 + v;
+# v = v + 1 -> 3 flops a lane, 16 lanes, 512 steps, 4096 work-items (0.25 ms at 400 GFLOP/s);
+# its achieved rate in the same run shows how loaded the shared machine was.
+REF_FLOP = 3 * 16 * 512 * 4096
+PEAK_FLOPS, COPY_BPS, HOST_BPS = 400e9, 24e9, 12e9
+
+# Bytes moved and operations executed per pixel of the level a kernel runs on (counted from
+# kernels/ssp.cl: float planes read + written, 4 bytes each; flops of the lane arithmetic, a
+# sine/cosine pair ~ 25, a reciprocal square root ~ 8). Per launch of one level; optimize is
+# one red-black iteration (both colours, main + edge launches).
+S5_MODEL = {
+    "load_inputs": (4 * (9 + 9), 12),        # pos, nrm, mask, guide -> G p m, T n g
+    "lift": (4 * (3 + 5 + 6), 110),          # G p (+ neighbours in cache), T -> z, y
+    "pull_geom": (4 * (4 * 10 + 10), 190),   # per coarse pixel: 4 children x 10 planes -> 10
+    "edges": (4 * (9 + 12), 230),            # G p z y -> EA 12 planes; 4 omega + sincos
+    "optimize": (4 * (1 + 12 + 4 + 4), 110),  # m, EA, S in, S out; 2 fields x 4 neighbours
+    "push": (4 * (10 + 14 / 4 + 4), 470),    # G + coarse G, S (1/4) -> S; 8 targets w/ sincos
+    "reproject": (4 * (10 + 14 + 5), 160),   # G, previous G + S gathered -> R
+    "pull_phase": (4 * (4 * 15 + 5), 470),   # per coarse pixel: 4 children G + R -> R
+    "init_top": (16, 1),
+    "finish": (4 * (1 + 4 + 5 + 2), 40),     # G m, S, R -> (U, V); two atan2
+}
+
+
+def s5_launch_pixels(ssp, lp, coherent_iterations):
+    """Pixels (padded rows) each S5 kernel touches in one coherent frame, summed over levels."""
+    from vesselvtk.render.ssp_reference import coherent_iteration_counts, level_iterations
+
+    top = ssp.nlevels - 1
+    lp = max(0, min(int(lp), top - 1))
+    npx = [ssp.pitch[lv] * hh for lv, (hh, _) in enumerate(ssp.shapes)]
+    counts = coherent_iteration_counts(coherent_iterations)
+    opt = sum(npx[lv] * (level_iterations(counts, lv, ssp.iterations) if lv < lp
+                         else ssp.iterations) for lv in range(max(top, 1)))
+    return {"load_inputs": npx[0], "lift": npx[0], "pull_geom": sum(npx[1:]),
+            "edges": sum(npx[:max(top, 1)]), "optimize": opt, "push": sum(npx[:top]),
+            "reproject": npx[0], "pull_phase": sum(npx[1:lp + 1]), "init_top": npx[top],
+            "finish": npx[0]}
+
+
+def roofline(ms, nbytes, flops, bps=COPY_BPS):
+    """Fraction of the roofline reached: max(bytes / bandwidth, flops / peak) / measured, with
+    the unloaded machine's bandwidth and f16 throughput (pocl-facts.md). On a loaded machine
+    (the reference kernel slower than REF_FLOP / PEAK_FLOPS = 0.25 ms) it is a lower bound."""
+    t = max(nbytes / bps, flops / PEAK_FLOPS) * 1e3
+    return t / ms if ms > 0 else float("nan")
+
+
+def bench_pipeline(size, frames, **fp_kw):
     import vesselvtk as vv
     from vesselvtk.render.frame import FramePipeline
     from vesselvtk.camera import orbit_camera
 
     tree = vv.samples.liver_tree(n_edges=1000)
     sdf = vv.SkeletonSDF(tree, resolution=128)
-    fp = FramePipeline(sdf, size=(size, size), lp=3)  # the paper's Table 1 setting
-    times, refs = [], []
+    fp = FramePipeline(sdf, size=(size, size), **fp_kw)
+    times, refs, s5k = [], [], []
     for f in range(frames + 1):
         refs.append(reference_ms())
         fp.render(orbit_camera(sdf, (size, size), azimuth=f * 1.0))
+        t0 = time.perf_counter()
+        fp.read(FramePipeline.VIEW_ARRAYS)
+        view_rb = (time.perf_counter() - t0) * 1e3
         if f > 0:
-            times.append(fp.timings)
+            tm = dict(fp.timings)
+            tm["read-back (rgba depth segment)"] = view_rb
+            tm["frame (rgba depth segment)"] = tm["frame wall (device)"] + view_rb
+            times.append(tm)
+            s5k.append(fp.ssp.kernel_ms(by_kernel=True))
     out = {k: float(np.median([t[k] for t in times])) for k in times[0]}
     out["ref_ms"] = float(np.median(refs))
+    cam = orbit_camera(sdf, (size, size))
+    lp = fp.level_p(cam)
+    out["lp"] = lp
+    out["period_px"] = fp.period / cam.focal_footprint()
+    pix = s5_launch_pixels(fp.ssp, lp, fp.ssp.coherent_iterations)
+    roof = {}
+    for name in s5k[0]:
+        ms = float(np.median([k.get(name, 0.0) for k in s5k]))
+        nb, fl = S5_MODEL[name]
+        roof[name] = {"ms": ms, "bytes": nb * pix[name], "flops": fl * pix[name],
+                      "fraction": roofline(ms, nb * pix[name], fl * pix[name])}
+    n = size * size
+    rb = {"all arrays": (out["read-back"], n * (4 + 12 + 12 + 4 + 8 + 8 + 4)),
+          "rgba depth segment": (out["read-back (rgba depth segment)"], n * 12)}
+    for k, (ms, nb) in rb.items():
+        roof["read-back " + k] = {"ms": ms, "bytes": nb, "flops": 0,
+                                  "fraction": roofline(ms, nb, 0, HOST_BPS)}
+    out["roofline"] = roof
     return out
 
 
@@ -116,7 +200,13 @@ def main(argv=None):
         res[s] = {"S5 redblack": bench_s5(s, a.frames, "redblack"),
                   "S5 jacobi": bench_s5(s, a.frames, "jacobi")}
         if not a.no_sample:
+            # the library's defaults (l_p and the period as the pipeline chooses them)
             res[s]["pipeline"] = bench_pipeline(s, a.frames)
+            # the paper's Table 1 setting and the older default period, as the baseline ran
+            import vesselvtk as vv
+            r = np.asarray(vv.samples.liver_tree(n_edges=1000).radii, float)
+            res[s]["pipeline lp3"] = bench_pipeline(s, a.frames, lp=3,
+                                                    period=2 * np.pi * np.median(r[r > 0]) / 4)
     rows = []
     for key in ("S5 redblack", "S5 jacobi"):
         for m in ("kernel_ms", "wall_ms"):
@@ -128,13 +218,15 @@ def main(argv=None):
         old_names = {"S3 trace": "S3 trace", "S4 background": "S4 background",
                      "S4 guiding": "S4 guiding", "S5": "S5 kernels",
                      "shade+pattern": "shade+pattern", "frame": "frame"}
-        for k in res[a.sizes[0]]["pipeline"]:
-            if k == "ref_ms":
-                continue
-            rows.append((f"frame {k}", {s: (res[s]["pipeline"][k], res[s]["pipeline"]["ref_ms"])
-                                        for s in a.sizes},
-                         None if base is None else {s: _old_stage(base[s], k, old_names)
-                                                    for s in a.sizes}))
+        skip = ("ref_ms", "roofline", "lp", "period_px")
+        for pipe, label in (("pipeline lp3", "lp=3"), ("pipeline", "default")):
+            for k in res[a.sizes[0]][pipe]:
+                if k in skip:
+                    continue
+                rows.append((f"frame {label} {k}",
+                             {s: (res[s][pipe][k], res[s][pipe]["ref_ms"]) for s in a.sizes},
+                             None if base is None or pipe != "pipeline lp3" else
+                             {s: _old_stage(base[s], k, old_names) for s in a.sizes}))
     ref_line = {s: res[s]["S5 redblack"]["ref_ms"] for s in a.sizes}
     print(f"reference kernel: {', '.join(f'{ref_line[s]:.3f} ms ({s}^2 run)' for s in a.sizes)}"
           + ("" if base is None else f"; around the baseline run {base_ref:.3f} ms"))
@@ -154,6 +246,19 @@ def main(argv=None):
                 line += (f" {o:9.2f} {o / base_ref:6.1f}" if o is not None
                          else f" {'-':>9s} {'-':>6s}")
         print(line)
+    if not a.no_sample:
+        for s in a.sizes:
+            p = res[s]["pipeline"]
+            print(f"\nroofline, {s}^2 frame with the defaults (l_p {p['lp']}, period "
+                  f"{p['period_px']:.1f} px; reference kernel {p['ref_ms']:.3f} ms = "
+                  f"{REF_FLOP / p['ref_ms'] / 1e6:.0f} GFLOP/s now, "
+                  f"{PEAK_FLOPS / 1e9:.0f} unloaded):")
+            print(f"  {'kernel':32s} {'ms':>8s} {'MB':>8s} {'MFLOP':>8s} {'B/FLOP':>7s} "
+                  f"{'of roofline':>11s}  (nominal rates; lower bounds under load)")
+            for name, r in p["roofline"].items():
+                bf = r["bytes"] / r["flops"] if r["flops"] else float("inf")
+                print(f"  {name:32s} {r['ms']:8.2f} {r['bytes'] / 1e6:8.2f} "
+                      f"{r['flops'] / 1e6:8.1f} {bf:7.2f} {100 * r['fraction']:10.0f} %")
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     res_json = {str(s): v for s, v in res.items()}

@@ -175,7 +175,8 @@ def test_kernel_matches_reference_screen_lift(scene, size):
     assert np.percentile(circ(V - Vk), 99) < 1e-3
 
 
-def test_kernel_matches_reference_coherent():
+@pytest.mark.parametrize("coherent_iterations", [None, (1, 2), 0])
+def test_kernel_matches_reference_coherent(coherent_iterations):
     size = (40, 36)
     cams = [scene_camera(size, azimuth=a) for a in (0.0, 2.0)]
     gs = [synthetic_gbuffer(c, "cross") for c in cams]
@@ -183,13 +184,22 @@ def test_kernel_matches_reference_coherent():
     args = [(g["position"], g["normal"], g["mask"], g["guide"]) for g in gs]
     *_, st = ssp_reference(*args[0], per, return_state=True)
     st["view_projection"] = cams[0].view_projection
-    U, V = ssp_reference(*args[1], per, previous=st, lp=2)
-    s = ScreenSpaceParameterization(size, per)
+    U, V = ssp_reference(*args[1], per, previous=st, lp=2,
+                         coherent_iterations=coherent_iterations)
+    if coherent_iterations is not None:   # fewer iterations do change the result
+        U4, _ = ssp_reference(*args[1], per, previous=st, lp=2)
+        assert np.percentile(circ(U - U4), 99) > 1e-3
+    s = ScreenSpaceParameterization(size, per, coherent_iterations=coherent_iterations)
     s.run(*args[0], view_projection=cams[0].view_projection)
     s.run(*args[1], view_projection=cams[1].view_projection, previous=True, lp=2)
     Uk, Vk = s.uv()
     assert np.percentile(circ(U - Uk), 99) < 1e-3
     assert np.percentile(circ(V - Vk), 99) < 1e-3
+
+
+def test_coherent_iterations_checked():
+    with pytest.raises(ValueError, match="coherent_iterations must be counts >= 0"):
+        ScreenSpaceParameterization((8, 8), 1.0, coherent_iterations=(1, -2))
 
 
 def test_plane_is_exact():

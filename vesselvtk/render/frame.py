@@ -149,6 +149,14 @@ class FramePipeline:
     period_pixels : float, default: 8.0
         The default period's minimum size on screen (pixels at the focal point).
     period_hysteresis : float, default: 1.25
+    coherent_iterations : int or sequence of int, default: (1, 2)
+        Optimisation iterations of levels 0, 1, ... below l_p in a frame that reprojects the
+        previous one (:class:`~vesselvtk.render.ssp.ScreenSpaceParameterization`; ``None``:
+        ``iterations``). The reprojected start is close to converged: on the 1000-edge sample
+        turning 1 degree a frame (384^2, l_p 1) the per-frame median change of (U, V) was
+        0.0097 / 0.0099 period with 4 iterations, 0.0101 / 0.0105 with 1, the rotating frame's
+        mean angle of grad U to the guide 7.6 / 8.1 deg, of grad V to its normal 9.9 / 10.1,
+        and the regular-pixel CV of the period 0.18 either way (issue 12).
     pattern : {"stipple", "hatch", "grid", None}, default: "stipple"
     lp : int or "auto", default: "auto"
         The pyramid level l_p the reprojected phases are pulled up to. ``"auto"`` follows
@@ -187,7 +195,8 @@ class FramePipeline:
     def __init__(self, sdf, size=(512, 512), *, period=None, pattern="stipple", lp="auto",
                  iterations=4, pattern_where=None, brightness=None, colors=None,
                  silhouette=1.5, line_width=1.0, cross_below=0.5, min_cell=3.0,
-                 period_pixels=8.0, period_hysteresis=1.25, **trace_kw):
+                 period_pixels=8.0, period_hysteresis=1.25, coherent_iterations=(1, 2),
+                 **trace_kw):
         import pyopencl as cl
 
         from vesselvtk.render.guiding import GuidingField
@@ -244,6 +253,7 @@ class FramePipeline:
         # too (issue 6; mean angle on the liver sample 18.5 -> 13.9 deg whole tree, 13.7 -> 6.4
         # deg at zoom 3)
         self.ssp = ScreenSpaceParameterization(self.size, period, iterations=iterations,
+                                               coherent_iterations=coherent_iterations,
                                                lift="screen", runtime=self.rt)
         self.guide = GuidingField(self.size, mask="segment", runtime=self.rt)
         self.bg = PullPush((h, w), 1, k=25, push="bspline", pull_h="mean", runtime=self.rt)
@@ -389,38 +399,59 @@ class FramePipeline:
         self.events = ev
         return ev
 
-    def read(self):
+    ARRAYS = ("depth", "position", "normal", "segment", "mask", "guide", "U", "V", "rgba")
+    VIEW_ARRAYS = ("rgba", "depth", "segment")   # what an interactive view needs
+
+    def read(self, arrays=None):
         """The last frame's images as a ``pyvista.ImageData`` (w x h x 1) with point data
-        ``depth position normal segment mask guide U V rgba`` (row 0 at the bottom)."""
+        ``arrays`` (default :attr:`ARRAYS`: ``depth position normal segment mask guide U V
+        rgba``; :attr:`VIEW_ARRAYS` is the cheap ``rgba depth segment``), row 0 at the bottom.
+        Only the buffers behind the requested arrays are copied back.
+
+        Examples
+        --------
+        >>> img = fp.read(FramePipeline.VIEW_ARRAYS)                         # doctest: +SKIP
+        >>> sorted(img.point_data.keys())                                    # doctest: +SKIP
+        ['depth', 'rgba', 'segment']
+        """
         import pyopencl as cl
         import pyvista as pv
 
+        names = self.ARRAYS if arrays is None else tuple(arrays)
+        bad = [a for a in names if a not in self.ARRAYS]
+        if bad:
+            raise ValueError(f"unknown array(s) {bad}; FramePipeline.read knows {self.ARRAYS}")
         w, h = self.size
         n = w * h
         q = self.queue
         tb, b = self.tracer.buffers, self.buffers
-        out = {"depth": np.empty(n, np.float32), "position": np.empty((n, 3), np.float32),
-               "normal": np.empty((n, 3), np.float32), "segment": np.empty(n, np.int32),
-               "guide": np.empty((n, 2), np.float32), "uv": np.empty((n, 2), np.float32),
-               "rgba": np.empty((n, 4), np.uint8)}
-        src = {"depth": b["full_depth"], "position": b["position"], "normal": b["normal"],
-               "segment": tb["segment"], "guide": self.guide.field, "uv": self.ssp.uv_buffer,
-               "rgba": b["rgba"]}
-        for k, a in out.items():
-            cl.enqueue_copy(q, a, src[k], is_blocking=False)
+        need = {"mask": "segment", "U": "uv", "V": "uv"}
+        src = {"depth": (b["full_depth"], np.float32, ()),
+               "position": (b["position"], np.float32, (3,)),
+               "normal": (b["normal"], np.float32, (3,)),
+               "segment": (tb["segment"], np.int32, ()),
+               "guide": (self.guide.field, np.float32, (2,)),
+               "uv": (self.ssp.uv_buffer, np.float32, (2,)),
+               "rgba": (b["rgba"], np.uint8, (4,))}
+        out = {}
+        for a in names:
+            k = need.get(a, a)
+            if k not in out:
+                buf, dt, tail = src[k]
+                out[k] = np.empty((n,) + tail, dt)
+                cl.enqueue_copy(q, out[k], buf, is_blocking=False)
         q.finish()
-        out["position"] += self.origin.astype(np.float32)
         img = pv.ImageData(dimensions=(w, h, 1))
         pd = img.point_data
-        pd["depth"] = out["depth"]
-        pd["position"] = out["position"]
-        pd["normal"] = out["normal"]
-        pd["segment"] = out["segment"]
-        pd["mask"] = (out["segment"] >= 0).astype(np.uint8)
-        pd["guide"] = out["guide"]
-        pd["U"] = out["uv"][:, 0].copy()
-        pd["V"] = out["uv"][:, 1].copy()
-        pd["rgba"] = out["rgba"]
+        for a in names:
+            if a == "position":
+                pd[a] = out[a] + self.origin.astype(np.float32)
+            elif a == "mask":
+                pd[a] = (out["segment"] >= 0).astype(np.uint8)
+            elif a in ("U", "V"):
+                pd[a] = out["uv"][:, 0 if a == "U" else 1].copy()
+            else:
+                pd[a] = out[a]
         return img
 
     def rgba(self):
@@ -432,11 +463,13 @@ class FramePipeline:
         cl.enqueue_copy(self.queue, a, self.buffers["rgba"])
         return a[::-1].copy()
 
-    def render(self, camera, *, previous=True, readback=True):
+    def render(self, camera, *, previous=True, readback=True, arrays=None):
         """Render one frame; returns a ``pyvista.ImageData`` (w x h x 1) with point data
-        ``depth position normal segment mask guide U V rgba`` (row 0 at the bottom), or
-        ``None`` with ``readback=False``. :attr:`timings` holds the device time per stage
-        (event profiling, ms), the wall time of the enqueue + finish and of the read-back."""
+        ``arrays`` (default all of :attr:`ARRAYS`: ``depth position normal segment mask guide U
+        V rgba``; ``FramePipeline.VIEW_ARRAYS`` reads back only ``rgba depth segment``), row 0
+        at the bottom, or ``None`` with ``readback=False``. :attr:`timings` holds the device
+        time per stage (event profiling, ms), the wall time of the enqueue + finish and of the
+        read-back."""
         import time
 
         from vesselvtk.cl import profile_ms
@@ -445,7 +478,7 @@ class FramePipeline:
         ev = self.enqueue(camera, previous=previous)
         self.queue.finish()
         t1 = time.perf_counter()
-        img = self.read() if readback else None
+        img = self.read(arrays) if readback else None
         t2 = time.perf_counter()
         tm = {k: profile_ms(*[e for e in v if e is not None]) for k, v in ev.items()}
         tm["kernels (sum)"] = float(sum(tm.values()))

@@ -58,7 +58,8 @@ import numpy as np
 
 from ..camera import Camera
 from .pyramid import pyramid_shapes
-from .ssp_reference import LIFTS, SCHEDULES, check_parameters, ssp_energy
+from .ssp_reference import (LIFTS, SCHEDULES, check_parameters, coherent_iteration_counts,
+                            level_iterations, ssp_energy)
 
 __all__ = ["screen_period", "ScreenSpaceParameterization", "parameterize", "estimate_period",
            "fill_background", "ssp_energy", "SCHEDULES"]
@@ -206,6 +207,12 @@ class ScreenSpaceParameterization:
         Number of pyramid levels used (default: all, down to 1x1).
     iterations : int, default: 4
         ``r``: optimisation iterations per level.
+    coherent_iterations : int or sequence of int, optional
+        Iterations of the levels below ``l_p`` in a coherent frame (one that reprojects the
+        previous one): an int for all of them, or one count per level from level 0 (levels
+        not listed: ``iterations``). Default: ``iterations`` everywhere. A rotating frame
+        starts from the reprojected phases pulled to ``l_p`` and pushed down, close to the
+        optimum already (issue 12).
     schedule : {"redblack", "jacobi"}, default: "redblack"
         Red-black Gauss-Seidel (two half sweeps an iteration) or Jacobi ping-pong (pitfall P8).
     background_weight : float, default: 0.01
@@ -241,7 +248,7 @@ class ScreenSpaceParameterization:
 
     def __init__(self, size, period=None, *, levels=None, iterations=4, schedule="redblack",
                  background_weight=0.01, eps=None, reproject_tol=None, converge_tol=2e-3,
-                 lift="surface", runtime=None):
+                 lift="surface", coherent_iterations=None, runtime=None):
         import pyopencl as cl
 
         from vesselvtk.cl import get_runtime
@@ -249,7 +256,9 @@ class ScreenSpaceParameterization:
         w, h = int(size[0]), int(size[1])
         self.size = (w, h)
         self.iterations = int(iterations)
-        check_parameters(1.0 if period is None else period, self.iterations, schedule, background_weight)
+        check_parameters(1.0 if period is None else period, self.iterations, schedule,
+                         background_weight)
+        self.coherent_iterations = coherent_iteration_counts(coherent_iterations)
         if lift not in LIFTS:
             raise ValueError(f"lift must be one of {LIFTS}, got {lift!r}")
         self.lift = lift
@@ -466,9 +475,12 @@ class ScreenSpaceParameterization:
             use = coherent and lv == lp
             evs.append(k["push"](q, g, None, self._G[lv + 1], Scur[lv + 1], *ac, self._G[lv],
                                  self._S[lv], *a, self._R[lv], i32(use), NU, EPS, MBG))
-            Scur[lv] = self._optimize(lv, evs)
+            n_it = self.iterations
+            if coherent and lv < lp:
+                n_it = level_iterations(self.coherent_iterations, lv, self.iterations)
+            Scur[lv] = self._optimize(lv, evs, n_it)
         if top == 0:
-            Scur[0] = self._optimize(0, evs)
+            Scur[0] = self._optimize(0, evs, self.iterations)
         if Scur[0] is not self._S[0]:
             evs.append(cl.enqueue_copy(q, self._S[0], Scur[0]))
         evs.append(k["finish"](q, g0, None, self._G[0], self._S[0], self._R[0], i32(coherent),
@@ -509,7 +521,7 @@ class ScreenSpaceParameterization:
             ks = self._rb[key] = (main, (nb,), edge, (self.pitch[lv] // 32, 2 * nb))
         return ks
 
-    def _optimize(self, lv, evs):
+    def _optimize(self, lv, evs, iterations):
         import pyopencl as cl
 
         q = self.queue
@@ -517,7 +529,7 @@ class ScreenSpaceParameterization:
         s, s2 = self._S[lv], self._S2[lv]
         if self.schedule != "jacobi":
             main, gm, edge, ge = self._rb_kernels(lv)
-            for _ in range(self.iterations):
+            for _ in range(iterations):
                 ev = cl.enqueue_nd_range_kernel(q, main, gm, (1,))
                 self._tags.append(("optimize", ev))
                 evs.append(ev)
@@ -527,7 +539,7 @@ class ScreenSpaceParameterization:
             return s
         NU, EPS, MBG = self._scalars()
         opt = self._k["optimize"]
-        for _ in range(self.iterations):
+        for _ in range(iterations):
             evs.append(opt(q, g, None, self._G[lv], self._EA[lv], s, s2, *a, np.int32(-1),
                            NU, EPS, MBG))
             s, s2 = s2, s

@@ -14,8 +14,8 @@ import numpy as np
 
 from .pyramid import pyramid_shapes
 
-__all__ = ["ssp_reference", "lift_reference", "ssp_energy", "check_parameters", "SCHEDULES",
-           "LIFTS"]
+__all__ = ["ssp_reference", "lift_reference", "ssp_energy", "check_parameters",
+           "coherent_iteration_counts", "level_iterations", "SCHEDULES", "LIFTS"]
 
 SCHEDULES = ("redblack", "jacobi")
 LIFTS = ("screen", "surface")
@@ -357,9 +357,48 @@ def check_parameters(period, iterations, schedule, background_weight):
     return period
 
 
+def coherent_iteration_counts(counts):
+    """Validated ``coherent_iterations``: None, or a tuple of counts >= 0 from level 0.
+
+    Examples
+    --------
+    >>> from vesselvtk.render.ssp_reference import coherent_iteration_counts
+    >>> coherent_iteration_counts(2), coherent_iteration_counts([1, 2])
+    ((2,), (1, 2))
+    """
+    if counts is None:
+        return None
+    if isinstance(counts, (int, np.integer)):
+        counts = (int(counts),)
+        one = True
+    else:
+        counts = tuple(int(c) for c in counts)
+        one = False
+    if any(c < 0 for c in counts) or not counts:
+        raise ValueError(f"coherent_iterations must be counts >= 0, got {counts!r}")
+    return counts + ((None,) if one else ())
+
+
+def level_iterations(counts, lv, default):
+    """The iteration count of level ``lv`` below ``l_p`` in a coherent frame.
+
+    Examples
+    --------
+    >>> from vesselvtk.render.ssp_reference import coherent_iteration_counts, level_iterations
+    >>> [level_iterations(coherent_iteration_counts([1, 2]), lv, 4) for lv in range(3)]
+    [1, 2, 4]
+    """
+    if counts is None:
+        return int(default)
+    if counts[-1] is None:   # one count for every level
+        return counts[0]
+    return counts[lv] if lv < len(counts) else int(default)
+
+
 def ssp_reference(position, normal, mask, guide, period, *, iterations=4, schedule="redblack",
                   levels=None, background_weight=0.01, eps=None, previous=None, lp=3,
-                  reproject_tol=None, return_state=False, lift="surface"):
+                  reproject_tol=None, return_state=False, lift="surface",
+                  coherent_iterations=None):
     """The SSP in numpy float64: the oracle of :class:`ScreenSpaceParameterization`.
 
     Same equations, schedule and borders as the OpenCL kernels (see the module documentation;
@@ -376,6 +415,7 @@ def ssp_reference(position, normal, mask, guide, period, *, iterations=4, schedu
     period : float
         Grid period in world units (``nu = 2 pi / period``).
     iterations, schedule, levels, background_weight, eps, lp, reproject_tol, lift
+    coherent_iterations
         As :class:`ScreenSpaceParameterization`.
     previous : dict, optional
         ``return_state=True`` output of the previous frame plus ``"view_projection"``: its
@@ -406,6 +446,7 @@ def ssp_reference(position, normal, mask, guide, period, *, iterations=4, schedu
     eps = (1e-3 * period) ** 2 if eps is None else float(eps)
     mbg = float(background_weight)
     tol = 0.5 * period if reproject_tol is None else float(reproject_tol)
+    counts = coherent_iteration_counts(coherent_iterations)
     P0, Z0, Y0 = lift_reference(position, normal, mask, guide, lift)
     geo = [(P0, Z0, Y0)]
     shapes = pyramid_shapes(P0.shape[:2])
@@ -430,7 +471,10 @@ def ssp_reference(position, normal, mask, guide, period, *, iterations=4, schedu
         use = previous is not None and lv == lp
         S = _push(*geo[lv + 1], S, *geo[lv], nu, eps, mbg,
                   prior=R[lv] if use else None, prior_w=r[lv] if use else None)
-        S = _optimize(*geo[lv], S, nu, eps, mbg, int(iterations), schedule)
+        n_it = int(iterations)
+        if previous is not None and lv < lp:
+            n_it = level_iterations(counts, lv, n_it)
+        S = _optimize(*geo[lv], S, nu, eps, mbg, n_it, schedule)
     if top == 0:
         S = _optimize(*geo[0], S, nu, eps, mbg, int(iterations), schedule)
     if previous is not None:
