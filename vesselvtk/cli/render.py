@@ -25,7 +25,7 @@ from ..render.frame import FramePipeline
 from ..render.selection import edge_selection
 from ..render.shading import edge_colors
 from ..render.ssp import screen_period
-from ..render.view3d import render_png
+from ..render.view3d import render_png, save_png
 from ..camera import default_camera
 from ..sdf import SkeletonSDF
 from .common import UsageError, check_output
@@ -151,9 +151,6 @@ def render_pattern_png(sdf, out, *, pattern="stipple", where=None, point=None, s
     :func:`edge_selection`, or already a bool per edge. The camera is the one
     ``vesselvtk render`` uses without a pattern; ``period`` (world units) defaults to
     :func:`screen_period`."""
-    import pyvista as pv
-    from vtkmodules.vtkIOImage import vtkPNGWriter
-
     sel = edge_selection(sdf.tree, where, point) if where is None or isinstance(where, str) \
         else np.asarray(where, bool)
     camera = default_camera(sdf.tree.surface_bounds, (size, size), azimuth=azimuth,
@@ -164,10 +161,5 @@ def render_pattern_png(sdf, out, *, pattern="stipple", where=None, point=None, s
                        colors=colors, silhouette=silhouette, period=period)
     fp.render(camera, readback=False)
     rgba = fp.rgba()
-    img = pv.ImageData(dimensions=(size, size, 1))
-    img.point_data["rgba"] = rgba[::-1].reshape(-1, 4)
-    wr = vtkPNGWriter()
-    wr.SetFileName(str(out))
-    wr.SetInputData(img)
-    wr.Write()
+    save_png(rgba, out)
     return rgba

@@ -486,34 +486,35 @@ def pull_push(values, weights, k=1.0, push="bspline", pull_h="sum", *, positions
     import pyopencl as cl
 
     # The kernels clamp the weights to [0, 1] (NaN counts as 0) and never read a value
-    # under zero weight, so the host only converts to float32 (no copy when it already is).
+    # under zero weight, so the host only converts to float32, in the same pass that writes
+    # the mapped device buffer; the outputs are fresh device buffers handed out mapped (on a
+    # CPU device: no copy at all).
     values = np.asarray(values)
     weights = np.asarray(weights)
     _check_shapes(values, weights)
     scalar = values.ndim == 2
-    g_in = np.ascontiguousarray(values, dtype=np.float32).reshape(values.shape[:2] + (-1,))
-    w_in = np.ascontiguousarray(weights, dtype=np.float32)
+    shape = values.shape[:2] + (1 if scalar else values.shape[2],)
     npos = 0
-    pos = None
     if positions is not None:
-        pos = np.ascontiguousarray(positions, dtype=np.float32)
-        pos = pos.reshape(pos.shape[:2] + (-1,))
-        if pos.shape[:2] != w_in.shape:
-            raise ValueError(f"positions must have shape {w_in.shape} + (P,), got {pos.shape}")
-        npos = pos.shape[2]
-    pp = _cached(w_in.shape, g_in.shape[2], k, push, pull_h, npos, eps)
-    q = pp.queue
-    g = np.empty(g_in.shape, np.float32)
-    w = np.empty(w_in.shape, np.float32)
-    # one upload and one read-back into the pyramid's kept buffers (the vector kernels need
-    # the device's 64-byte alignment, which numpy's arrays do not promise)
+        positions = np.asarray(positions)
+        if positions.shape[:2] != weights.shape:
+            raise ValueError(f"positions must have shape {weights.shape} + (P,), got "
+                             f"{positions.shape}")
+        npos = int(np.prod(positions.shape[2:], dtype=int)) if positions.ndim > 2 else 1
+    pp = _cached(weights.shape, shape[2], k, push, pull_h, npos, eps)
+    q, mf, mp = pp.queue, cl.mem_flags, cl.map_flags
     gbuf, wbuf, pbuf = pp.io_buffers()
-    cl.enqueue_copy(q, gbuf, g_in, is_blocking=False)
-    cl.enqueue_copy(q, wbuf, w_in, is_blocking=False)
-    if npos:
-        cl.enqueue_copy(q, pbuf, pos, is_blocking=False)
-    pp.run(gbuf, wbuf, positions=pbuf if npos else None, wait=False)
-    cl.enqueue_copy(q, g, gbuf, is_blocking=False)
-    cl.enqueue_copy(q, w, wbuf, is_blocking=False)
-    q.finish()
+    for buf, arr, shp in ((gbuf, values, shape), (wbuf, weights, weights.shape)) + \
+            (((pbuf, positions, weights.shape + (npos,)),) if npos else ()):
+        dst, _ = cl.enqueue_map_buffer(q, buf, mp.WRITE_INVALIDATE_REGION, 0, shp, np.float32,
+                                       is_blocking=True)
+        np.copyto(dst, np.reshape(arr, shp), casting="unsafe")
+        del dst                                                     # unmap
+    ctx = pp.rt.context
+    gout = cl.Buffer(ctx, mf.READ_WRITE | mf.ALLOC_HOST_PTR, 4 * int(np.prod(shape)))
+    wout = cl.Buffer(ctx, mf.READ_WRITE | mf.ALLOC_HOST_PTR, 4 * int(np.prod(weights.shape)))
+    pp.run(gbuf, wbuf, gout, wout, positions=pbuf if npos else None, wait=False)
+    g, _ = cl.enqueue_map_buffer(q, gout, mp.READ, 0, shape, np.float32, is_blocking=True)
+    w, _ = cl.enqueue_map_buffer(q, wout, mp.READ, 0, weights.shape, np.float32,
+                                 is_blocking=True)
     return (g[..., 0] if scalar else g), w

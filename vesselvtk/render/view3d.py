@@ -20,7 +20,7 @@ from ..camera import Camera, as_camera, default_camera
 from .shading import edge_colors, shade
 from .trace import Tracer
 
-__all__ = ["render_image", "render_png", "TracedView", "show"]
+__all__ = ["render_image", "render_png", "save_png", "TracedView", "show"]
 
 
 def _as_sdf(tree_or_sdf, resolution=128, device=None):
@@ -102,16 +102,31 @@ def render_png(tree_or_sdf, filename, size=512, *, azimuth=0.0, elevation=0.0, z
     >>> render_png(tree, "liver.png", silhouette=2, depth_shadows=True)  # doctest: +SKIP
     'liver.png'
     """
-    import pyvista as pv
-
     rgba = render_image(tree_or_sdf, size=size, azimuth=azimuth, elevation=elevation,
                         zoom=zoom, color_by=color_by, silhouette=silhouette, contours=contours,
                         depth_shadows=depth_shadows, resolution=resolution, device=device,
                         background=background, **shade_kw)
+    return save_png(rgba, filename)
+
+
+def save_png(rgba, filename) -> str:
+    """Write an ``(H, W, 4)`` uint8 image (row 0 at the top, as numpy shows it) as a PNG
+    with VTK's writer; returns the file name.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.render.view3d import save_png
+    >>> save_png(np.zeros((4, 6, 4), np.uint8), "empty.png")     # doctest: +SKIP
+    'empty.png'
+    """
+    import pyvista as pv
+    from vtkmodules.vtkIOImage import vtkPNGWriter
+
+    rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
     h, w = rgba.shape[:2]
     img = pv.ImageData(dimensions=(w, h, 1))
     img.point_data["rgba"] = rgba[::-1].reshape(-1, 4)
-    from vtkmodules.vtkIOImage import vtkPNGWriter
     wr = vtkPNGWriter()
     wr.SetFileName(str(filename))
     wr.SetInputData(img)
