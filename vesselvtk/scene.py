@@ -285,39 +285,33 @@ class _Box(CarveShape):
 
 
 class _Offset(CarveShape):
+    """A tumour's distance minus a margin. A mesh gets its own exact volume with voxels of
+    0.4 margin (the band, two voxel diagonals, then reaches 1.39 margins from the tumour,
+    so the offset surface and 0.39 margins around it are exact), sampled trilinearly."""
+
     name = "offset"
 
-    def __init__(self, shape, margin, resolution=96):
+    def __init__(self, shape, margin, max_resolution=160):
         self.margin = float(margin)
         self.source = shape
-        self.resolution = int(resolution)
-        self._img = None
-        if hasattr(shape, "faces") and hasattr(shape, "n_points"):  # a mesh: its own grid
-            pad = abs(self.margin) + 1e-6
-            self._mesh = shape
-            self._img = mesh_sdf(shape, resolution=self.resolution, padding=pad)
+        if hasattr(shape, "faces") and hasattr(shape, "n_points"):
+            b = np.asarray(shape.bounds).reshape(3, 2)
+            ext = float((b[:, 1] - b[:, 0]).max()) + 2 * abs(self.margin)
+            h = 0.4 * abs(self.margin) if self.margin else ext / 64
+            h = max(h, ext / max_resolution)
+            self._img = mesh_sdf(shape, spacing=h, padding=abs(self.margin) + 2 * h)
         else:
-            self._mesh = None
             self._img = _image(shape, "carve.offset")
 
     def distance(self, points):
-        """The tumour's distance minus the margin: trilinear in its own volume, plus the
-        distance to that volume's box outside it (a lower bound there)."""
+        """Trilinear in the tumour's volume minus the margin, plus the distance to that
+        volume's box outside it (a lower bound there)."""
         img = self._img
         p = np.asarray(points, np.float64).reshape(-1, 3)
         d = sample_volume(img, p)
         b = np.asarray(img.bounds).reshape(3, 2)
         out = np.linalg.norm(np.maximum(np.maximum(b[:, 0] - p, p - b[:, 1]), 0.0), axis=1)
         return d + out - self.margin
-
-    def on_grid(self, like):
-        if self._mesh is not None and (hasattr(like, "dims") or hasattr(like, "dimensions")):
-            img = mesh_sdf(self._mesh, like=like)  # exact on the target grid
-            out = img.copy()
-            out.point_data["sdf"] = (np.asarray(img.point_data["sdf"], np.float64)
-                                     - self.margin).astype(np.float32)
-            return out
-        return super().on_grid(like)
 
     def __repr__(self):
         return f"carve.offset(<{type(self.source).__name__}>, {self.margin:g})"
