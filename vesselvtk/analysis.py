@@ -18,7 +18,15 @@ reaches into X. Rows follow the per-edge convention of the package: row ``e`` is
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:  # annotations only
+    import pyvista as pv
+
+    from .tree import VesselTree
+
 
 __all__ = ["surface_distance", "path_distance", "at_risk", "risk_polydata"]
 
@@ -75,7 +83,7 @@ def _as_polydata(obj, what):
     return mesh
 
 
-def surface_distance(tree, surface, *, step=DEFAULT_STEP):
+def surface_distance(tree: VesselTree, surface, *, step: float = DEFAULT_STEP) -> np.ndarray:
     """Per edge, the distance from its vessel wall to a surface mesh.
 
     Parameters
@@ -115,7 +123,8 @@ def surface_distance(tree, surface, *, step=DEFAULT_STEP):
     return _min_per_edge(d - rad, edge, len(tree.parents))
 
 
-def path_distance(tree, path, radius=0.0, *, step=DEFAULT_STEP):
+def path_distance(tree: VesselTree, path, radius: float = 0.0, *,
+                  step: float = DEFAULT_STEP) -> np.ndarray:
     """Per edge, the distance from its vessel wall to an access path of a given radius.
 
     Parameters
@@ -162,8 +171,8 @@ def path_distance(tree, path, radius=0.0, *, step=DEFAULT_STEP):
     return _min_per_edge(best - rad - radius, edge, len(tree.parents))
 
 
-def at_risk(tree, *, surfaces=(), path=None, path_radius=0.0, margin=15.0,
-            path_margin=5.0, step=DEFAULT_STEP):
+def at_risk(tree: VesselTree, *, surfaces=(), path=None, path_radius: float = 0.0,
+            margin: float = 15.0, path_margin: float = 5.0, step: float = DEFAULT_STEP) -> dict:
     """A per-edge table of distances to tumours and an access path, and which edges are at
     risk: within ``margin`` of a surface or within ``path_margin`` of the path.
 
@@ -212,7 +221,7 @@ def at_risk(tree, *, surfaces=(), path=None, path_radius=0.0, margin=15.0,
     return table
 
 
-def risk_polydata(tree, **kwargs):
+def risk_polydata(tree: VesselTree, **kwargs) -> pv.PolyData:
     """The tree as lines (:meth:`VesselTree.to_polydata`) with :func:`at_risk`'s columns
     ``surface``, ``path`` and ``at_risk`` (uint8) as cell data, one value a line.
 

@@ -10,11 +10,19 @@ branchings and for the "irritating bulges" its kernels make where they blend.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import math
 
 import numpy as np
 
 from .geometry import union_distance
+
+if TYPE_CHECKING:  # annotations only
+    import pyvista as pv
+
+    from .tree import VesselTree
+
 
 __all__ = ["compare_surface", "straight_edges", "branch_nodes"]
 
@@ -83,7 +91,8 @@ def straight_edges(tree, *, max_angle=20.0, clearance=3.0):
     return cand[ok]
 
 
-def compare_surface(mesh, tree, *, bulge_radius=3.0, straight_kw=None, min_radius=0.0):
+def compare_surface(mesh: pv.PolyData, tree: VesselTree, *, bulge_radius: float = 3.0,
+                    straight_kw: dict | None = None, min_radius: float = 0.0) -> dict[str, Any]:
     """Distances from a mesh to the exact sphere-cone union of ``tree``, and what they mean.
 
     Parameters
@@ -131,7 +140,7 @@ def compare_surface(mesh, tree, *, bulge_radius=3.0, straight_kw=None, min_radiu
 
     pts = np.asarray(mesh.points, np.float64)
     nan = float("nan")
-    out = {"n_vertices": float(len(pts))}
+    out: dict[str, Any] = {"n_vertices": float(len(pts))}
     if len(pts) == 0:
         for k in ("abs_median", "abs_p95", "abs_max", "abs_mean", "signed_mean",
                   "signed_median", "signed_min", "signed_max", "edges_covered"):
@@ -150,8 +159,8 @@ def compare_surface(mesh, tree, *, bulge_radius=3.0, straight_kw=None, min_radiu
     kw = dict(straight_kw or {})
     st = straight_edges(tree, **kw)
     row = np.searchsorted(ids, seg)
-    rel = []
-    rel_ids = []
+    rel = np.zeros(0, np.float64)
+    rel_ids = np.zeros(0, np.int64)
     if st.size:
         srow = np.searchsorted(ids, st)
         keep = np.minimum(ra[srow], rb[srow]) >= min_radius
@@ -179,7 +188,6 @@ def compare_surface(mesh, tree, *, bulge_radius=3.0, straight_kw=None, min_radiu
             has = np.flatnonzero(np.bincount(r_, minlength=len(ids)) > 0)
             rel = sum_rho[has] / sum_rex[has] - 1.0
             rel_ids = ids[has]
-    rel = np.asarray(rel, np.float64)
     out["radius_edges"] = float(len(rel))
     out["radius_rel_error_mean"] = float(rel.mean()) if len(rel) else nan
     out["radius_rel_error_abs_median"] = float(np.median(np.abs(rel))) if len(rel) else nan

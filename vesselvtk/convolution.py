@@ -59,6 +59,8 @@ Choices made here (documented, and the parameters of :func:`convolution_surface`
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import math
 import time
 
@@ -66,6 +68,12 @@ import numpy as np
 
 from .geometry import label_points, tree_segments
 from .progress import progress
+
+if TYPE_CHECKING:  # annotations only
+    import pyvista as pv
+
+    from .tree import VesselTree
+
 
 __all__ = ["convolution_field", "convolution_volume", "convolution_surface",
            "convolution_segments", "cutoff_radius"]
@@ -446,9 +454,11 @@ def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=
     return img
 
 
-def convolution_surface(tree, resolution=128, *, spacing=None, padding=None, iso=0.5,
-                        cutoff=1e-3, radius="branch", label=True, device=None,
-                        timings=None, progress_bar=False):
+def convolution_surface(tree: VesselTree, resolution: int = 128, *,
+                        spacing: float | None = None, padding: float | None = None,
+                        iso: float = 0.5, cutoff: float = 1e-3, radius: str = "branch",
+                        label: bool = True, device: str | None = None,
+                        timings: dict | None = None, progress_bar: bool = False) -> pv.PolyData:
     """Convolution surface of a vessel tree (Oeltze & Preim 2004, 2005) as a triangle mesh.
 
     Parameters

@@ -55,6 +55,8 @@ array([2.245])
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import math
 import os
 import weakref
@@ -64,6 +66,10 @@ import numpy as np
 from .cl import DeviceMemoryError, get_runtime, gib, profile_ms
 from .geometry import exact_sdf, tree_segments
 from .progress import progress
+
+if TYPE_CHECKING:  # annotations only
+    import pyvista as pv
+
 
 __all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
 
@@ -631,7 +637,6 @@ class SkeletonSDF:
         return (f"SkeletonSDF({self.n_segments} segments, dims={self.dims}, "
                 f"spacing={tuple(round(float(v), 6) for v in self.spacing)})")
 
-
     def closest_segment(self, points):
         """The nearest vessel edge and its exact signed wall distance at arbitrary points.
 
@@ -665,7 +670,7 @@ class SkeletonSDF:
         return seg, d
 
 
-def sdf_mesh(sdf_or_volume, level=0.0):
+def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0) -> "pv.PolyData":
     """The zero level set of a SkeletonSDF volume as a mesh (VTK flying edges).
 
     Parameters

@@ -1282,6 +1282,18 @@ class LinkedViews:
             self._state = None
         self._pattern_2d()
 
+    def set_pattern_where(self, where):
+        """Where the pattern is drawn in both views (the class parameter
+        ``pattern_where``: a condition such as ``"surface<15"``, a per-edge mask or a
+        callable); ``None`` clears it. The pattern itself stays (:meth:`set_pattern`)."""
+        sel = self._where(where)
+        self.where_text = where if isinstance(where, str) else None
+        self.where = sel
+        if self._fp is not None:
+            self._fp.set_pattern_where(sel)
+            self._state = None
+        self._pattern_2d()
+
     def set_mode(self, mode):
         """Layout mode of the 2D view: ``"linear"`` or ``"radial"``."""
         if mode not in ("linear", "radial"):
@@ -1508,7 +1520,7 @@ def plot_layout(layout, filename=None, *, mode: str = "linear", size=(1024, 768)
     if filename is not None:
         off_screen = True
     poly = layout.to_polydata(mode, root_length=root_length)
-    plotter = pv.Plotter(off_screen=off_screen, window_size=tuple(int(v) for v in size))
+    plotter = pv.Plotter(off_screen=off_screen, window_size=[int(v) for v in size])
     plotter.set_background(background)
 
     if poly.n_cells:
@@ -1532,9 +1544,10 @@ def plot_layout(layout, filename=None, *, mode: str = "linear", size=(1024, 768)
                              lighting=False, show_scalar_bar=False)
     if title:
         plotter.add_text(str(title), position="upper_left", font_size=12, color="black")
-    plotter.view_xy()
-    plotter.enable_parallel_projection()
-    plotter.reset_camera()
+    # pyvista wraps these methods in a decorator that mypy reads as unbound
+    plotter.view_xy()  # type: ignore[call-arg]
+    plotter.enable_parallel_projection()  # type: ignore[call-arg]
+    plotter.reset_camera()  # type: ignore[call-arg]
     plotter.camera.zoom(0.95)
     if filename is None:
         return plotter

@@ -17,11 +17,19 @@ that does not exist.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import importlib
 import os
 from pathlib import Path
 
 from ..errors import TreeError
+
+if TYPE_CHECKING:  # annotations only
+    import pyvista as pv
+
+    from ..tree import VesselTree
+
 
 __all__ = ["read_tree", "write_tree", "READ_SUFFIXES", "WRITE_SUFFIXES"]
 
@@ -49,7 +57,7 @@ def _suffix(path, allowed, verb):
     return suffix
 
 
-def read_tree(path, **options):
+def read_tree(path: str | os.PathLike, **options) -> VesselTree:
     """Read a vessel tree from a file, choosing the format by the suffix.
 
     Parameters
@@ -80,7 +88,7 @@ def read_tree(path, **options):
     >>> import os, tempfile, vesselvtk as vv
     >>> tree = vv.VesselTree([[0, 0, 0], [0, 0, 1]], [1.0, 0.5], [-1, 0])
     >>> path = os.path.join(tempfile.mkdtemp(), "tree.swc")
-    >>> vv.write_tree(tree, path)
+    >>> _ = vv.write_tree(tree, path)
     >>> vv.read_tree(path).radii.tolist()
     [1.0, 0.5]
     """
@@ -93,7 +101,7 @@ def read_tree(path, **options):
     return module.read(path, **options)
 
 
-def write_tree(tree, path, **options):
+def write_tree(tree: VesselTree, path: str | os.PathLike, **options) -> str:
     """Write a vessel tree to a file, choosing the format by the suffix.
 
     An existing file at ``path`` is overwritten. Writing is deterministic: the same
@@ -109,6 +117,11 @@ def write_tree(tree, path, **options):
     **options
         Passed to the format's writer.
 
+    Returns
+    -------
+    str
+        ``path``.
+
     Raises
     ------
     TreeError
@@ -119,10 +132,12 @@ def write_tree(tree, path, **options):
     >>> import os, tempfile, vesselvtk as vv
     >>> tree = vv.VesselTree([[0, 0, 0], [0, 0, 1]], [1.0, 0.5], [-1, 0])
     >>> path = os.path.join(tempfile.mkdtemp(), "tree.json")
-    >>> vv.write_tree(tree, path)
+    >>> vv.write_tree(tree, path) == path
+    True
     >>> vv.read_tree(path).parents.tolist()
     [-1, 0]
     """
     suffix = _suffix(path, WRITE_SUFFIXES, "write")
     module = importlib.import_module(_MODULES[suffix])
     module.write(tree, path, **options)
+    return os.fspath(path)

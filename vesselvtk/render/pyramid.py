@@ -441,8 +441,8 @@ def _cached(shape, channels, k, push, pull_h, npos, eps):
     return pp
 
 
-def pull_push(values, weights, k=1.0, push="bspline", pull_h="sum", *, positions=None,
-              eps=1e-6):
+def pull_push(values, weights, k: float = 1.0, push: str = "bspline", pull_h: str = "sum", *,
+              positions=None, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """Fill an image from weighted samples by pull-push (OpenCL, float32).
 
     Gortler et al. 1996 (pull-push), Marroquim, Kraus & Cavalcanti 2007 (neighbourhoods ``A-``,
@@ -506,7 +506,7 @@ def pull_push(values, weights, k=1.0, push="bspline", pull_h="sum", *, positions
     gbuf, wbuf, pbuf = pp.io_buffers()
     for buf, arr, shp in ((gbuf, values, shape), (wbuf, weights, weights.shape)) + \
             (((pbuf, positions, weights.shape + (npos,)),) if npos else ()):
-        dst, _ = cl.enqueue_map_buffer(q, buf, mp.WRITE_INVALIDATE_REGION, 0, shp, np.float32,
+        dst, _ = cl.enqueue_map_buffer(q, buf, mp.WRITE_INVALIDATE_REGION, 0, shp, np.dtype(np.float32),
                                        is_blocking=True)
         np.copyto(dst, np.reshape(arr, shp), casting="unsafe")
         del dst                                                     # unmap
@@ -514,7 +514,7 @@ def pull_push(values, weights, k=1.0, push="bspline", pull_h="sum", *, positions
     gout = cl.Buffer(ctx, mf.READ_WRITE | mf.ALLOC_HOST_PTR, 4 * int(np.prod(shape)))
     wout = cl.Buffer(ctx, mf.READ_WRITE | mf.ALLOC_HOST_PTR, 4 * int(np.prod(weights.shape)))
     pp.run(gbuf, wbuf, gout, wout, positions=pbuf if npos else None, wait=False)
-    g, _ = cl.enqueue_map_buffer(q, gout, mp.READ, 0, shape, np.float32, is_blocking=True)
-    w, _ = cl.enqueue_map_buffer(q, wout, mp.READ, 0, weights.shape, np.float32,
-                                 is_blocking=True)
+    f32 = np.dtype(np.float32)
+    g, _ = cl.enqueue_map_buffer(q, gout, mp.READ, 0, shape, f32, is_blocking=True)
+    w, _ = cl.enqueue_map_buffer(q, wout, mp.READ, 0, weights.shape, f32, is_blocking=True)
     return (g[..., 0] if scalar else g), w

@@ -30,9 +30,15 @@ True
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..camera import Camera, as_camera, default_camera
+
+if TYPE_CHECKING:  # annotations only
+    import pyvista as pv
+
 
 __all__ = ["Tracer", "trace", "check_image_size"]
 
@@ -44,7 +50,8 @@ _FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float
 _GBUFFER = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float32, 3),
             ("mask", np.uint8, 1), ("dmin", np.float32, 1), ("dmin_t", np.float32, 1),
             ("dmin_position", np.float32, 3), ("contour_dmin", np.float32, 1),
-            ("contour_t", np.float32, 1), ("contour_position", np.float32, 3))
+            ("contour_t", np.float32, 1), ("contour_position", np.float32, 3),
+            ("normal", np.float32, 3), ("segment", np.int32, 1), ("steps", np.int32, 1))
 _BIG = 1.0e38
 _KERNELS = ("cast", "grid", "tile", "pixel")
 GRID_NEAR = 0.5  # kernel "grid": exact steps where the cell bound is below this many |h|
@@ -369,7 +376,7 @@ class Tracer:
         self.camera_buffer = self._cam_buf  # the frame's camera_coefficients (shading reads it)
         self.camera = None
         self.last_event = None
-        self._finish_bufs = None
+        self._kfinish = None
 
     def run(self, camera, wait_for=None):
         """Enqueue one frame for ``camera`` (anything :func:`as_camera` takes); returns the
@@ -476,8 +483,9 @@ class Tracer:
         """The last frame as a ``pyvista.ImageData`` (w x h x 1, spacing 1), see :func:`trace`.
 
         The arrays are assembled on the device (``gbuffer_finish`` in ``kernels/gbuffer.cl``:
-        background values, the closest-approach points on each pixel's ray) and only copied
-        here; positions become world coordinates in float64.
+        background values, the closest-approach points on each pixel's ray) into fresh
+        buffers that are handed out mapped (no copy on a CPU device); positions become world
+        coordinates in float64.
         """
         import pyopencl as cl
         import pyvista as pv
@@ -485,29 +493,28 @@ class Tracer:
         w, h = self.size
         n = w * h
         rt, q = self.runtime, self.runtime.queue
-        if self._finish_bufs is None:
-            mf = cl.mem_flags
-            self._finish_bufs = {name: (cl.Buffer(rt.context, mf.WRITE_ONLY | mf.ALLOC_HOST_PTR,
-                                                  np.dtype(dt).itemsize * k * n), dt, k)
-                                 for name, dt, k in _GBUFFER}
+        if self._kfinish is None:
             self._kfinish = rt.kernel(rt.program("gbuffer.cl"), "gbuffer_finish")
-        b, o = self.buffers, self._finish_bufs
+        mf = cl.mem_flags
+        out = {name: (cl.Buffer(rt.context, mf.READ_WRITE | mf.ALLOC_HOST_PTR,
+                                np.dtype(dt).itemsize * k * n), dt, k)
+               for name, dt, k in _GBUFFER}
+        b = self.buffers
         ev = self._kfinish(q, (w, h), None, np.int32(w), np.int32(h), self._cam_buf,
                            np.float32(1e37), b["segment"], b["depth"], b["t"], b["position"],
                            b["dmin"], b["dmin_t"], b["contour_dmin"], b["contour_t"],
-                           *(o[name][0] for name, _, _ in _GBUFFER), wait_for=[self.last_event])
-        img = pv.ImageData(dimensions=(w, h, 1))
+                           b["normal"], b["steps"],
+                           *(out[name][0] for name, _, _ in _GBUFFER), wait_for=[self.last_event])
         host = {}
-        for name, src, dt, k in [(nm, o[nm][0], dt, k) for nm, dt, k in _GBUFFER] + \
-                [(nm, b[nm], dt, k) for nm, dt, k in _FIELDS if nm in ("normal", "segment",
-                                                                     "steps")]:
-            arr = np.empty((n, k) if k > 1 else n, dt)
-            cl.enqueue_copy(q, arr, src, wait_for=[ev], is_blocking=False)
-            host[name] = arr
+        for name, (buf, dt, k) in out.items():
+            host[name], _ = cl.enqueue_map_buffer(q, buf, cl.map_flags.READ, 0,
+                                                  (n, k) if k > 1 else (n,), dt, wait_for=[ev],
+                                                  is_blocking=False)
         q.finish()
         origin = np.asarray(self.sdf.origin, np.float64)
         for name in ("position", "dmin_position", "contour_position"):
             host[name] = host[name] + origin          # float64 world (NaN stays NaN)
+        img = pv.ImageData(dimensions=(w, h, 1))
         for name in ("depth", "t", "position", "normal", "segment", "mask", "dmin", "dmin_t",
                      "dmin_position", "contour_dmin", "contour_t", "contour_position", "steps"):
             img.point_data[name] = host[name]
@@ -525,8 +532,9 @@ class Tracer:
 _TRACERS: dict = {}
 
 
-def trace(sdf, camera, size=(512, 512), *, hybrid=True, eps=0.2, max_steps=256,
-          hybrid_threshold=None, kernel="cast"):
+def trace(sdf, camera, size: tuple[int, int] = (512, 512), *, hybrid: bool = True,
+          eps: float = 0.2, max_steps: int = 256, hybrid_threshold: float | None = None,
+          kernel: str = "cast") -> "pv.ImageData":
     """Trace a :class:`~vesselvtk.SkeletonSDF` through ``camera`` into a G-buffer.
 
     By default (kernel ``"cast"``) every ray is intersected exactly with the segments binned

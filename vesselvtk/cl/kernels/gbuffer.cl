@@ -2,6 +2,8 @@
  * vesselvtk.render.trace.Tracer.gbuffer hands out, on the device, so that the host only
  * copies them (one work-item per pixel).
  *
+ * Every output is a fresh buffer of this frame (the host hands it out mapped, so a
+ * G-buffer the user keeps is not overwritten by the next frame).
  * Background (segment < 0): depth 1, t +inf, position NaN, mask 0. dmin / contour_dmin at or
  * above BIG (no closest approach recorded): the distance and its t +inf, its point NaN; else
  * the point o + t d on the pixel's ray (local coordinates, world - origin), the ray built
@@ -17,11 +19,14 @@ __kernel void gbuffer_finish(const int w, const int h, __global const float* cam
                              __global const float* t_in, __global const float* pos_in,
                              __global const float* dmin_in, __global const float* dmin_t_in,
                              __global const float* cdmin_in, __global const float* ct_in,
+                             __global const float* normal_in, __global const int* steps_in,
                              __global float* depth, __global float* t, __global float* pos,
                              __global uchar* mask,
                              __global float* dmin, __global float* dmin_t,
                              __global float* dmin_p,
-                             __global float* cdmin, __global float* ct, __global float* cp)
+                             __global float* cdmin, __global float* ct, __global float* cp,
+                             __global float* normal, __global int* seg_out,
+                             __global int* steps)
 {
     const int i = get_global_id(0), j = get_global_id(1);
     if (i >= w || j >= h) return;
@@ -32,7 +37,12 @@ __kernel void gbuffer_finish(const int w, const int h, __global const float* cam
     depth[k] = hit ? depth_in[k] : 1.0f;
     t[k] = hit ? t_in[k] : inf;
     mask[k] = (uchar)hit;
-    for (int c = 0; c < 3; ++c) pos[3 * k + c] = hit ? pos_in[3 * k + c] : nan;
+    seg_out[k] = segment[k];
+    steps[k] = steps_in[k];
+    for (int c = 0; c < 3; ++c) {
+        pos[3 * k + c] = hit ? pos_in[3 * k + c] : nan;
+        normal[3 * k + c] = normal_in[3 * k + c];
+    }
 
     const float x = 2.0f * ((float)i + 0.5f) / (float)w - 1.0f;
     const float y = 2.0f * ((float)j + 0.5f) / (float)h - 1.0f;
