@@ -285,7 +285,11 @@ class VesselSDF(_Algorithm):
         self._set("_device", str(d or ""))
 
     def _build(self, inInfo):
-        """The whole grid's SkeletonSDF for the current input and properties (cached)."""
+        """The whole grid's volume for the current input and properties (cached): a dict
+        with ``dims``, ``origin``, ``spacing`` and the (nz, ny, nx) arrays ``sdf`` and
+        ``segment``. Only this copy is kept (the SkeletonSDF and its buffers are freed)."""
+        import numpy as np
+
         poly = self._input(inInfo)
         key = (poly.GetMTime() if poly is not None else None, self._resolution,
                self._spacing, self._padding, self._device)
@@ -293,7 +297,14 @@ class VesselSDF(_Algorithm):
             self._sdf = None
             tree = _tree(poly)
             kw = _grid_kwargs(self._resolution, self._spacing, self._padding, self._device)
-            self._sdf = _vv().SkeletonSDF(tree, **kw)
+            sdf = _vv().SkeletonSDF(tree, **kw)
+            vol = sdf.volume
+            nx, ny, nz = sdf.dims
+            self._sdf = {"dims": sdf.dims, "origin": tuple(sdf.origin),
+                         "spacing": tuple(sdf.spacing)}
+            for name in ("sdf", "segment"):
+                self._sdf[name] = np.asarray(vol.point_data[name]).reshape(nz, ny, nx)
+            del sdf, vol
             self._key = key
         return self._sdf
 
@@ -306,11 +317,11 @@ class VesselSDF(_Algorithm):
         sddp = _sddp()
         self.GetInputAlgorithm(0, 0).UpdatePiece(0, 1, 0)
         sdf = self._build(inInfo)
-        nx, ny, nz = sdf.dims
+        nx, ny, nz = sdf["dims"]
         info = outInfo.GetInformationObject(0)
         info.Set(sddp.WHOLE_EXTENT(), 0, nx - 1, 0, ny - 1, 0, nz - 1)
-        info.Set(vtkDataObject.ORIGIN(), *sdf.origin)
-        info.Set(vtkDataObject.SPACING(), *sdf.spacing)
+        info.Set(vtkDataObject.ORIGIN(), *sdf["origin"])
+        info.Set(vtkDataObject.SPACING(), *sdf["spacing"])
         info.Set(vtkAlgorithm.CAN_PRODUCE_SUB_EXTENT(), 1)
         return 1
 
@@ -322,7 +333,7 @@ class VesselSDF(_Algorithm):
 
         sddp = _sddp()
         sdf = self._build(inInfo)
-        nx, ny, nz = sdf.dims
+        nx, ny, nz = sdf["dims"]
         whole = (0, nx - 1, 0, ny - 1, 0, nz - 1)
         info = outInfo.GetInformationObject(0)
         ext = tuple(info.Get(sddp.UPDATE_EXTENT())) if info.Has(sddp.UPDATE_EXTENT()) else whole
@@ -334,13 +345,11 @@ class VesselSDF(_Algorithm):
         if any(ext[2 * a] > ext[2 * a + 1] for a in range(3)):  # an empty request
             return 1
         out.SetExtent(*ext)
-        out.SetOrigin(*sdf.origin)
-        out.SetSpacing(*sdf.spacing)
-        vol = sdf.volume
+        out.SetOrigin(*sdf["origin"])
+        out.SetSpacing(*sdf["spacing"])
         sl = (slice(ext[4], ext[5] + 1), slice(ext[2], ext[3] + 1), slice(ext[0], ext[1] + 1))
         for name in ("sdf", "segment"):
-            full = np.asarray(vol.point_data[name]).reshape(nz, ny, nx)
-            arr = numpy_to_vtk(np.ascontiguousarray(full[sl]).ravel(), deep=1)
+            arr = numpy_to_vtk(np.ascontiguousarray(sdf[name][sl]).ravel(), deep=1)
             arr.SetName(name)
             out.GetPointData().AddArray(arr)
         out.GetPointData().SetActiveScalars("sdf")

@@ -42,6 +42,27 @@ def _vesselvtk_paraview(*args, timeout=600, mpi=0):
     return res, res.stdout + res.stderr
 
 
+def assert_same_volume(sdf, seg, ref_sdf, ref_seg, tree, points, spacing):
+    """``sdf`` bit for bit; ``segment`` too except at ties: SkeletonSDF lists a cell's
+    segments in the order of device atomics, so two builds of one grid (two processes) may
+    name different edges where two are equally near (measured: 4 of 82k voxels at 40^3,
+    1192 of 57M at 512^3). Each such voxel must be a tie: in the exact band both edges at
+    the same distance (float32 rounding), and the mismatches rare."""
+    np.testing.assert_array_equal(sdf, ref_sdf)
+    bad = np.flatnonzero(np.asarray(seg) != np.asarray(ref_seg))
+    assert bad.size <= max(8, 1e-4 * len(seg)), bad.size
+    from vesselvtk.geometry import sphere_cone_distance
+
+    pts, r, par = np.asarray(tree.points), np.asarray(tree.radii), np.asarray(tree.parents)
+    band = 2.0 * float(np.linalg.norm(spacing))
+    for i in bad:
+        if abs(float(ref_sdf[i])) >= band:          # far field: the edge is an estimate
+            continue
+        d = [float(sphere_cone_distance(points[i:i + 1], pts[par[e]], pts[e], r[par[e]],
+                                        r[e])[0]) for e in (int(seg[i]), int(ref_seg[i]))]
+        assert abs(d[0] - d[1]) <= 1e-5 * max(1.0, abs(d[0])) + 1e-4 * float(spacing[0]), (i, d)
+
+
 FILTERS = r"""
 import os, sys
 from paraview.simple import *
@@ -115,8 +136,9 @@ def test_pvpython_sdf_equals_library(filters_run, tree):
         assert img.dimensions == ref.dimensions
         np.testing.assert_allclose(img.origin, ref.origin, rtol=0, atol=1e-12)
         np.testing.assert_allclose(img.spacing, ref.spacing, rtol=1e-15)
-        for arr in ("sdf", "segment"):
-            np.testing.assert_array_equal(img.point_data[arr], ref.point_data[arr])
+        assert_same_volume(img.point_data["sdf"], img.point_data["segment"],
+                           ref.point_data["sdf"], ref.point_data["segment"], tree, ref.points,
+                           ref.spacing)
 
 
 def test_pvpython_surfaces_equal_library(filters_run, tree):
@@ -189,14 +211,17 @@ def test_mpirun_two_pvbatch_ranks_equal_serial(tmp_path, tree):
     ref = vv.SkeletonSDF(tree, resolution=64).volume
     nx, ny, nz = ref.dimensions
     full = {a: np.asarray(ref.point_data[a]).reshape(nz, ny, nx) for a in ("sdf", "segment")}
+    grid = np.asarray(ref.points).reshape(nz, ny, nx, 3)
     covered = np.zeros((nz, ny, nx), bool)
     for f in pieces:
         piece = pv.read(f)
         e = piece.extent
         assert piece.n_points < ref.n_points                      # a piece, not the whole
         sl = (slice(e[4], e[5] + 1), slice(e[2], e[3] + 1), slice(e[0], e[1] + 1))
-        for a in ("sdf", "segment"):
-            np.testing.assert_array_equal(np.asarray(piece.point_data[a]), full[a][sl].ravel())
+        assert_same_volume(np.asarray(piece.point_data["sdf"]),
+                           np.asarray(piece.point_data["segment"]), full["sdf"][sl].ravel(),
+                           full["segment"][sl].ravel(), tree, grid[sl].reshape(-1, 3),
+                           ref.spacing)
         covered[sl] = True
     assert covered.all()
     whole = pv.read(tmp_path / "split.pvti")

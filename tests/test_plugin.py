@@ -184,3 +184,33 @@ def test_bad_input_is_one_error_naming_the_filter(vp, tmp_path):
     lay = vp.VesselLayout()
     with pytest.raises(ValueError, match="Weights must be 0, 1 or 2, got 7"):
         lay.SetWeights(7)
+
+
+def test_paraview_command_requirements_and_environment(monkeypatch, tmp_path):
+    from vesselvtk.cli import main
+    from vesselvtk.cli.common import UsageError
+    from vesselvtk.cli.paraview import (PYVISTA_FOR_VTK92, cache_root, find_program,
+                                        launch_environment, requirements)
+
+    none = {"vtk": "9.2.20230111", "modules": {}}
+    reqs = requirements(none)
+    assert reqs[0] == f"pyvista=={PYVISTA_FOR_VTK92}" and "pocl-binary-distribution" in reqs
+    assert "numpy" not in reqs and "scipy" not in reqs        # never ParaView's own
+    newer = requirements({"vtk": "9.4.2", "modules": {}})
+    assert newer[0] == f"pyvista=={pv.__version__}"
+    have = requirements({"vtk": "9.2.2", "modules": dict.fromkeys(
+        ["pyvista", "pyopencl", "pocl_binary_distribution"], True)})
+    assert not any(r.startswith(("pyvista", "pyopencl", "pocl")) for r in have)
+
+    env = launch_environment({"site": "/c/site", "plugins": "/c/plugins"},
+                             {"PYTHONPATH": "/x", "PYTHONHOME": "/h"})
+    assert env["PYTHONPATH"] == "/c/site:/x" and env["PV_PLUGIN_PATH"] == "/c/plugins"
+    assert env["VESSELVTK_PARAVIEW_SITE"] == "/c/site" and "PYTHONHOME" not in env
+
+    monkeypatch.setenv("VESSELVTK_CACHE", str(tmp_path / "c"))
+    assert cache_root() == tmp_path / "c"
+    with pytest.raises(UsageError, match="no pvbatch in"):
+        find_program("pvbatch", str(tmp_path))
+    with pytest.raises(UsageError, match="unknown ParaView program 'vtk'"):
+        find_program("vtk")
+    assert main(["paraview", "--paraview", str(tmp_path), "pvpython"]) == 2  # options first

@@ -50,7 +50,7 @@ from pathlib import Path
 from .common import UsageError
 
 __all__ = ["PROGRAMS", "PYVISTA_FOR_VTK92", "cache_root", "find_program", "probe", "prepare",
-           "launch_environment", "cmd_paraview", "add_paraview_command"]
+           "requirements", "launch_environment", "cmd_paraview", "add_paraview_command"]
 
 PROGRAMS = ("pvpython", "pvbatch", "paraview")
 PYVISTA_FOR_VTK92 = "0.48.4"
@@ -180,8 +180,19 @@ def _installed_version(dist: str) -> str | None:
         return None
 
 
-def _requirements(info: dict) -> list:
-    """The pip requirements ParaView's Python lacks."""
+def requirements(info: dict) -> list:
+    """The pip requirements that ParaView's Python lacks, from :func:`probe`'s answer.
+
+    Examples
+    --------
+    >>> from vesselvtk.cli.paraview import requirements
+    >>> requirements({"vtk": "9.2.20230111", "modules": {"pyopencl": True, "pytools": True,
+    ...     "pocl_binary_distribution": True, "scooby": True, "pooch": True, "packaging": True,
+    ...     "requests": True, "urllib3": True, "idna": True, "charset_normalizer": True,
+    ...     "certifi": True, "platformdirs": True, "typing_extensions": True,
+    ...     "siphash24": True}})
+    ['pyvista==0.48.4']
+    """
     mods = info["modules"]
     reqs = []
     if not mods.get("pyvista"):
@@ -271,7 +282,7 @@ def prepare(pvpython: Path, *, log=None) -> dict:
             folder = root / f"paraview-{info['vtk']}-py{info['python']}"
             site = folder / "site"
             site.mkdir(parents=True, exist_ok=True)
-            reqs = _requirements(info)
+            reqs = requirements(info)
             if reqs:
                 cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--upgrade",
                        "--target", str(site), "--no-deps", "--only-binary=:all:",
