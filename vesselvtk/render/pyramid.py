@@ -76,9 +76,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PullPush", "pull_push", "pull_push_reference", "pyramid_shapes"]
+__all__ = ["PullPush", "pull_push", "pull_push_reference", "pyramid_shapes", "PUSH_1D", "integer_k"]
 
-_PUSH_1D = {"bspline": (0.75, 0.25), "box": (0.5, 0.5)}
+# the 1D weights (near, far coarse pixel) of the push filters: bi-quadratic B-spline, box
+PUSH_1D = {"bspline": (0.75, 0.25), "box": (0.5, 0.5)}
 _PULL_H = ("sum", "mean")
 
 
@@ -102,7 +103,7 @@ def pyramid_shapes(shape):
 
 
 def _check_params(k, push, pull_h):
-    if push not in _PUSH_1D:
+    if push not in PUSH_1D:
         raise ValueError(f"push must be 'bspline' or 'box', got {push!r}")
     if pull_h not in _PULL_H:
         raise ValueError(f"pull_h must be 'sum' or 'mean', got {pull_h!r}")
@@ -161,7 +162,7 @@ def _pull_level(g, w, pos, pull_h):
 
 def _push_axis(n_fine, n_coarse, push):
     """Per fine index: parent, neighbour and their renormalised 1D weights."""
-    a, b = _PUSH_1D[push]
+    a, b = PUSH_1D[push]
     x = np.arange(n_fine)
     parent = x // 2
     nb = parent + np.where(x % 2 == 1, 1, -1)
@@ -239,9 +240,13 @@ def pull_push_reference(values, weights, k=1.0, push="bspline", pull_h="sum", *,
 # ---------------------------------------------------------------------------------------
 # OpenCL
 # ---------------------------------------------------------------------------------------
-def _kbits(k):
-    """Integer ``k`` in 1..4095 (computed by unrolled squaring at run time), else 0."""
+def integer_k(k) -> int:
+    """``k`` as the integer the kernels raise ``1 - w`` to by unrolled squaring at run time
+    (1..4095), else 0 (a real power instead)."""
     return int(k) if float(k).is_integer() and 1 <= k <= 4095 else 0
+
+
+_PUSH_1D, _kbits = PUSH_1D, integer_k  # the names guiding.py imported before
 
 
 class PullPush:
@@ -306,9 +311,9 @@ class PullPush:
         self.shape = self.shapes[0]
         self.rt = runtime or get_runtime()
         self.queue = self.rt.queue
-        self._ha, self._hb = (np.float32(v) for v in _PUSH_1D[push])
+        self._ha, self._hb = (np.float32(v) for v in PUSH_1D[push])
         self._mean = np.int32(pull_h == "mean")
-        self._kb = np.int32(_kbits(self.k))
+        self._kb = np.int32(integer_k(self.k))
         # one program per (C, NPOS, factor, eps); k and the modes are run-time arguments
         defs = [f"#define C {self.channels}\n", f"#define NPOS {self.npos}\n"]
         if self.npos:
