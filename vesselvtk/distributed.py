@@ -415,9 +415,8 @@ class DistributedSDF:
         i1 = np.clip(np.floor((bb[:, 1] - self.origin) / h + 1e-9), 0, n - 1).astype(int)
         i1 = np.maximum(i1, i0)
         sl = tuple(slice(int(i0[k]), int(i1[k]) + 1) for k in (2, 1, 0))
-        grp = zarr.open_group(self.store, mode="r")
-        s = grp[self._component("sdf", level)][sl]
-        g = grp[self._component("segment", level)][sl]
+        s = zarr.open_array(self.store, path=self._component("sdf", level), mode="r")[sl]
+        g = zarr.open_array(self.store, path=self._component("segment", level), mode="r")[sl]
         img = pv.ImageData(dimensions=tuple(int(v) for v in i1 - i0 + 1), spacing=tuple(h),
                            origin=tuple(self.origin + i0 * h))
         img.point_data["sdf"] = np.ascontiguousarray(s).ravel()
@@ -551,7 +550,7 @@ def build_sdf(tree, *, spacing, brick: int = 256, store, client=None, halo: int 
             if progress is not None:
                 progress(len(report), len(futures))
     finally:
-        if own:
+        if cluster is not None:
             client.close()
             cluster.close()
     report.sort(key=lambda r: r["key"])
