@@ -613,6 +613,70 @@ class Scene:
         img.set_active_scalars("depth")
         return img
 
+    def render(self, camera=None, size=(512, 512), *, colors=None,
+               organ_color=(0.92, 0.76, 0.62), cut_color=(0.72, 0.42, 0.36),
+               part_colors=((0.55, 0.1, 0.1),), outline=0.15,
+               background=(255, 255, 255, 0)) -> np.ndarray:
+        """Trace and shade the scene: headlight Lambert + Blinn-Phong, a colour per label,
+        dark outlines where the part changes between neighbouring pixels (silhouettes,
+        the rim of the cut, vessels entering the organ).
+
+        Parameters
+        ----------
+        colors : (N, 3) array_like, optional
+            RGB in [0, 1] per edge id (e.g. ``vesselvtk.render.shading.edge_colors``);
+            default a light red.
+        organ_color, cut_color : RGB in [0, 1]
+        part_colors : sequence of RGB, cycled over the extra parts
+        outline : float, default 0.15
+            Brightness of the outlines (1: none).
+
+        Returns
+        -------
+        (h, w, 4) uint8 ndarray, row 0 at the top (ready for a PNG).
+
+        Examples
+        --------
+        >>> import vesselvtk as vv
+        >>> tree = vv.VesselTree([[-5, 0, 0], [5, 0, 0]], [1.0, 1.0], [-1, 0])
+        >>> vv.Scene(tree, resolution=32).render(size=(24, 16)).shape
+        (16, 24, 4)
+        """
+        size = (int(size[0]), int(size[1]))
+        cam = as_camera(camera, size) if camera is not None else self.default_camera(size)
+        g = self.trace(cam, size)
+        w, h = size
+        seg = np.asarray(g.point_data["segment"]).astype(np.int64)
+        hit = seg != -1
+        n = np.asarray(g.point_data["normal"], np.float64)
+        _, d = cam.rays()
+        d = d.reshape(-1, 3)
+        base = np.tile(np.array([0.85, 0.25, 0.2]), (len(seg), 1))
+        if colors is not None:
+            col = np.asarray(colors, np.float64)
+            ok = (seg >= 0) & (seg < len(col))
+            base[ok] = col[seg[ok]]
+        base[seg == ORGAN_LABEL] = organ_color
+        base[seg == CUT_LABEL] = cut_color
+        for k in range(len(self.parts)):
+            base[seg == PART_LABEL0 - k] = part_colors[k % len(part_colors)]
+        ndl = np.abs(np.einsum("ij,ij->i", n, d))
+        rgb = base * (0.3 + 0.65 * ndl)[:, None] + 0.25 * (ndl ** 32)[:, None]
+        img = np.empty((len(seg), 4))
+        img[:] = np.asarray(background, np.float64)
+        img[hit, :3] = np.clip(rgb[hit], 0, 1) * 255.0
+        img[hit, 3] = 255.0
+        lab = np.where(seg >= 0, 0, seg).reshape(h, w)  # vessels one class: no seams
+        edge = np.zeros((h, w), bool)
+        edge[:, 1:] |= lab[:, 1:] != lab[:, :-1]
+        edge[1:, :] |= lab[1:, :] != lab[:-1, :]
+        img = img.reshape(h, w, 4)
+        if outline < 1:
+            img[edge, :3] = img[edge, :3] * outline if background[3] else \
+                np.where(img[edge, 3:] > 0, img[edge, :3] * outline, 40.0)
+            img[edge, 3] = 255.0
+        return np.ascontiguousarray(img[::-1]).astype(np.uint8)
+
     def trace_reference(self, camera=None, size=(64, 64), *, eps=None, max_steps=1024):
         """The float64 numpy oracle of :meth:`trace`: the same sphere tracing of the same
         composed field (exact vessel distances by brute force, trilinear volumes), then the
