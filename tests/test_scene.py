@@ -239,3 +239,36 @@ def test_scene_bad_input():
         Scene(sdf, organ=carve.sphere((0, 0, 0), 3).on_grid(grid()))
     with pytest.raises(vv.MeshError, match="open edges"):
         Scene(sdf, organ=pv.Plane())
+
+
+# -- the command line ---------------------------------------------------------------------
+
+def test_cli_risk_carve_and_transfer(tmp_path, capsys):
+    from vesselvtk.cli.main import main
+
+    swc, tum, liver = (str(sample_path(n)) for n in
+                       ("liver_portal.swc", "tumours.vtp", "liver_surface.vtp"))
+    png, vtp = tmp_path / "carve.png", tmp_path / "tumour.vtp"
+    code = main(["risk", swc, "--surface", tum, "--organ", liver, "--carve", str(png),
+                 "--transfer", str(vtp), "--size", "96", "96", "--top", "0"])
+    out = capsys.readouterr().out
+    assert code == 0 and "wrote" in out and png.stat().st_size > 1000
+    import matplotlib.image
+    img = matplotlib.image.imread(png)
+    assert img.shape[:2] == (96, 96) and img[..., 3].max() > 0.9
+    t = pv.read(vtp)
+    assert {"segment", "distance", "radius"} <= set(t.point_data.keys())
+    assert t.point_data["distance"].min() > 0
+    # bad input: a clear message, exit status 2, nothing written
+    bad = tmp_path / "bad.png"
+    assert main(["risk", swc, "--surface", tum, "--carve", str(bad)]) == 2
+    assert "--carve needs --organ" in capsys.readouterr().err and not bad.exists()
+    assert main(["risk", swc, "--surface", tum, "--transfer", str(tmp_path / "x.csv")]) == 2
+    assert "unsupported suffix" in capsys.readouterr().err
+    assert main(["risk", swc, "--surface", tum, "--transfer", tum]) == 2
+    capsys.readouterr()
+    opened = tmp_path / "open.vtp"
+    pv.Plane().save(opened)
+    assert main(["risk", swc, "--surface", tum, "--organ", str(opened), "--carve",
+                 str(bad)]) == 2
+    assert "open edges" in capsys.readouterr().err and not bad.exists()

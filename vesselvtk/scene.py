@@ -36,7 +36,7 @@ from .geometry import exact_sdf
 from .mesh_sdf import MeshSDF, mesh_sdf
 from .sdf import SkeletonSDF
 
-__all__ = ["GridMismatchError", "Scene", "carve", "transfer", "sdf_union", "sdf_intersection",
+__all__ = ["GridMismatchError", "Scene", "carve", "expose", "transfer", "sdf_union", "sdf_intersection",
            "sdf_difference", "sdf_smooth_union", "sample_volume", "ORGAN_LABEL", "CUT_LABEL"]
 
 #: Labels of the non-vessel parts of a :class:`Scene` (``segment`` of a hit).
@@ -497,6 +497,45 @@ class Scene:
         """A camera framing the scene's grid (:func:`vesselvtk.camera.default_camera`)."""
         return default_camera(self.sdf.bounds, size, **kwargs)
 
+    def view_of(self, point, size=(512, 512), *, distance=None, view_angle=30.0):
+        """A camera looking at ``point`` from outside the organ, along the direction from
+        the point to the organ's nearest surface voxel (the way into a carve around it).
+
+        Examples
+        --------
+        >>> import pyvista as pv
+        >>> import vesselvtk as vv
+        >>> tree = vv.VesselTree([[-5, 0, 0], [5, 0, 0]], [1.0, 1.0], [-1, 0])
+        >>> s = vv.Scene(tree, organ=pv.Icosphere(radius=8, nsub=2), resolution=32)
+        >>> cam = s.view_of((0, 0, 5), size=(64, 64))
+        >>> [round(float(v)) for v in cam.direction]
+        [0, 0, -1]
+        """
+        from .camera import Camera
+
+        c = np.asarray(point, np.float64).reshape(3)
+        b = np.asarray(self.sdf.bounds).reshape(3, 2)
+        ext = float((b[:, 1] - b[:, 0]).max())
+        out = None
+        if self.organ is not None:
+            d = np.asarray(self.organ.point_data["sdf"])
+            pts = np.asarray(self.organ.points)
+            surf = np.flatnonzero(np.abs(d) < 2.0 * self.sdf.voxel_diagonal)
+            if surf.size:
+                k = surf[np.argmin(np.linalg.norm(pts[surf] - c, axis=1))]
+                out = pts[k] - c
+        if out is None or np.linalg.norm(out) < 1e-9:
+            out = c - b.mean(1)
+        if np.linalg.norm(out) < 1e-9:
+            out = np.array([0.0, -1.0, 0.0])
+        out = out / np.linalg.norm(out)
+        dist = 1.4 * ext if distance is None else float(distance)
+        up = np.array([0.0, 0.0, 1.0]) if abs(out[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        return Camera(position=tuple(c + dist * out), focal_point=tuple(c), view_up=tuple(up),
+                      view_angle=float(view_angle),
+                      clipping_range=(max(dist - 1.5 * ext, 1e-3 * dist), dist + 1.5 * ext),
+                      size=(int(size[0]), int(size[1])))
+
     def trace(self, camera=None, size=(512, 512), *, eps=None, max_steps=1024):
         """Sphere trace the composed field into a G-buffer (``kernels/scene.cl``).
 
@@ -723,6 +762,43 @@ class Scene:
             ([repr(self.carve)] if self.carve is not None else []) + \
             [f"part {k}" for k in range(len(self.parts))]
         return f"Scene({', '.join(parts)}; grid {self.sdf.dims})"
+
+
+def expose(tree, organ, target, margin=15.0, **kwargs) -> Scene:
+    """The organ carved open around a target (a tumour; of several connected pieces the
+    largest) so that the vessels within ``margin`` of it show (seed Fig. 11 right): a
+    ball around the target's centre whose
+    radius reaches ``margin`` beyond the target and beyond the organ's nearest surface,
+    the target drawn as a solid part. View it with :meth:`Scene.view_of` (the target's
+    centre).
+
+    Parameters
+    ----------
+    tree : VesselTree or SkeletonSDF
+    organ, target : pyvista.PolyData (closed meshes)
+    margin : float, default 15
+    **kwargs : passed to :class:`Scene` (``resolution``, ``device``)
+
+    Examples
+    --------
+    >>> import pyvista as pv
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.scene import expose
+    >>> tree = vv.VesselTree([[-8, 0, 0], [8, 0, 0]], [1.5, 1.0], [-1, 0])
+    >>> s = expose(tree, pv.Icosphere(radius=9, nsub=3), pv.Icosphere(radius=2, nsub=2), 3.0,
+    ...            resolution=32)
+    >>> round(s.carve.radius, 2), s.labels["part 0"]
+    (12.0, -4)
+    """
+    from .mesh_sdf import mesh_sdf_reference
+
+    largest = target.connectivity(extraction_mode="largest")  # of several tumours, the largest
+    pts = np.asarray(largest.points if largest.n_points else target.points, np.float64)
+    centre = 0.5 * (pts.min(0) + pts.max(0))
+    r_target = float(np.linalg.norm(pts - centre, axis=1).max())
+    depth = float(abs(mesh_sdf_reference(organ, centre[None])[0]))
+    radius = max(r_target, depth) + float(margin)
+    return Scene(tree, organ=organ, carve=carve.sphere(centre, radius), parts=[target], **kwargs)
 
 
 # --------------------------------------------------------------------------------------

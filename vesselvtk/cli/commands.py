@@ -172,6 +172,18 @@ def cmd_risk(args):
         check_output(args.file, args.output, {".csv", ".vtp"})
     if args.margin < 0 or args.path_margin < 0 or args.path_radius < 0:
         raise UsageError("--margin, --path-margin and --path-radius must be >= 0")
+    if args.carve is not None:
+        if args.organ is None or not args.surface:
+            raise UsageError("--carve needs --organ FILE and --surface FILE")
+        if not Path(args.organ).exists():
+            raise UsageError(f"{args.organ}: no such file")
+        check_output(args.file, args.carve, {".png"})
+    if args.transfer is not None:
+        if not args.surface:
+            raise UsageError("--transfer needs --surface FILE")
+        check_output(args.file, args.transfer, {".vtp"})
+        if any(same_file(f, args.transfer) for f in args.surface):
+            raise UsageError(f"output {args.transfer} is an input surface; refusing to overwrite it")
     tree = read_input(args.file, args)
     kw = dict(surfaces=args.surface or [], path=args.path, path_radius=args.path_radius,
               margin=args.margin, path_margin=args.path_margin)
@@ -201,4 +213,48 @@ def cmd_risk(args):
             np.savetxt(args.output, data, delimiter=",", header=",".join(cols), comments="",
                        fmt="%.6g")
         print(f"wrote {args.output}")
+    if args.transfer is not None or args.carve is not None:
+        _risk_views(args, tree, risk)
     return 0
+
+
+def _risk_views(args, tree, risk):
+    """``risk --transfer`` (the surfaces coloured by their nearest vessel) and ``--carve``
+    (the organ cut open within the margin of the surfaces, traced as a Scene)."""
+    import numpy as np
+    import pyvista as pv
+
+    from ..mesh_sdf import MeshError
+    from ..scene import expose, transfer
+    from ..sdf import SkeletonSDF
+
+    try:
+        surfaces = [pv.read(f) for f in args.surface]
+    except Exception as err:  # noqa: BLE001 - VTK readers raise several types
+        raise UsageError(f"cannot read a surface: {err}") from err
+    merged = surfaces[0].merge(surfaces[1:]) if len(surfaces) > 1 else surfaces[0]
+    merged = merged.extract_surface(algorithm="dataset_surface") if not isinstance(
+        merged, pv.PolyData) else merged
+    if args.transfer is not None:
+        out = transfer(merged, tree, values="radius")
+        out.save(args.transfer)
+        seg = np.asarray(out.point_data["segment"])
+        print(f"wrote {args.transfer}: {out.n_points} points, nearest of {len(np.unique(seg))} "
+              f"edges, wall distance {float(np.min(out.point_data['distance'])):.2f} to "
+              f"{float(np.max(out.point_data['distance'])):.2f}")
+    if args.carve is not None:
+        import matplotlib.image
+
+        organ = pv.read(args.organ)
+        try:
+            sdf = SkeletonSDF(tree, resolution=192, bounds=organ.bounds, padding=4.0)
+            scene = expose(sdf, organ, surfaces[0], args.margin)
+        except MeshError as err:
+            raise UsageError(str(err)) from err
+        colors = np.tile(np.array([0.55, 0.7, 0.85]), (tree.n_nodes, 1))
+        colors[np.asarray(risk, bool)] = (0.85, 0.1, 0.1)
+        cam = scene.view_of(scene.carve.centre, tuple(args.size))
+        matplotlib.image.imsave(args.carve, scene.render(cam, tuple(args.size), colors=colors))
+        print(f"wrote {args.carve}: {args.organ} carved by a ball of radius "
+              f"{scene.carve.radius:.1f} around {args.surface[0]}, {int(np.sum(risk))} edges "
+              f"at risk in red")

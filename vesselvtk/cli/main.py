@@ -112,6 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--top", type=int, default=10, help="list this many nearest edges (10)")
     p.add_argument("-o", "--output", help="OUT.csv (the per-edge table) or OUT.vtp (the tree "
                    "with cell data surface, path, at_risk)")
+    p.add_argument("--organ", metavar="FILE", help="the organ's closed surface (for --carve)")
+    p.add_argument("--carve", metavar="OUT.png", help="picture of the organ carved within "
+                   "--margin of the surfaces, the vessels exposed (at risk in red; needs --organ)")
+    p.add_argument("--transfer", metavar="OUT.vtp", help="the surfaces with point data of "
+                   "their nearest vessel: segment, distance, radius")
+    p.add_argument("--size", type=int, nargs=2, default=(800, 800), metavar=("W", "H"),
+                   help="--carve picture size (800 800)")
     p.add_argument("--largest", action="store_true", help="keep the largest tree of a forest")
 
     p = add("demo", cmd_demo,
