@@ -133,6 +133,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .view import add_view_command
 
     add_view_command(sub)
+
+    from .serve import add_serve_command
+
+    add_serve_command(sub)
     return parser
 
 

@@ -1,0 +1,338 @@
+"""``vesselvtk serve`` (issue 14) in a real browser: Debian's chromium driven by Playwright.
+
+The server runs as ``vesselvtk serve`` in a subprocess on 127.0.0.1 and a free port (small
+views and SDF to keep the run short), the page is opened in headless chromium; the tests
+click a 2D edge at its known position (``/api/edges``), drag the 3D view, move the risk
+threshold, upload a bad and a good file, reload a URL with a state in it, and check that
+two tabs keep their own selection. They skip where chromium, Playwright or aiohttp are
+missing, except with ``CI=true`` (then they fail).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from vesselvtk.app.state import StateError, ViewState
+
+CI = os.environ.get("CI", "").lower() == "true"
+CHROMIUM = os.environ.get("VESSELVTK_CHROMIUM") or shutil.which("chromium") or \
+    shutil.which("chromium-browser")
+TIMEOUT_MS = 60_000
+
+
+def _need(ok, why):
+    if ok:
+        return
+    if CI:
+        pytest.fail(f"CI=true but {why}")
+    pytest.skip(why)
+
+
+# -- the URL state (no browser) ------------------------------------------------------------
+def test_state_round_trip_and_errors():
+    s = ViewState(file="tree.swc", camera=(1.5, -2, 300, 0, 0, 0, 0, 0, 1, 30),
+                  selection=(4, 17), pattern="grid", color_by="radius", mode="linear",
+                  threshold=2.25, tumours=False, path=True)
+    q = s.to_query()
+    assert "sel=4,17" in q and "cam=1.5,-2,300,0,0,0,0,0,1,30" in q
+    assert ViewState.from_query("?" + q) == s
+    base = ViewState(file="x.swc", pattern="hatch")
+    assert ViewState.from_query("sel=3", base) == ViewState(file="x.swc", pattern="hatch",
+                                                            selection=(3,))
+    with pytest.raises(StateError, match="URL key cam: expected 10 numbers, got 3"):
+        ViewState.from_query("cam=1,2,3")
+    with pytest.raises(StateError, match="URL key pattern: 'dots' is not one of"):
+        ViewState.from_query("pattern=dots")
+    with pytest.raises(StateError, match="URL key sel: not edge ids"):
+        ViewState.from_query("sel=a,b")
+    with pytest.raises(StateError, match="URL key thr: must be finite"):
+        ViewState.from_query("thr=inf")
+    with pytest.raises(StateError, match="URL key tumours: expected 0 or 1"):
+        ViewState.from_query("tumours=yes")
+
+
+def test_cli_serve_usage_errors(tmp_path, capsys):
+    from vesselvtk.cli.main import main
+
+    assert main(["serve", str(tmp_path / "none.swc")]) == 2
+    assert "none.swc: no such file" in capsys.readouterr().err
+    assert main(["serve", "--surface", "t.vtp"]) == 2
+    assert "--surface and --path need a FILE" in capsys.readouterr().err
+    assert main(["serve", "--port", "0"]) == 2
+    assert "--port must be in 1..65535, got 0" in capsys.readouterr().err
+
+
+# -- the server and the browser ------------------------------------------------------------
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    pytest.importorskip("PIL")
+    try:
+        import aiohttp  # noqa: F401
+    except ImportError:
+        _need(False, "aiohttp is not installed (pip install 'vesselvtk[app]')")
+    port = _free_port()
+    code = ("import sys; from vesselvtk.cli.main import main; "
+            f"sys.exit(main(['serve', '--host', '127.0.0.1', '--port', '{port}', "
+            "'--size', '256', '--resolution', '64']))")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)
+    url = f"http://127.0.0.1:{port}/"
+    lines = []
+    deadline = time.monotonic() + 180
+    try:
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if url in line:
+                break
+        else:
+            pass
+        if proc.poll() is not None or not any(url in ln for ln in lines):
+            pytest.fail("vesselvtk serve did not start:\n" + "".join(lines[-30:]))
+        # drain the server's output so its pipe never fills
+        import threading
+
+        threading.Thread(target=lambda: [lines.append(ln) for ln in proc.stdout],
+                         daemon=True).start()
+        yield {"url": url, "port": port, "proc": proc, "log": lines}
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=15)
+
+
+@pytest.fixture(scope="module")
+def browser(server):
+    _need(CHROMIUM is not None, "no chromium on PATH (apt-get install chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _need(False, "playwright is not installed (pip install playwright)")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True,
+                              args=["--no-sandbox", "--disable-gpu"])
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def _get(server, path):
+    with urllib.request.urlopen(server["url"].rstrip("/") + path, timeout=60) as r:
+        return json.loads(r.read())
+
+
+def _open(browser, url):
+    page = browser.new_page(viewport={"width": 1200, "height": 700})
+    page.set_default_timeout(TIMEOUT_MS)
+    page.goto(url)
+    _wait_frames(page, 1, 1)
+    return page
+
+
+def _frames(page):
+    return (int(page.get_attribute("#view3d", "data-frames")),
+            int(page.get_attribute("#view2d", "data-frames")))
+
+
+def _wait_frames(page, n3, n2):
+    page.wait_for_function(
+        f"Number(document.getElementById('view3d').dataset.frames) >= {n3} && "
+        f"Number(document.getElementById('view2d').dataset.frames) >= {n2} && "
+        "window.vv.state !== null")
+
+
+def _png(page, sel):
+    return page.locator(sel).screenshot()
+
+
+def _known_edge(server):
+    rows = _get(server, "/api/edges?limit=5")["edges"]
+    assert rows, "the server found no 2D line that picks its own edge"
+    return rows[0]
+
+
+def test_click_2d_edge_selects_in_both_views(server, browser):
+    page = _open(browser, server["url"])
+    try:
+        for sel in ("#view3d", "#view2d", "#selection", "#pattern", "#threshold"):
+            assert page.locator(sel).count() == 1, sel
+        row = _known_edge(server)
+        before3d = _png(page, "#view3d")
+        f3, f2 = _frames(page)
+        page.click("#view2d", position={"x": row["x"], "y": row["y"]})
+        page.wait_for_function(
+            f"document.getElementById('selection').textContent.startsWith('edge {row['edge']} ')")
+        _wait_frames(page, f3 + 1, f2 + 1)
+        assert _png(page, "#view3d") != before3d  # the branch lit up in 3D
+        assert f"sel={row['edge']}" in page.url
+        # an empty spot of the 2D view clears the selection
+        f3, f2 = _frames(page)
+        page.click("#view2d", position={"x": 2, "y": 2})
+        page.wait_for_function(
+            "document.getElementById('selection').textContent.startsWith('no selection')")
+        assert "sel=" not in page.url
+    finally:
+        page.close()
+
+
+def test_drag_3d_brings_new_frames(server, browser):
+    page = _open(browser, server["url"])
+    try:
+        box = page.locator("#view3d").bounding_box()
+        before = _png(page, "#view3d")
+        f3, _ = _frames(page)
+        cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        page.mouse.move(cx, cy)
+        page.mouse.down()
+        for k in range(1, 6):
+            page.mouse.move(cx + 12 * k, cy + 3 * k)
+        page.mouse.up()
+        page.wait_for_function(
+            f"Number(document.getElementById('view3d').dataset.frames) > {f3} && "
+            "window.vv.sent.size === 0")
+        assert _png(page, "#view3d") != before
+        assert "cam=" in page.url
+        lat = page.evaluate("window.vv.latencies")
+        assert len(lat) == 5 and all(v > 0 for v in lat)
+    finally:
+        page.close()
+
+
+def test_threshold_updates_both_views(server, browser):
+    page = _open(browser, server["url"])
+    try:
+        b3, b2 = _png(page, "#view3d"), _png(page, "#view2d")
+        f3, f2 = _frames(page)
+        page.eval_on_selector("#threshold", "e => { e.value = 40; "
+                              "e.dispatchEvent(new Event('change')); }")
+        _wait_frames(page, f3 + 1, f2 + 1)
+        page.wait_for_function("window.vv.state.threshold === 40")
+        assert "thr=40" in page.url
+        assert _png(page, "#view3d") != b3 and _png(page, "#view2d") != b2
+    finally:
+        page.close()
+
+
+def test_bad_upload_message_and_server_keeps_running(server, browser, tmp_path):
+    page = _open(browser, server["url"])
+    try:
+        page.set_input_files("#upload", files=[{"name": "bad.swc", "mimeType": "text/plain",
+                                                "buffer": b"1 1 0 0 zero 1 -1\nnot a tree\n"}])
+        page.wait_for_selector("#message", state="visible")
+        text = page.text_content("#message")
+        assert text.startswith("bad.swc") and "bad.swc" in text, text
+        assert _get(server, "/api/health")["ok"] is True
+        assert server["proc"].poll() is None
+        page.set_input_files("#upload", files=[{"name": "notes.txt", "mimeType": "text/plain",
+                                                "buffer": b"hello"}])
+        page.wait_for_function("document.getElementById('message').textContent"
+                               ".includes('notes.txt: not a tree file')")
+        f3, f2 = _frames(page)  # the tab still works
+        page.click("#reset")
+        _wait_frames(page, f3 + 1, f2 + 1)
+    finally:
+        page.close()
+
+
+def test_good_upload_with_progress(server, browser, tmp_path):
+    import vesselvtk as vv
+
+    tree = vv.samples.liver_tree(n_edges=60, seed=3)
+    f = tmp_path / "small.swc"
+    vv.write_tree(tree, f)
+    page = _open(browser, server["url"])
+    try:
+        page.set_input_files("#upload", str(f))
+        page.wait_for_function("window.vv.state && window.vv.state.file === 'small.swc'")
+        seen = page.evaluate("window.vv.progressSeen")
+        assert any("SDF" in t for t in seen), seen
+        assert page.locator("#progress-box").is_hidden()
+        assert "file=small.swc" in page.url
+    finally:
+        page.close()
+
+
+def test_url_restores_state_and_tabs_are_independent(server, browser):
+    row = _known_edge(server)
+    a = _open(browser, server["url"])
+    b = _open(browser, server["url"])
+    try:
+        a.click("#view2d", position={"x": row["x"], "y": row["y"]})
+        a.wait_for_function(
+            f"document.getElementById('selection').textContent.startsWith('edge {row['edge']} ')")
+        box = a.locator("#view3d").bounding_box()
+        a.mouse.move(box["x"] + 100, box["y"] + 100)
+        a.mouse.down()
+        a.mouse.move(box["x"] + 160, box["y"] + 110)
+        a.mouse.up()
+        a.wait_for_function("window.vv.sent.size === 0 && window.vv.state.camera !== null")
+        a.select_option("#pattern", "hatch")
+        a.wait_for_function("window.vv.state.pattern === 'hatch'")
+        url, state_a = a.url, a.evaluate("window.vv.state")
+        # the other tab kept its own selection, camera and pattern
+        b.click("#reset")
+        b.wait_for_function("window.vv.seq > 1 && window.vv.state !== null")
+        time.sleep(0.5)
+        state_b = b.evaluate("window.vv.state")
+        assert state_b["selection"] == [] and state_b["camera"] is None
+        assert state_b["pattern"] == "stipple"
+        # a colleague opens the link
+        c = _open(browser, url)
+        try:
+            c.wait_for_function(
+                f"document.getElementById('selection').textContent"
+                f".startsWith('edge {row['edge']} ')")
+            state_c = c.evaluate("window.vv.state")
+            assert state_c["selection"] == [row["edge"]]
+            assert state_c["pattern"] == "hatch"
+            assert state_c["camera"] == pytest.approx(state_a["camera"], rel=1e-5, abs=1e-4)
+            assert c.input_value("#pattern") == "hatch"
+        finally:
+            c.close()
+    finally:
+        a.close()
+        b.close()
+
+
+def test_screenshot_of_page_is_not_blank(server, browser, tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    page = _open(browser, server["url"])
+    try:
+        out = tmp_path / "page.png"
+        page.screenshot(path=str(out))
+        img = np.asarray(Image.open(out).convert("RGB"), float)
+        box = page.locator("#view3d").bounding_box()
+        x0, y0 = int(box["x"]), int(box["y"])
+        view = img[y0:y0 + int(box["height"]), x0:x0 + int(box["width"])]
+        assert view.std() > 10.0  # vessels drawn, not an empty image
+    finally:
+        page.close()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(pytest.main([str(Path(__file__)), "-q"]))
