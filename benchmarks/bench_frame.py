@@ -242,7 +242,7 @@ def main(argv=None):
             v, r = vals[s]
             line += f" {v:9.2f} {v / r:6.1f}"
             if base is not None:
-                o = old[s]
+                o = None if old is None else old[s]
                 line += (f" {o:9.2f} {o / base_ref:6.1f}" if o is not None
                          else f" {'-':>9s} {'-':>6s}")
         print(line)

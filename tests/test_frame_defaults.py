@@ -161,6 +161,11 @@ def test_default_period_is_the_screen_rule(trees):
     fp.render(far, readback=False)
     assert fp.period == pytest.approx(screen_period(far, tree), rel=1e-9)
     assert fp.period / far.focal_footprint() == pytest.approx(8.0, rel=1e-6)
+    # rotating about the focal point keeps it exactly (the reprojected phases stay valid)
+    first = fp.period
+    for az in (1.0, 2.0, 3.0):
+        fp.render(default_camera(tree.surface_bounds, (96, 96), azimuth=az), readback=False)
+        assert fp.period == first
     # zooming in 4x: 8 px is now a quarter of the former period, so the period follows
     near = default_camera(tree.surface_bounds, (96, 96), zoom=4.0)
     fp.render(near, readback=False)

@@ -306,7 +306,8 @@ class FramePipeline:
         cam = as_camera(camera, self.size)
         want = max(self.base_period, self.period_pixels * cam.focal_footprint())
         cur = float(self.ssp.period)
-        if self._prev_cam is not None and want <= cur <= self.period_hysteresis * want:
+        if (self._prev_cam is not None
+                and want * (1 - 1e-9) <= cur <= self.period_hysteresis * want):
             return cur
         return want
 
