@@ -91,8 +91,45 @@ def test_assign_bricks_brute_force(tree):
     assert counts.shape == tuple(-(-n // 16) for n in dims[::-1]) and len(nb) == 3
 
 
-def test_equals_single_machine(built, single, tree):
+def test_equals_single_machine_bit_for_bit(built, single):
+    """The exact mode (the default at this size): every brick with segments is the
+    single-machine volume's voxels, sdf and segment, bit for bit; the bricks no band
+    reaches are a lower bound."""
     vol, seen = built
+    sdf, rs, rg = single
+    s = vol.to_dask("sdf").compute()
+    g = vol.to_dask("segment").compute()
+    assert s.shape == rs.shape == (91, 116, 160)
+    assert len(vol.report) == 12 and seen[-1] == (12, 12)
+    built_ = [r for r in vol.report if r["kernel"]]
+    assert built_
+    for r in built_:
+        kz, ky, kx = r["key"]
+        sl = (slice(kz * BRICK, (kz + 1) * BRICK), slice(ky * BRICK, (ky + 1) * BRICK),
+              slice(kx * BRICK, (kx + 1) * BRICK))
+        assert np.array_equal(s[sl], rs[sl]), r["key"]
+        assert np.array_equal(g[sl], rg[sl]), r["key"]
+    for r in vol.report:
+        if not r["kernel"]:
+            kz, ky, kx = r["key"]
+            sl = (slice(kz * BRICK, (kz + 1) * BRICK), slice(ky * BRICK, (ky + 1) * BRICK),
+                  slice(kx * BRICK, (kx + 1) * BRICK))
+            assert (s[sl] <= rs[sl] + 1e-4).all()
+
+
+@pytest.fixture(scope="module")
+def built_subset(tree, client, tmp_path_factory):
+    path = tmp_path_factory.mktemp("dist") / "liver_subset.zarr"
+    seen = []
+    vol = build_sdf(tree, spacing=SPACING, brick=BRICK, store=path, client=client,
+                    exact=False, progress=lambda done, total: seen.append((done, total)))
+    return vol, seen
+
+
+def test_subset_mode_band_and_lower_bound(built_subset, single, tree):
+    """exact=False (each task only its segments): the band as the single machine's up to
+    the brick origin's float32 rounding, the far field a lower bound."""
+    vol, seen = built_subset
     sdf, rs, rg = single
     assert vol.dims == sdf.dims
     np.testing.assert_array_equal(vol.origin, sdf.origin)
@@ -196,7 +233,7 @@ def test_worker_killed_mid_build(built, tree, client, tmp_path):
     assert killed
     np.testing.assert_array_equal(again.to_dask().compute(), vol.to_dask().compute())
     ga, gb = again.to_dask("segment").compute(), vol.to_dask("segment").compute()
-    assert (ga != gb).mean() < 1e-3  # list order (device atomics) only decides exact ties
+    np.testing.assert_array_equal(ga, gb)  # ties go to the lower edge id in every build
 
 
 def test_empty_brick_without_kernel(client, tmp_path):

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from sdf_trees import BRAVA, duck_tree, load_swc, make_tree, random_tree
+
+from vesselvtk.render.trace import trace as vv_trace
 from vesselvtk.errors import TreeError
 from vesselvtk.geometry import _pair_distance, exact_sdf, tree_segments
 
@@ -395,3 +397,56 @@ def test_to_mesh_exports(tmp_path):
     for suffix in (".vtp", ".stl"):
         mesh.save(tmp_path / f"vessels{suffix}")
         assert pv.read(tmp_path / f"vessels{suffix}").n_cells == mesh.n_cells
+
+
+def test_extent_build_equals_the_whole_build(small_tree):
+    """`extent=`: any sub-box of voxels equals the same voxels of the whole build bit for
+    bit (sdf and segment), with the volume's origin at the extent's first voxel."""
+    full = SkeletonSDF(small_tree, dims=(45, 30, 26))
+    F = np.asarray(full.volume["sdf"]).reshape(full.dims[::-1])
+    S = np.asarray(full.volume["segment"]).reshape(full.dims[::-1])
+    rng = np.random.default_rng(3)
+    extents = [(0, 44, 0, 29, 0, 25), (0, 0, 0, 0, 0, 0), (44, 44, 29, 29, 25, 25),
+               (15, 31, 3, 6, 7, 7)]
+    for _ in range(6):
+        lo = [int(rng.integers(0, d)) for d in full.dims]
+        hi = [int(rng.integers(lo_, d)) for lo_, d in zip(lo, full.dims)]
+        extents.append((lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
+    for e in extents:
+        part = SkeletonSDF(small_tree, dims=(45, 30, 26), extent=e)
+        sl = (slice(e[4], e[5] + 1), slice(e[2], e[3] + 1), slice(e[0], e[1] + 1))
+        vol = part.volume
+        assert vol.dimensions == (e[1] - e[0] + 1, e[3] - e[2] + 1, e[5] - e[4] + 1)
+        assert np.allclose(vol.origin, np.asarray(full.origin) + np.array(e[0::2]) * full.spacing)
+        assert np.array_equal(np.asarray(vol["sdf"]).reshape(part.out_dims[::-1]), F[sl]), e
+        assert np.array_equal(np.asarray(vol["segment"]).reshape(part.out_dims[::-1]), S[sl]), e
+    with pytest.raises(ValueError, match="not a voxel range inside the grid"):
+        SkeletonSDF(small_tree, dims=(45, 30, 26), extent=(0, 45, 0, 1, 0, 1))
+    with pytest.raises(ValueError, match="6 voxel indices"):
+        SkeletonSDF(small_tree, dims=(45, 30, 26), extent="all")
+    from vesselvtk.camera import default_camera
+    with pytest.raises(ValueError, match="holds only the voxels of extent"):
+        vv_trace(part, default_camera(small_tree.surface_bounds, (16, 16)), size=(16, 16))
+    origin, h, dims = SkeletonSDF.grid_of(small_tree, dims=(45, 30, 26))
+    assert dims == full.dims and np.allclose(origin, full.origin) and np.allclose(h, full.spacing)
+
+
+def test_segment_ties_are_deterministic():
+    """Where two edges are at the same float32 distance the kernel names the lower edge id
+    (as exact_sdf does), so repeated builds agree voxel for voxel whatever order the cell
+    lists were filled in (the list fill is atomic, its order varies)."""
+    import vesselvtk as vv
+    # a symmetric fork: the root's two children mirror each other across x = 0
+    tree = vv.VesselTree([[0, 0, 0], [0, 0, 10], [-6, 0, 18], [6, 0, 18]],
+                         [1.5, 1.2, 0.8, 0.8], [-1, 0, 1, 1])
+    grid = dict(bounds=(-10, 10, -4, 4, -4, 24), dims=(41, 17, 57))   # x = 0 is a voxel plane
+    vols = [np.asarray(SkeletonSDF(tree, **grid).volume["segment"]) for _ in range(4)]
+    assert all(np.array_equal(vols[0], v) for v in vols[1:])
+    pts = SkeletonSDF(tree, **grid).points()
+    on_plane = np.abs(pts[:, 0]) < 1e-9
+    d, seg = vv.exact_sdf(tree, pts[on_plane])
+    above = pts[on_plane][:, 2] > 18.5          # equidistant from edges 2 and 3 only
+    got = vols[0][on_plane][above]
+    assert above.sum() > 50
+    assert set(np.unique(got)) <= {2, 3}        # the two mirrored edges (float32 decides)
+    assert np.all(np.isin(seg[above], [2, 3]))

@@ -15,22 +15,21 @@ averaging of ids). Chunks are the bricks (``brick / 2**level`` at level ``level`
 tasks write disjoint chunks and a task that is run again (a worker lost) rewrites the same
 bytes.
 
-What a brick holds (``halo`` voxels of context on each side are built and cropped):
+What a brick holds:
 
-* every voxel within the band (``|d| < 2`` voxel diagonals, and everything inside the
-  vessels) has the exact union distance and its nearest edge, as in the single-machine
-  volume: the same lists, the same float32 equations; only the rounding of the local
-  coordinates differs (the brick's own origin), a few 1e-6 of the voxel size;
-* the far field is a guaranteed lower bound of the distance (sphere tracing never
-  overshoots), computed from the brick's own segments and the brick border, so near a
-  brick border it is lower (safer, slower to trace) than the single-machine bound;
-* a brick that no segment's band reaches is written as the far-field bound
+* by default (``exact``, taken while the whole tree's cell grid is small: 1/64 of the voxels),
+  every brick with segments is built by its task from the whole tree on the global grid,
+  refining only its own voxels (``SkeletonSDF(tree, reference_image=grid, extent=brick)``):
+  it equals the single-machine volume bit for bit, far field included;
+* with ``exact=False`` (a cell grid too large for a worker) a task gets only the segments
+  whose band reaches its brick (plus ``halo`` voxels of context, built and cropped): the band
+  has the exact union distance and nearest edge up to the float32 rounding of the brick's
+  own origin (a few 1e-6 of the voxel size), the far field is a guaranteed lower bound
+  computed from the brick's own segments and its border (lower than the single-machine
+  bound near a brick border: safer, slower to trace);
+* in both modes, a brick that no segment's band reaches is written as the far-field bound
   ``L + (distance to the brick's border)`` (``L``: distance from the brick's box to the
   nearest segment's box) without a kernel launch; ``segment`` there is that segment.
-
-It is therefore *not* bit for bit the single-machine volume: that needs a sub-box build in
-:mod:`vesselvtk.sdf` (the refine with a voxel offset and the far field of the global cell
-grid); see ``DistributedSDF.max_band_difference`` in the tests.
 
 Examples
 --------
@@ -54,6 +53,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .geometry import tree_segments
+from .sdf import SkeletonSDF
 
 __all__ = ["build_sdf", "DistributedSDF", "sdf_grid", "resolution_spacing", "assign_bricks",
            "BrickError"]
@@ -63,6 +63,11 @@ class BrickError(ValueError):
     """Bad arguments for a distributed build (brick size, spacing, store)."""
 
 
+# the exact mode sends every task the whole tree and builds the whole cell grid (1/64 of
+# the voxels): taken by default while that stays below this many bytes per task
+EXACT_LIMIT = 1 << 30
+
+
 # --------------------------------------------------------------------------------------
 # the grid and the assignment of segments to bricks (client side, no volume)
 
@@ -70,9 +75,7 @@ class BrickError(ValueError):
 def sdf_grid(tree, spacing) -> tuple:
     """The grid ``SkeletonSDF(tree, spacing=spacing)`` chooses: ``(origin, spacing, dims)``.
 
-    The tree's bounding box grown by twice the largest radius plus two voxels on each side,
-    ``x`` rounded up to a multiple of 16 voxels, centred on the box (the rules of
-    :class:`vesselvtk.SkeletonSDF` with default bounds); nothing is allocated.
+    :meth:`vesselvtk.SkeletonSDF.grid_of` (the same rules, nothing allocated).
 
     Examples
     --------
@@ -83,18 +86,10 @@ def sdf_grid(tree, spacing) -> tuple:
     >>> dims
     (48, 21, 21)
     """
-    a, b, ra, rb, _ = tree_segments(tree)
     h = np.broadcast_to(np.asarray(spacing, np.float64), (3,)).copy()
     if np.any(h <= 0) or not np.all(np.isfinite(h)):
         raise BrickError(f"spacing must be positive, got {spacing}")
-    pts = np.concatenate([a, b])
-    pad = 2.0 * float(max(ra.max(), rb.max()))
-    lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
-    ext = hi - lo
-    n = np.ceil(ext / h - 1e-9).astype(np.int64) + 1 + 4
-    n[0] = -(-n[0] // 16) * 16
-    origin = 0.5 * (lo + hi) - 0.5 * (n - 1) * h
-    return origin, h, tuple(int(v) for v in n)
+    return SkeletonSDF.grid_of(tree, spacing=spacing)
 
 
 def resolution_spacing(tree, resolution: int) -> float:
@@ -242,8 +237,9 @@ def _write_levels(root, key, block_sdf, block_seg, start, levels):
         grp[f"labels/segment/{lev}"][z:z + g.shape[0], y:y + g.shape[1], x:x + g.shape[2]] = g
 
 
-def _build_brick(task):
-    """One brick: build (or fill) it, write every pyramid level. Returns a small report."""
+def _build_brick(task, whole=None):
+    """One brick: build (or fill) it, write every pyramid level. Returns a small report.
+    ``whole``: the tree's (points, radii, parents) for the exact mode."""
     t0 = time.perf_counter()
     start = task["start"]  # (z, y, x) of the brick's first voxel
     shape = task["shape"]
@@ -254,9 +250,25 @@ def _build_brick(task):
         seg = np.full(shape, task["bound_edge"], np.int32)
         launched = False
         n_seg = 0
-    else:
-        from .sdf import SkeletonSDF
+    elif whole is not None:
+        # the whole tree on the global grid, refined only on this brick: the voxels of the
+        # single-machine volume, bit for bit (SkeletonSDF(extent=...))
+        import pyvista as pv
 
+        grid = pv.ImageData(dimensions=task["dims"], spacing=tuple(h), origin=tuple(origin))
+        z0, y0, x0 = start
+        nz, ny, nx = shape
+        sdf_obj = SkeletonSDF(SimpleNamespace(points=whole[0], radii=whole[1],
+                                              parents=whole[2]),
+                              reference_image=grid, device=task.get("device"),
+                              extent=(x0, x0 + nx - 1, y0, y0 + ny - 1, z0, z0 + nz - 1))
+        vol = sdf_obj.volume
+        sdf = np.asarray(vol.point_data["sdf"]).reshape(shape)
+        seg = np.asarray(vol.point_data["segment"]).reshape(shape)
+        launched = True
+        n_seg = len(task["edges"][4])
+        del sdf_obj, vol
+    else:
         a, b, ra, rb, edge_ids = task["edges"]
         m = len(edge_ids)
         # a forest of separate segments; node 2k+1 is edge k. One extra, unbinned segment
@@ -428,7 +440,7 @@ class DistributedSDF:
 def build_sdf(tree, *, spacing, brick: int = 256, store, client=None, halo: int = 8,
               levels: Optional[int] = None, unit: str = "millimeter", n_workers: int = 2,
               progress: Optional[Callable[[int, int], None]] = None,
-              device: Optional[str] = None) -> DistributedSDF:
+              device: Optional[str] = None, exact: Optional[bool] = None) -> DistributedSDF:
     """Build the SDF volume of ``tree`` as bricks on a Dask cluster, into an OME-Zarr store.
 
     Parameters
@@ -459,6 +471,16 @@ def build_sdf(tree, *, spacing, brick: int = 256, store, client=None, halo: int 
     device : str, optional
         OpenCL device on the workers (default: their ``VESSELVTK_DEVICE`` / first GPU /
         the CPU).
+    exact : bool, optional
+        True: each brick with segments is built from the whole tree (scattered once to
+        every worker) on the global grid, refining only its voxels
+        (``SkeletonSDF(extent=...)``), so it equals the single-machine volume bit for bit,
+        far field included; each task then holds the whole cell grid (1/64 of the voxels).
+        False: each task gets only the segments whose band reaches its brick: the band is
+        the same up to float32 rounding of the brick's own origin, the far field a lower
+        bound. Default: exact while the whole cell grid and tree take under
+        :data:`EXACT_LIMIT` bytes. Bricks that no band reaches are the far-field bound
+        in both modes, without a kernel launch.
 
     Returns
     -------
@@ -489,6 +511,9 @@ def build_sdf(tree, *, spacing, brick: int = 256, store, client=None, halo: int 
         raise BrickError("build_sdf needs a store (a path or URL for the Zarr output)")
     t_start = time.perf_counter()
     origin, h, dims = sdf_grid(tree, spacing)
+    if exact is None:  # the whole tree's cell grid per task: when it is small
+        ncells = int(np.prod([-(-n // 4) for n in dims]))
+        exact = 40 * ncells + 400 * len(tree.parents) < EXACT_LIMIT
     diag, T = _thresholds(h)
     # a segment matters to a brick when its surface comes within T of the brick's cell
     # boxes (half a voxel beyond the voxel box) grown by the halo: reach = T + margins
@@ -516,7 +541,7 @@ def build_sdf(tree, *, spacing, brick: int = 256, store, client=None, halo: int 
                 shape = tuple(min(brick, n - s) for n, s in zip(shape0, start))
                 task = {"key": key, "start": start, "shape": shape, "spacing": h,
                         "origin": origin, "store": store, "levels": nlev, "reach": reach,
-                        "device": device}
+                        "device": device, "dims": dims}
                 e = lists.get(key)
                 if e is None:
                     lo_box = origin + np.array(start[::-1]) * h - 0.5 * h
@@ -542,7 +567,12 @@ def build_sdf(tree, *, spacing, brick: int = 256, store, client=None, halo: int 
     try:
         from distributed import as_completed
 
-        futures = [client.submit(_build_brick, t, key=f"vv-brick-{store}-{t['key']}",
+        whole = None
+        if exact:
+            whole = client.scatter((np.asarray(tree.points, np.float64),
+                                    np.asarray(tree.radii, np.float64),
+                                    np.asarray(tree.parents, np.int64)), broadcast=True)
+        futures = [client.submit(_build_brick, t, whole, key=f"vv-brick-{store}-{t['key']}",
                                  pure=False, retries=2) for t in tasks]
         report = []
         for fut in as_completed(futures):

@@ -192,7 +192,7 @@ def ray_sphere_cone(origins, directions, a, b, ra, rb):
     return best
 
 
-def exact_sdf(tree, points, *, chunk=DEFAULT_CHUNK_PAIRS):
+def exact_sdf(tree, points, *, chunk: int = DEFAULT_CHUNK_PAIRS) -> tuple[np.ndarray, np.ndarray]:
     """Exact signed distance of the union of the tree's sphere-cones, and the nearest edge.
 
     Brute force over all edges, float64, vectorised and chunked: at most ``chunk``
@@ -264,7 +264,8 @@ def exact_sdf(tree, points, *, chunk=DEFAULT_CHUNK_PAIRS):
     return dist, seg
 
 
-def union_distance(tree, points, *, margin=None, chunk=1 << 21):
+def union_distance(tree, points, *, margin: float | None = None,
+                   chunk: int = 1 << 21) -> tuple[np.ndarray, np.ndarray]:
     """Exact signed distance to the tree's sphere-cone union, for points near the surface.
 
     Each edge's box, grown by ``margin``, is registered in a uniform grid of cells; a point

@@ -160,6 +160,12 @@ class SkeletonSDF:
     device : str, optional
         OpenCL device (see :func:`vesselvtk.cl.get_runtime`); default ``VESSELVTK_DEVICE``,
         else the first GPU, else the CPU.
+    extent : (i0, i1, j0, j1, k0, k1), optional
+        Build only these voxels (inclusive index ranges of the whole grid, VTK's extent):
+        the grid, its cells, lists and far field are the whole tree's, so every voxel equals
+        the whole build's bit for bit; :attr:`volume` then covers the extent only (origin
+        ``origin + (i0, j0, k0) * spacing``). For pieces of a volume too large for one
+        process (ParaView's pipeline, Dask bricks). Such an SDF cannot be traced.
     progress_bar : bool, default False
         Show a progress bar over the build's stages (pyvista's keyword; ``tqdm``): worth it
         for large trees and volumes (10^5 edges, 512^3 voxels take seconds).
@@ -208,13 +214,15 @@ class SkeletonSDF:
     """
 
     def __init__(self, tree, resolution=128, *, dims=None, bounds=None, spacing=None,
-                 padding=None, reference_image=None, device=None, progress_bar=False):
+                 padding=None, reference_image=None, device=None, progress_bar=False,
+                 extent=None):
         bar = progress(8, "SkeletonSDF", enabled=progress_bar)
         a, b, ra, rb, ids = tree_segments(tree)
         self.tree = tree
         self.n_segments = len(ids)
         self._grid(tree, a, b, ra, rb, resolution, dims, bounds, spacing, padding,
                    reference_image)
+        self.extent = self._extent(extent)
         self._box_info = self._boxes(a, b, ra, rb)
         self._check_memory(device)
         self.runtime = get_runtime(device)
@@ -228,6 +236,26 @@ class SkeletonSDF:
                 (last[1] if isinstance(last, tuple) else last).wait()
                 bar.update(1)
         bar.close()
+
+    @staticmethod
+    def grid_of(tree, resolution=128, *, dims=None, bounds=None, spacing=None, padding=None,
+                reference_image=None) -> tuple:
+        """The grid ``SkeletonSDF(tree, ...)`` with these arguments would build on, without
+        building anything: ``(origin, spacing, dims)`` (float64 (3,), float64 (3,), 3 ints).
+
+        Examples
+        --------
+        >>> import vesselvtk as vv
+        >>> tree = vv.VesselTree([[0, 0, 0], [10, 0, 0]], [2.0, 1.0], [-1, 0])
+        >>> origin, h, dims = vv.SkeletonSDF.grid_of(tree, resolution=32)
+        >>> dims == vv.SkeletonSDF(tree, resolution=32).dims
+        True
+        """
+        plan = object.__new__(SkeletonSDF)
+        a, b, ra, rb, _ = tree_segments(tree)
+        plan._grid(tree, a, b, ra, rb, resolution, dims, bounds, spacing, padding,
+                   reference_image)
+        return plan.origin.copy(), plan.spacing.copy(), plan.dims
 
     # -- grid ------------------------------------------------------------------------------
     def _grid(self, tree, a, b, ra, rb, resolution, dims, bounds, spacing, padding, ref):
@@ -303,7 +331,37 @@ class SkeletonSDF:
 
     @property
     def n_voxels(self):
+        """Voxels of the whole grid (:attr:`dims`)."""
         return int(np.prod(self.dims))
+
+    def _extent(self, extent):
+        if extent is None:
+            return None
+        try:
+            e = [int(v) for v in extent]
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"extent must be 6 voxel indices (i0, i1, j0, j1, k0, k1), "
+                             f"got {extent!r}") from err
+        if len(e) != 6 or any(not (0 <= e[2 * a] <= e[2 * a + 1] < self.dims[a])
+                              for a in range(3)):
+            raise ValueError(f"extent {tuple(extent)} is not a voxel range inside the grid's "
+                             f"dims {self.dims} (i0 <= i1 < nx, ...)")
+        return tuple(e)
+
+    @property
+    def out_dims(self) -> tuple:
+        """Voxels per axis of :attr:`volume`: the :attr:`extent`'s, else :attr:`dims`."""
+        if self.extent is None:
+            return self.dims
+        e = self.extent
+        return tuple(e[2 * a + 1] - e[2 * a] + 1 for a in range(3))
+
+    @property
+    def out_origin(self) -> np.ndarray:
+        """World position of the first voxel of :attr:`volume`."""
+        if self.extent is None:
+            return self.origin
+        return self.origin + np.asarray(self.extent[0::2]) * self.spacing
 
     @property
     def bounds(self):
@@ -316,11 +374,11 @@ class SkeletonSDF:
         records of the binning (upper bound: the cells of every segment's box) and lists."""
         ncells = int(np.prod(self.cell_dims))
         hits = int(self._box_info[2])
-        return 8 * self.n_voxels + 30 * ncells + 20 * hits + 72 * self.n_segments
+        return 8 * int(np.prod(self.out_dims)) + 30 * ncells + 20 * hits + 72 * self.n_segments
     def _check_memory(self, device):
         need = self.memory_estimate()
-        nvox = self.n_voxels
-        what = f"SkeletonSDF with dims {self.dims} ({nvox:,} voxels)"
+        nvox = int(np.prod(self.out_dims))
+        what = f"SkeletonSDF with dims {self.out_dims} ({nvox:,} voxels)"
         where = f"{what} needs {gib(need)}"
         if nvox >= 2**31 - 64:
             raise VolumeTooLargeError(f"{where}: more than 2^31 voxels is not supported")
@@ -408,7 +466,9 @@ class SkeletonSDF:
                        np.int32(self._outside),
                        self.cell_bound_buf, self.cell_segment_buf)
         ev["edt"] = [e1, e2, e3]
-        nvox = self.n_voxels
+        ex0, ey0, ez0 = (0, 0, 0) if self.extent is None else self.extent[0::2]
+        enx, eny, enz = self.out_dims
+        nvox = enx * eny * enz
         if rt.is_cpu:
             # host memory the CPU device writes in place (zero-copy read back); numpy's
             # large allocations use transparent huge pages, so first touch costs ~1/3
@@ -419,13 +479,17 @@ class SkeletonSDF:
         else:
             self.sdf_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * nvox)
             self.segment_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * nvox)
-        lx = min(-(-nx // 16), 16)
-        gsize = (-(-(-(-nx // 16)) // lx) * lx, ncy, nz)
+        # the tiles (16 x 4 voxels, cell aligned) that cover the output voxels
+        ox, oy = ex0 - ex0 % 16, ey0 - ey0 % 4
+        tx = -(-(ex0 + enx - ox) // 16)
+        lx = min(tx, 16)
+        gsize = (-(-tx // lx) * lx, -(-(ey0 + eny - oy) // 4), enz)
         ev["refine"] = [K('refine')(
             q, gsize, (lx, 1, 1), self.segments_buf, offsets.data, self.cell_lists_buf,
             self.cell_bound_buf, self.cell_segment_buf, np.int32(nx), np.int32(ny),
             np.int32(nz), np.int32(ncx), np.int32(ncy), hx, hy, hz, self.sdf_buf,
-            self.segment_buf)]
+            self.segment_buf, *(np.int32(v) for v in (ox, oy, ez0, ex0, ey0, ez0,
+                                                       enx, eny, enz)))]
         self._events = ev
         self._done = ev["refine"][0]
         if rt.is_cpu:
@@ -469,8 +533,7 @@ class SkeletonSDF:
     def _read(self):
         import pyopencl as cl
         q = self.runtime.queue
-        nx, ny, nz = self.dims
-        n = self.n_voxels
+        n = int(np.prod(self.out_dims))
         out = []
         for k, (buf, dt) in enumerate(((self.sdf_buf, np.float32), (self.segment_buf, np.int32))):
             if self.runtime.is_cpu:
@@ -500,8 +563,8 @@ class SkeletonSDF:
         if self._volume is None:
             import pyvista as pv
             sdf, seg = self._read()
-            img = pv.ImageData(dimensions=self.dims, spacing=tuple(self.spacing),
-                               origin=tuple(self.origin))
+            img = pv.ImageData(dimensions=self.out_dims, spacing=tuple(self.spacing),
+                               origin=tuple(self.out_origin))
             img.point_data["sdf"] = sdf
             img.point_data["segment"] = seg
             img.set_active_scalars("sdf")
@@ -541,11 +604,11 @@ class SkeletonSDF:
         return filename
 
     def points(self):
-        """(nvox, 3) float64 world coordinates of the voxels, VTK order."""
-        nx, ny, nz = self.dims
+        """(nvox, 3) float64 world coordinates of the voxels of :attr:`volume`, VTK order."""
+        nx, ny, nz = self.out_dims
         k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
         idx = np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1)
-        return self.origin + idx * self.spacing
+        return self.out_origin + idx * self.spacing
 
     def distance(self, points, *, return_segment=False):
         """Exact signed distance (and nearest edge id) at arbitrary points.
@@ -640,12 +703,15 @@ class SkeletonSDF:
     def closest_segment(self, points):
         """The nearest vessel edge and its exact signed wall distance at arbitrary points.
 
-        The seed's closest-segment look-up (section 5, Fig. 11 left) made exact: each
-        point evaluates the segment list of its nearest cell on the device, which holds
-        the nearest edge of every point closer than ``T - |p - c|`` to the surface; points
-        the list cannot certify (farther away, or outside the grid) are refined by brute
-        force over all edges (on the device, float64 numpy far from the grid), as
-        :meth:`distance` does. Equal to brute force up to exact ties and float32 rounding.
+        The seed's closest-segment look-up (section 5, Fig. 11 left) made exact, on the
+        device (kernel ``closest_segment`` of ``kernels/scene.cl``), 16 points a work-item:
+        the volume's ``segment`` at each point's nearest voxel is the candidate, and its
+        exact distance ``U`` an upper bound; every edge whose bounding sphere (the hull of
+        its two spheres) comes within ``U`` of a lane is then evaluated exactly for the 16
+        lanes, the rest cost one squared-distance test each. Points are grouped by voxel
+        so that the lanes of a work-item lie close together. Equal to brute force up to
+        exact ties (e.g. points nearest to a node sphere shared by two edges) and float32
+        rounding (~2e-5 mm).
 
         Parameters
         ----------
@@ -666,9 +732,64 @@ class SkeletonSDF:
         >>> ids.tolist(), d.round(3).tolist()
         ([1, 2], [2.0, 1.0])
         """
-        d, seg = self.distance(points, return_segment=True)
-        return seg, d
+        import pyopencl as cl
 
+        p = np.asarray(points, np.float64)
+        if p.ndim == 1:
+            p = p.reshape(1, 3)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise ValueError(f"points must have shape (M, 3), got {p.shape}")
+        m = len(p)
+        if m == 0:
+            return np.zeros(0, np.int64), np.zeros(0)
+        rt = self.runtime
+        ctx, q = rt.context, rt.queue
+        mf = cl.mem_flags
+        cache = getattr(self, "_closest_cache", None)
+        if cache is None:
+            a, b, ra, rb, ids = tree_segments(self.tree)
+            sph = np.zeros((len(ids), 4), np.float32)
+            sph[:, :3] = 0.5 * (a + b) - self.origin
+            sph[:, 3] = (0.5 * np.linalg.norm(b - a, axis=1) + np.maximum(ra, rb)) * (1 + 1e-5) + 1e-4
+            index = np.full(len(self.tree.points), -1, np.int32)
+            index[ids] = np.arange(len(ids), dtype=np.int32)
+            prg = rt.program("scene.cl", tuple(getattr(self, "kernel_options", ())))
+            cache = self._closest_cache = (
+                cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=sph),
+                cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=index),
+                rt.kernel(prg, "closest_segment"))
+        sph_buf, index_buf, kern = cache
+        loc = p - self.origin
+        # group the points by voxel (x fastest) so that each 16-lane block is compact
+        vox = np.clip(np.rint(loc / self.spacing), 0, np.asarray(self.dims) - 1).astype(np.int64)
+        key = vox[:, 0] // 4 + self.cell_dims[0] * (vox[:, 1] // 4 + self.cell_dims[1] * (vox[:, 2] // 4))
+        order = np.argsort(key, kind="stable")
+        nb = -(-m // 16)
+        xyz = np.zeros((3, nb * 16), np.float32)
+        xyz[:, :m] = loc[order].T
+        xyz[:, m:] = xyz[:, m - 1:m]
+        bufs = [cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=xyz[k]) for k in range(3)]
+        dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
+        sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
+        nx, ny, nz = self.dims
+        kern(q, (nb,), None, *bufs, np.int32(nb), self.segments_buf, sph_buf,
+             np.int32(self.n_segments), index_buf, self.segment_buf, np.int32(nx), np.int32(ny),
+             np.int32(nz), *(np.float32(v) for v in self.spacing), dbuf, sbuf,
+             wait_for=[self._done])
+        d32 = np.empty(nb * 16, np.float32)
+        s32 = np.empty(nb * 16, np.int32)
+        cl.enqueue_copy(q, d32, dbuf)
+        cl.enqueue_copy(q, s32, sbuf, is_blocking=True)
+        dist = np.empty(m)
+        seg = np.empty(m, np.int64)
+        dist[order] = d32[:m]
+        seg[order] = s32[:m]
+        # far from the grid float32 local coordinates lose precision: float64 there
+        ext = float(np.max(np.asarray(self.dims) * self.spacing))
+        far = np.max(np.abs(loc), axis=1) > max(4.0 * ext, 2000.0)
+        if far.any():
+            dist[far], seg[far] = exact_sdf(self.tree, p[far])
+        return seg, dist
 
 def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0) -> "pv.PolyData":
     """The zero level set of a SkeletonSDF volume as a mesh (VTK flying edges).

@@ -310,6 +310,9 @@ class Tracer:
                  bin_max=BIN_MAX, debug_stats=False):
         import pyopencl as cl
 
+        if getattr(sdf, "extent", None) is not None:
+            raise ValueError(f"this SkeletonSDF holds only the voxels of extent {sdf.extent}; "
+                             "trace one built without extent=")
         self.sdf = sdf
         self.size = check_image_size(size, sdf.runtime, "a traced image")
         if kernel not in _KERNELS:

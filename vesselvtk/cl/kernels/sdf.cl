@@ -244,9 +244,10 @@ __kernel void edt_z(__global const float* g, __global const int* idx,
             const float16 S = segs[lists[k]];                                        \
             float16 d;                                                               \
             SC_DIST(float16, int16, VV_SQRT16, S, px, py, pz, d);                    \
-            const int16 m = d < BEST;                                                \
+            const int sid = as_int(S.sf);                                            \
+            const int16 m = (d < BEST) | ((d == BEST) & ((int16)(sid) < BS));       \
             BEST = m ? d : BEST;                                                     \
-            BS = m ? (int16)(as_int(S.sf)) : BS;                                     \
+            BS = m ? (int16)(sid) : BS;                                              \
         }                                                                            \
         const float16 bound = cellG[c] - r;                                          \
         BEST = BEST < bound ? BEST : bound;                                          \
@@ -261,19 +262,29 @@ typedef int vv_int16u __attribute__((ext_vector_type(16), aligned(4)));
 #endif
 
 #define STORE_ROW(RY, VS, VI)                                                         \
-    if (y0 + (RY) < ny) {                                                            \
-        const int base = x0 + nx * (y0 + (RY) + ny * z);                             \
-        if (full && aligned) {                                                       \
-            *(__global float16*)(sdf + base) = (VS);                                 \
-            *(__global int16*)(segout + base) = (VI);                                \
-        } else if (full) {                                                           \
-            STORE16U(sdf + base, (VS), vv_float16u);                                 \
-            STORE16U(segout + base, (VI), vv_int16u);                                \
-        } else {                                                                     \
+    if (y0 + (RY) < ny && y0 + (RY) >= ey0 && y0 + (RY) < ey0 + eny) {               \
+        if (whole) {                                                                 \
+            const int base = x0 + nx * (y0 + (RY) + ny * z);                         \
+            if (full && aligned) {                                                   \
+                *(__global float16*)(sdf + base) = (VS);                             \
+                *(__global int16*)(segout + base) = (VI);                            \
+            } else if (full) {                                                       \
+                STORE16U(sdf + base, (VS), vv_float16u);                             \
+                STORE16U(segout + base, (VI), vv_int16u);                            \
+            } else {                                                                 \
+                float tb[16]; int ts[16];                                            \
+                *(float16*)tb = (VS); *(int16*)ts = (VI);                            \
+                for (int l = 0; l < nx - x0; ++l) { sdf[base + l] = tb[l];           \
+                                                    segout[base + l] = ts[l]; }      \
+            }                                                                        \
+        } else {  /* a sub-extent: the voxels of [ex0, ex0 + enx) of this row */     \
+            const int base = enx * (y0 + (RY) - ey0 + eny * (z - ez0)) - ex0;        \
             float tb[16]; int ts[16];                                                \
             *(float16*)tb = (VS); *(int16*)ts = (VI);                                \
-            for (int l = 0; l < nx - x0; ++l) { sdf[base + l] = tb[l];               \
-                                                segout[base + l] = ts[l]; }          \
+            const int la = ex0 > x0 ? ex0 - x0 : 0;                                  \
+            const int lb = ex0 + enx - x0 < 16 ? ex0 + enx - x0 : 16;                \
+            for (int l = la; l < lb; ++l) { sdf[base + x0 + l] = tb[l];              \
+                                            segout[base + x0 + l] = ts[l]; }         \
         }                                                                            \
     }
 
@@ -282,13 +293,20 @@ __kernel void refine(__global const float16* segs, __global const uint* offsets,
                      __global const int* cellseg,
                      const int nx, const int ny, const int nz, const int ncx, const int ncy,
                      const float hx, const float hy, const float hz,
-                     __global float* sdf, __global int* segout)
+                     __global float* sdf, __global int* segout,
+                     const int ox, const int oy, const int oz,
+                     const int ex0, const int ey0, const int ez0,
+                     const int enx, const int eny, const int enz)
 {
-    const int gx = get_global_id(0), gy = get_global_id(1), z = get_global_id(2);
-    const int x0 = gx * 16, y0 = gy * 4;
-    if (x0 >= nx || y0 >= ny || z >= nz) return;
-    const int cx0 = gx * 4;
-    const int crow = ncx * (gy + ncy * (z >> 2));
+    /* tiles from (ox, oy, oz) (ox a multiple of 16, oy of 4); the output holds the voxels
+     * [ex0, ex0 + enx) x [ey0, ey0 + eny) x [ez0, ez0 + enz) of the whole grid (all of it
+     * when whole), each computed exactly as in the whole grid's build */
+    const int x0 = ox + (int)get_global_id(0) * 16, y0 = oy + (int)get_global_id(1) * 4;
+    const int z = oz + (int)get_global_id(2);
+    if (x0 >= nx || y0 >= ny || z >= nz || z >= ez0 + enz) return;
+    const int whole = enx == nx && eny == ny && enz == nz;
+    const int cx0 = x0 >> 2;
+    const int crow = ncx * ((y0 >> 2) + ncy * (z >> 2));
     const float16 LXT = (float16)(0.f, 1.f, 2.f, 3.f, 0.f, 1.f, 2.f, 3.f,
                                   0.f, 1.f, 2.f, 3.f, 0.f, 1.f, 2.f, 3.f);
     const float16 LYT = (float16)(0.f, 0.f, 0.f, 0.f, 1.f, 1.f, 1.f, 1.f,
