@@ -761,8 +761,10 @@ class SkeletonSDF:
         sph_buf, index_buf, kern = cache
         loc = p - self.origin
         # group the points by voxel (x fastest) so that each 16-lane block is compact
-        vox = np.clip(np.rint(loc / self.spacing), 0, np.asarray(self.dims) - 1).astype(np.int64)
-        key = vox[:, 0] // 4 + self.cell_dims[0] * (vox[:, 1] // 4 + self.cell_dims[1] * (vox[:, 2] // 4))
+        cell = np.clip((loc / (4.0 * self.spacing)).astype(np.int32), 0,
+                       np.asarray(self.cell_dims, np.int32) - 1)
+        key = cell[:, 0] + np.int32(self.cell_dims[0]) * (
+            cell[:, 1] + np.int32(self.cell_dims[1]) * cell[:, 2])
         order = np.argsort(key, kind="stable")
         nb = -(-m // 16)
         xyz = np.zeros((3, nb * 16), np.float32)

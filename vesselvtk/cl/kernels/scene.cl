@@ -137,3 +137,61 @@ __kernel void trace_scene(__global const float16* segs, __global const uint* off
     pos[3 * i] = px; pos[3 * i + 1] = py; pos[3 * i + 2] = pz;
     nrm[3 * i] = nx_; nrm[3 * i + 1] = ny_; nrm[3 * i + 2] = nz_;
 }
+
+/* Closest segment at arbitrary points (SkeletonSDF.closest_segment), 16 points a
+ * work-item as float16 lanes. The volume's segment at each point's nearest voxel gives a
+ * candidate and so an upper bound U of the distance; every segment whose bounding sphere
+ * (centre m, radius rho: the hull of its two spheres) could hold a nearer wall,
+ * |p - m| - rho <= U, is evaluated exactly (sphere_cone.h) for all 16 lanes at once, the
+ * others cost one squared-distance test. Exact: equal to brute force up to ties. */
+__kernel void closest_segment(__global const float16* xs, __global const float16* ys,
+                              __global const float16* zs, const int nblocks,
+                              __global const float16* segs, __global const float4* spheres,
+                              const int nseg, __global const int* segindex,
+                              __global const int* voxseg,
+                              const int nx, const int ny, const int nz,
+                              const float hx, const float hy, const float hz,
+                              __global float16* dist, __global int16* segout)
+{
+    const int i = get_global_id(0);
+    if (i >= nblocks) return;
+    const float16 px = xs[i], py = ys[i], pz = zs[i];
+    float best[16]; int bs[16];
+    float tx[16], ty[16], tz[16];
+    *(float16*)tx = px; *(float16*)ty = py; *(float16*)tz = pz;
+    for (int l = 0; l < 16; ++l) {
+        int ix = (int)(tx[l] / hx + 0.5f), iy = (int)(ty[l] / hy + 0.5f);
+        int iz = (int)(tz[l] / hz + 0.5f);
+        ix = ix < 0 ? 0 : (ix >= nx ? nx - 1 : ix);
+        iy = iy < 0 ? 0 : (iy >= ny ? ny - 1 : iy);
+        iz = iz < 0 ? 0 : (iz >= nz ? nz - 1 : iz);
+        const int e = voxseg[ix + nx * (iy + ny * iz)];
+        const int k = e >= 0 ? segindex[e] : -1;
+        float d = VV_BIG;
+        if (k >= 0) {
+            const float16 S = segs[k];
+            SC_DIST(float, int, VV_SQRT1, S, tx[l], ty[l], tz[l], d);
+        }
+        best[l] = d; bs[l] = k >= 0 ? e : -1;
+    }
+    float16 B = *(float16*)best;
+    int16 BS = *(int16*)bs;
+    for (int k = 0; k < nseg; ++k) {
+        const float4 m = spheres[k];
+        const float16 dx = px - m.x, dy = py - m.y, dz = pz - m.z;
+        const float16 reach = B + m.w;
+        const int16 need = (reach >= 0.0f) & (dx * dx + dy * dy + dz * dz <= reach * reach);
+        const int8 n8 = need.lo | need.hi;
+        const int4 n4 = n8.lo | n8.hi;
+        const int2 n2 = n4.lo | n4.hi;
+        if (!(n2.x | n2.y)) continue;
+        const float16 S = segs[k];
+        float16 d;
+        SC_DIST(float16, int16, VV_SQRT16, S, px, py, pz, d);
+        const int16 better = d < B;
+        B = better ? d : B;
+        BS = better ? (int16)(as_int(S.sf)) : BS;
+    }
+    dist[i] = B;
+    segout[i] = BS;
+}
