@@ -183,7 +183,13 @@ class Case:
         the order of ``views``)."""
         t0 = time.perf_counter()
         self._apply(state)
-        rgb = self.lv.screenshot()  # renders (re-traces where the camera changed)
+        ren2d = self.lv.plotter.renderers[1]
+        if "2d" not in views:  # a drag: the 2D view's half of the window is not read
+            ren2d.DrawOff()
+        try:
+            rgb = self.lv.screenshot()  # renders (re-traces where the camera changed)
+        finally:
+            ren2d.DrawOn()
         t1 = time.perf_counter()
         w = rgb.shape[1] // 2
         out = tuple(_jpeg(rgb[:, :w] if v == "3d" else rgb[:, w:], quality) for v in views)

@@ -124,7 +124,7 @@ ws.onmessage = (ev) => {
   else if (msg.type === "progress") { showProgress(msg.value, msg.text); }
   else if (msg.type === "state") {
     const s = msg.state, o = msg.options;
-    vv.state = s; vv.query = msg.query; vv.options = o; vv.timings = msg.timings;
+    vv.state = s; vv.query = msg.query; vv.options = o; vv.timings = msg.timings; vv.lastStateSeq = msg.seq;
     history.replaceState(null, "", "?" + msg.query);
     $("selection").textContent = msg.panel;
     fillSelect($("pattern"), o.patterns, s.pattern);

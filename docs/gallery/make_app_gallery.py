@@ -1,0 +1,100 @@
+"""Screenshots of the ``vesselvtk serve`` page in headless chromium (issue 14).
+
+* ``app_page.png``: the page as it opens on the shipped liver scene (3D view with the
+  tumours and the access path composited by depth, 2D graph, side panel);
+* ``app_selection.png``: after a click on a 2D line (the branch highlighted in both views,
+  its numbers in the side panel), a drag in 3D, the hatch pattern and a 30 mm threshold.
+
+Run from the repository root (needs ``apt-get install chromium`` and ``pip install
+playwright aiohttp``)::
+
+    python docs/gallery/make_app_gallery.py
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+SIZE = 448
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def main():
+    from playwright.sync_api import sync_playwright
+
+    chromium = os.environ.get("VESSELVTK_CHROMIUM") or shutil.which("chromium")
+    if chromium is None:
+        sys.exit("no chromium on PATH (apt-get install chromium)")
+    port = _free_port()
+    args = ["serve", "--port", str(port), "--size", str(SIZE)]
+    code = f"import sys; from vesselvtk.cli.main import main; sys.exit(main({args!r}))"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    url = f"http://127.0.0.1:{port}/"
+    try:
+        t0 = time.monotonic()
+        for line in proc.stdout:
+            if url in line or time.monotonic() - t0 > 300:
+                break
+        threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
+        with urllib.request.urlopen(url + "api/edges?limit=40", timeout=120) as r:
+            rows = json.loads(r.read())["edges"]
+        with sync_playwright() as p:
+            b = p.chromium.launch(executable_path=chromium, headless=True,
+                                  args=["--no-sandbox", "--disable-gpu"])
+            page = b.new_page(viewport={"width": 2 * SIZE + 360, "height": SIZE + 90})
+            page.set_default_timeout(120_000)
+            page.goto(url)
+            page.wait_for_function("Number(document.getElementById('view3d').dataset.frames)"
+                                   " >= 1 && Number(document.getElementById('view2d')"
+                                   ".dataset.frames) >= 1")
+            page.screenshot(path=str(HERE / "app_page.png"))
+            # a mid-sized branch: one from the middle of the longest-lines list
+            row = rows[min(len(rows) - 1, 12)]
+            page.select_option("#pattern", "hatch")
+            page.wait_for_function("window.vv.state.pattern === 'hatch'")
+            page.eval_on_selector("#threshold", "e => { e.value = 30; "
+                                  "e.dispatchEvent(new Event('change')); }")
+            page.wait_for_function("window.vv.state.threshold === 30")
+            box = page.locator("#view3d").bounding_box()
+            page.mouse.move(box["x"] + 200, box["y"] + 200)
+            page.mouse.down()
+            for k in range(1, 9):
+                page.mouse.move(box["x"] + 200 + 6 * k, box["y"] + 200 + 2 * k)
+            page.mouse.up()
+            page.wait_for_function("window.vv.sent.size === 0")
+            page.click("#view2d", position={"x": row["x"], "y": row["y"]})
+            page.wait_for_function("document.getElementById('selection').textContent"
+                                   f".startsWith('edge {row['edge']} ')")
+            page.wait_for_function("window.vv.lastStateSeq >= window.vv.seq")
+            time.sleep(0.5)
+            page.screenshot(path=str(HERE / "app_selection.png"))
+            print("wrote", HERE / "app_page.png", "and", HERE / "app_selection.png",
+                  "URL:", page.url)
+            b.close()
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+if __name__ == "__main__":
+    main()
