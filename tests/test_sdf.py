@@ -450,3 +450,25 @@ def test_segment_ties_are_deterministic():
     assert above.sum() > 50
     assert set(np.unique(got)) <= {2, 3}        # the two mirrored edges (float32 decides)
     assert np.all(np.isin(seg[above], [2, 3]))
+
+
+def test_fit_memory_coarsens_and_still_traces(monkeypatch):
+    """A volume that does not fit is refused, or with fit_memory=True built coarser (a
+    warning); the default tracer then draws the same vessels (exact from the segments)."""
+    import vesselvtk as vv
+    from vesselvtk.camera import default_camera
+    from vesselvtk.cl import runtime
+    tree = vv.samples.liver_tree(n_edges=300)
+    ref = SkeletonSDF(tree, resolution=96)
+    monkeypatch.setattr(runtime, "available_memory", lambda: 40 * 2**20)
+    with pytest.raises(vv.VolumeTooLargeError, match="lower the resolution"):
+        SkeletonSDF(tree, resolution=512)
+    with pytest.warns(UserWarning, match="twice the spacing instead"):
+        coarse = SkeletonSDF(tree, resolution=512, fit_memory=True)
+    assert max(coarse.dims) < 512 and coarse.memory_estimate() < 0.8 * 40 * 2**20
+    monkeypatch.undo()
+    cam = default_camera(tree.surface_bounds, (128, 128), zoom=1.3)
+    a = np.asarray(vv_trace(coarse, cam, size=(128, 128))["segment"])
+    b = np.asarray(vv_trace(ref, cam, size=(128, 128))["segment"])
+    assert (a >= 0).sum() > 500
+    assert ((a >= 0) != (b >= 0)).mean() < 0.002       # silhouette pixels at most

@@ -59,6 +59,7 @@ from typing import TYPE_CHECKING
 
 import math
 import os
+import warnings
 import weakref
 
 import numpy as np
@@ -166,6 +167,14 @@ class SkeletonSDF:
         the whole build's bit for bit; :attr:`volume` then covers the extent only (origin
         ``origin + (i0, j0, k0) * spacing``). For pieces of a volume too large for one
         process (ParaView's pipeline, Dask bricks). Such an SDF cannot be traced.
+    fit_memory : bool, default False
+        Where the volume would not fit in memory, build on a coarser grid over the same
+        box (twice the spacing until it fits, with a warning) instead of raising
+        :class:`VolumeTooLargeError`. For rendering a tree too large for a volume at the
+        requested resolution: the default tracer (``kernel="cast"``) intersects every
+        ray exactly with the segments binned on its tile, so thin vessels stay; only tiles
+        with more than ``bin_max`` segments fall back to sphere tracing through the
+        (coarser) volume and its exact lists, which is slower but still exact.
     progress_bar : bool, default False
         Show a progress bar over the build's stages (pyvista's keyword; ``tqdm``): worth it
         for large trees and volumes (10^5 edges, 512^3 voxels take seconds).
@@ -215,7 +224,7 @@ class SkeletonSDF:
 
     def __init__(self, tree, resolution=128, *, dims=None, bounds=None, spacing=None,
                  padding=None, reference_image=None, device=None, progress_bar=False,
-                 extent=None):
+                 extent=None, fit_memory=False):
         bar = progress(8, "SkeletonSDF", enabled=progress_bar)
         a, b, ra, rb, ids = tree_segments(tree)
         self.tree = tree
@@ -224,7 +233,21 @@ class SkeletonSDF:
                    reference_image)
         self.extent = self._extent(extent)
         self._box_info = self._boxes(a, b, ra, rb)
-        self._check_memory(device)
+        while True:
+            try:
+                self._check_memory(device)
+                break
+            except VolumeTooLargeError as err:
+                if not fit_memory or extent is not None or max(self.dims) < 16:
+                    raise
+                # a coarser grid over the same box: the tracer's cast kernel intersects
+                # the segments exactly, so the picture keeps every vessel
+                warnings.warn(f"{err}; building at twice the spacing instead (fit_memory)",
+                              stacklevel=2)
+                bb = self.bounds
+                self._grid(tree, a, b, ra, rb, None, None, bb, 2.0 * float(max(self.spacing)),
+                           0.0, None)
+                self._box_info = self._boxes(a, b, ra, rb)
         self.runtime = get_runtime(device)
         self._volume = None
         bar.update(2)
