@@ -31,7 +31,8 @@ sys.path.insert(0, str(HERE.parent))
 
 import pyvista as pv  # noqa: E402
 
-from vesselvtk.mesh_sdf import MeshSDF, mesh_sdf_reference  # noqa: E402
+import vesselvtk as vv  # noqa: E402
+from vesselvtk.mesh_sdf import MeshSDF, mesh_sdf_reference, mesh_triangles  # noqa: E402
 from vesselvtk.samples import sample_path  # noqa: E402
 from _reference import reference_ms  # noqa: E402
 
@@ -41,7 +42,8 @@ STAGES = ["upload", "bin_count", "scan", "bin_fill", "edt", "refine"]
 def meshes():
     liver = pv.read(sample_path("liver_surface.vtp"))
     tum = pv.read(sample_path("tumours.vtp"))
-    t0 = tum.threshold((0, 0), scalars="tumour", preference="cell").extract_surface().clean()
+    t0 = tum.threshold((0, 0), scalars="tumour", preference="cell").extract_surface(
+        algorithm="dataset_surface").clean()
     return {"liver": liver, "tumour-0": t0}
 
 
@@ -56,8 +58,12 @@ def bench_one(mesh, res, repeat):
         times.append(m.timings)
     med = {k: float(np.median([t[k] for t in times])) for k in times[0]}
     img = pv.ImageData(dimensions=m.dims, spacing=tuple(m.spacing), origin=tuple(m.origin))
+    # VTK signs by the mesh's own normals: give it the outward-oriented triangles (the
+    # sample liver's file is inward-oriented; MeshSDF flips it itself)
+    v, f = mesh_triangles(mesh)
+    oriented = pv.PolyData(v, faces=np.hstack([np.full((len(f), 1), 3), f]).ravel())
     t0 = time.perf_counter()
-    vtk_out = img.compute_implicit_distance(mesh)
+    vtk_out = img.compute_implicit_distance(oriented)
     vtk_ms = (time.perf_counter() - t0) * 1e3
     d_vtk = np.asarray(vtk_out.point_data["implicit_distance"])
     d = np.asarray(vol.point_data["sdf"])
@@ -88,6 +94,14 @@ def main(argv=None):
     rt = get_runtime()
     print(f"device: {rt.description}")
     ref0 = reference_ms(rt)
+    # a yardstick with a known figure: the vessel SDF of the 1000-edge sample at 128^3
+    # (3.2 ms of kernel time on this VM type when idle, shared/reference/pocl-facts.md)
+    tree = vv.read_tree(sample_path("liver_portal.swc"))
+    vv.SkeletonSDF(tree, resolution=128).finish()
+    vessel_ms = float(np.median([vv.SkeletonSDF(tree, resolution=128).timings["total"]
+                                 for _ in range(args.repeat)]))
+    print(f"yardstick: SkeletonSDF(liver_portal.swc, 128) kernel {vessel_ms:.1f} ms "
+          f"(3.2 ms on an idle machine)")
     rows = []
     hdr = (f"{'mesh':10} {'grid':>14} {'tris':>5} {'kernel':>8} {'wall':>8} {'vtk':>9} "
            f"{'vtk/wall':>8} {'numpy':>9} {'np/wall':>8} {'band err':>9}")
@@ -95,7 +109,7 @@ def main(argv=None):
     for name, mesh in meshes().items():
         for res in args.res:
             r = bench_one(mesh, res, args.repeat)
-            r.update(mesh=name, resolution=res)
+            r.update(mesh=name, resolution=res, vessel_sdf_kernel_ms=vessel_ms)
             rows.append(r)
             g = "x".join(str(v) for v in r["dims"])
             print(f"{name:10} {g:>14} {r['triangles']:5d} {r['kernel_ms']:8.1f} {r['wall_ms']:8.1f} "
@@ -103,7 +117,8 @@ def main(argv=None):
                   f"{r['numpy_ms'] / r['wall_ms']:7.0f}x {r['subset_max_band_err_vs_numpy_mm']:9.1e}")
             print("    stages ms: " + ", ".join(f"{k} {v:.2f}" for k, v in r["stages_ms"].items())
                   + f"; vs VTK: band max diff {r['band_max_diff_vs_vtk_mm']:.1e} mm, "
-                  f"{r['sign_disagreements_vs_vtk']} sign disagreements")
+                  f"{r['sign_disagreements_vs_vtk']} sign disagreements; kernel / vessel "
+                  f"yardstick {r['kernel_ms'] / vessel_ms:.1f}x")
     ref1 = reference_ms(rt)
     print(f"reference kernel {ref0:.3f} ms before, {ref1:.3f} ms after (machine speed)")
     out = HERE / "results"
