@@ -65,8 +65,8 @@ def main():
                                    " >= 1 && Number(document.getElementById('view2d')"
                                    ".dataset.frames) >= 1")
             page.screenshot(path=str(HERE / "app_page.png"))
-            # a mid-sized branch: one from the middle of the longest-lines list
-            row = rows[min(len(rows) - 1, 12)]
+            # one of the longest 2D lines: a long branch, visible in both views
+            row = rows[min(len(rows) - 1, 1)]
             page.select_option("#pattern", "hatch")
             page.wait_for_function("window.vv.state.pattern === 'hatch'")
             page.eval_on_selector("#threshold", "e => { e.value = 30; "
