@@ -47,6 +47,8 @@ import types
 
 import numpy as np
 
+from .cl import DeviceMemoryError, available_memory
+
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
            "mesh_triangles", "winding_number"]
 
@@ -59,8 +61,9 @@ class MeshError(ValueError):
     empty); the message gives the count of offending edges."""
 
 
-class MeshVolumeTooLargeError(MemoryError, ValueError):
-    """The requested mesh SDF volume would not fit in memory; raised before allocating."""
+class MeshVolumeTooLargeError(DeviceMemoryError):
+    """The requested mesh SDF volume would not fit in memory (a MemoryError and ValueError,
+    like :class:`vesselvtk.VolumeTooLargeError`); raised before allocating."""
 
 
 # --------------------------------------------------------------------------------------
@@ -328,18 +331,6 @@ def winding_number(mesh, points, *, chunk=_CHUNK_PAIRS):
 # the OpenCL build
 
 
-def _available_memory():
-    """Bytes of host memory available now (MemAvailable), or None if unknown."""
-    try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
-
-
 def _grid_of(like):
     """(origin, spacing, dims) of a SkeletonSDF, a MeshSDF or a (vtk/pyvista) ImageData."""
     if hasattr(like, "dims") and hasattr(like, "origin") and hasattr(like, "spacing"):
@@ -523,7 +514,7 @@ class MeshSDF:
         need = self.memory_estimate()
         where = (f"mesh SDF with dims {self.dims} ({self.n_voxels:,} voxels) needs "
                  f"{need / 2**30:.1f} GiB")
-        avail = _available_memory()
+        avail = available_memory()
         if avail is not None and need > 0.8 * avail:
             raise MeshVolumeTooLargeError(f"{where}, but only {avail / 2**30:.1f} GiB of memory "
                                           "is available; lower the resolution or increase the "
