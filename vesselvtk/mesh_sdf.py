@@ -174,19 +174,23 @@ def _pseudonormals(v, faces):
     he = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
     key = np.minimum(he[:, 0], he[:, 1]) * (len(v) + 1) + np.maximum(he[:, 0], he[:, 1])
     _, inv = np.unique(key, return_inverse=True)
-    esum = np.zeros((inv.max() + 1, 3))
-    np.add.at(esum, inv, np.repeat(n, 3, axis=0))
+    rep = np.repeat(n, 3, axis=0)
+    ne = int(inv.max()) + 1
+    esum = np.stack([np.bincount(inv, weights=rep[:, k], minlength=ne) for k in range(3)], 1)
     out[:, 1:4] = esum[inv].reshape(-1, 3, 3)
     # vertices: angle-weighted sums of the incident face normals
     corners = (a, b, c)
-    vsum = np.zeros((len(v), 3))
+    angles = []
     for k in range(3):
         p, q, r = corners[k], corners[(k + 1) % 3], corners[(k + 2) % 3]
         e1, e2 = q - p, r - p
         l1, l2 = np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1)
         cosang = np.einsum("ij,ij->i", e1, e2) / np.maximum(l1 * l2, 1e-300)
-        ang = np.arccos(np.clip(cosang, -1.0, 1.0))
-        np.add.at(vsum, faces[:, k], ang[:, None] * n)
+        angles.append(np.arccos(np.clip(cosang, -1.0, 1.0)))
+    corner_vertex = faces.T.ravel()                      # corner k of every face, k = 0, 1, 2
+    weighted = np.concatenate([ang[:, None] * n for ang in angles])
+    vsum = np.stack([np.bincount(corner_vertex, weights=weighted[:, k], minlength=len(v))
+                     for k in range(3)], 1)
     out[:, 4:7] = vsum[faces]
     return out, degenerate
 
