@@ -76,7 +76,7 @@ class Case:
     Examples
     --------
     >>> case = load_case("sample", size=256)                  # doctest: +SKIP
-    >>> case.risk, case.threshold
+    >>> case.risk, case.threshold                            # doctest: +SKIP
     ('surface', 15.0)
     """
 
