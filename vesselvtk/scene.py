@@ -259,7 +259,7 @@ class _Sphere(CarveShape):
         return np.linalg.norm(p - self.centre, axis=1) - self.radius
 
     def __repr__(self):
-        return f"carve.sphere({tuple(self.centre.round(3))}, {self.radius:g})"
+        return f"carve.sphere({tuple(float(v) for v in self.centre.round(3))}, {self.radius:g})"
 
 
 class _Box(CarveShape):
@@ -281,7 +281,7 @@ class _Box(CarveShape):
         return outside + np.minimum(q.max(1), 0.0)
 
     def __repr__(self):
-        return f"carve.box({tuple(self.bounds.ravel().round(3))})"
+        return f"carve.box({tuple(float(v) for v in self.bounds.ravel().round(3))})"
 
 
 class _Offset(CarveShape):
