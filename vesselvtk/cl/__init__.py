@@ -12,8 +12,9 @@ Examples
 >>> prg = rt.program("sdf.cl")                        # doctest: +SKIP
 """
 
-from .runtime import (DeviceMemoryError, KernelBuildError, Runtime, available_memory,
-                      get_runtime, gib, kernel_source, list_devices, profile_ms)
+from .runtime import (DeviceMemoryError, KernelBuildError, OutputPool, Runtime,
+                      available_memory, get_runtime, gib, kernel_source, list_devices,
+                      profile_ms)
 
 __all__ = ["KernelBuildError", "DeviceMemoryError", "Runtime", "get_runtime", "kernel_source",
-           "list_devices", "profile_ms", "available_memory", "gib"]
+           "list_devices", "profile_ms", "available_memory", "gib", "OutputPool"]

@@ -21,7 +21,7 @@ from importlib import resources
 import numpy as np
 
 __all__ = ["KernelBuildError", "DeviceMemoryError", "Runtime", "get_runtime", "kernel_source",
-           "list_devices", "profile_ms", "available_memory", "gib"]
+           "list_devices", "profile_ms", "available_memory", "gib", "OutputPool"]
 
 ENV_DEVICE = "VESSELVTK_DEVICE"
 _NO_PLATFORM = ("no OpenCL platform found. Install the portable CPU driver with "
@@ -401,3 +401,68 @@ def get_runtime(device=None):
             rt = Runtime(item)
             _runtimes[key] = rt
     return rt
+
+
+class OutputPool:
+    """Host-visible device buffers for a one-shot function's outputs, handed out as mapped
+    numpy arrays and reused once the caller holds none of an earlier hand-out's arrays.
+
+    Fresh memory costs a page fault per 4 KiB page on first touch (tens of ms for a
+    1024^2 G-buffer); a caller that drops last frame's result before or while asking for
+    the next gets the same memory again. ``specs``: ``(name, dtype, shape)`` per output.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.cl import OutputPool, get_runtime
+    >>> pool = OutputPool(get_runtime(), [("a", np.float32, (4,))])
+    >>> bufs = pool.acquire()
+    >>> out = pool.hand_out(bufs)
+    >>> out["a"].shape
+    (4,)
+    """
+
+    def __init__(self, runtime, specs, keep: int = 3):
+        self.runtime = runtime
+        self.specs = [(name, np.dtype(dt), tuple(int(v) for v in shape))
+                      for name, dt, shape in specs]
+        self.keep = int(keep)
+        self._sets: list = []  # [buffers dict, list of weakrefs to the mapped arrays]
+
+    def acquire(self) -> dict:
+        """A set of buffers (name -> pyopencl.Buffer) no earlier result still uses."""
+        import weakref  # noqa: F401  (used by hand_out)
+
+        cl = _cl()
+        for entry in self._sets:
+            if all(ref() is None for ref in entry[1]):
+                entry[1] = []
+                return entry[0]
+        mf = cl.mem_flags
+        bufs = {name: cl.Buffer(self.runtime.context, mf.READ_WRITE | mf.ALLOC_HOST_PTR,
+                                max(1, dt.itemsize * int(np.prod(shape))))
+                for name, dt, shape in self.specs}
+        self._sets.append([bufs, []])
+        if len(self._sets) > self.keep:  # the caller keeps many results: forget the oldest
+            self._sets.pop(0)
+        return bufs
+
+    def hand_out(self, bufs: dict, wait_for=None) -> dict:
+        """Map ``bufs`` (from :meth:`acquire`, after the kernels that write them: waits for
+        ``wait_for``) and return name -> numpy array; the set is reused when all of them,
+        and every view of them, are gone."""
+        import weakref
+
+        cl = _cl()
+        q = self.runtime.queue
+        out, refs = {}, []
+        for name, dt, shape in self.specs:
+            mapped, _ = cl.enqueue_map_buffer(q, bufs[name], cl.map_flags.READ, 0, shape, dt,
+                                              wait_for=wait_for, is_blocking=False)
+            refs.append(weakref.ref(mapped))
+            out[name] = mapped.view()   # views keep `mapped` (and the mapping) alive
+        q.finish()
+        for entry in self._sets:
+            if entry[0] is bufs:
+                entry[1] = refs
+        return out

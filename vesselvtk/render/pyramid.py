@@ -411,6 +411,16 @@ class PullPush:
         self.events = evs
         return evs
 
+    def output_pool(self):
+        """The :class:`~vesselvtk.cl.OutputPool` of :func:`pull_push`'s results (values,
+        weights) for this shape: reused once the caller dropped earlier results."""
+        if getattr(self, "_pool", None) is None:
+            from vesselvtk.cl import OutputPool
+            h, w = self.shapes[0]
+            self._pool = OutputPool(self.rt, [("values", np.float32, (h, w, self.channels)),
+                                              ("weights", np.float32, (h, w))])
+        return self._pool
+
     def io_buffers(self):
         """Device buffers (values, weights, positions or None) of this pyramid's shape for
         one-shot callers (:func:`pull_push`), allocated on first use and kept."""
@@ -492,8 +502,8 @@ def pull_push(values, weights, k: float = 1.0, push: str = "bspline", pull_h: st
 
     # The kernels clamp the weights to [0, 1] (NaN counts as 0) and never read a value
     # under zero weight, so the host only converts to float32, in the same pass that writes
-    # the mapped device buffer; the outputs are fresh device buffers handed out mapped (on a
-    # CPU device: no copy at all).
+    # the mapped device buffer; the outputs are device buffers handed out mapped and reused
+    # once the caller has dropped them (on a CPU device: no copy, no fresh memory).
     values = np.asarray(values)
     weights = np.asarray(weights)
     _check_shapes(values, weights)
@@ -507,7 +517,7 @@ def pull_push(values, weights, k: float = 1.0, push: str = "bspline", pull_h: st
                              f"{positions.shape}")
         npos = int(np.prod(positions.shape[2:], dtype=int)) if positions.ndim > 2 else 1
     pp = _cached(weights.shape, shape[2], k, push, pull_h, npos, eps)
-    q, mf, mp = pp.queue, cl.mem_flags, cl.map_flags
+    q, mp = pp.queue, cl.map_flags
     gbuf, wbuf, pbuf = pp.io_buffers()
     for buf, arr, shp in ((gbuf, values, shape), (wbuf, weights, weights.shape)) + \
             (((pbuf, positions, weights.shape + (npos,)),) if npos else ()):
@@ -515,11 +525,10 @@ def pull_push(values, weights, k: float = 1.0, push: str = "bspline", pull_h: st
                                        is_blocking=True)
         np.copyto(dst, np.reshape(arr, shp), casting="unsafe")
         del dst                                                     # unmap
-    ctx = pp.rt.context
-    gout = cl.Buffer(ctx, mf.READ_WRITE | mf.ALLOC_HOST_PTR, 4 * int(np.prod(shape)))
-    wout = cl.Buffer(ctx, mf.READ_WRITE | mf.ALLOC_HOST_PTR, 4 * int(np.prod(weights.shape)))
-    pp.run(gbuf, wbuf, gout, wout, positions=pbuf if npos else None, wait=False)
-    f32 = np.dtype(np.float32)
-    g, _ = cl.enqueue_map_buffer(q, gout, mp.READ, 0, shape, f32, is_blocking=True)
-    w, _ = cl.enqueue_map_buffer(q, wout, mp.READ, 0, weights.shape, f32, is_blocking=True)
+    pool = pp.output_pool()
+    out = pool.acquire()
+    evs = pp.run(gbuf, wbuf, out["values"], out["weights"], positions=pbuf if npos else None,
+                 wait=False)
+    res = pool.hand_out(out, wait_for=evs[-1:])
+    g, w = res["values"], res["weights"]
     return (g[..., 0] if scalar else g), w

@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..camera import Camera, as_camera, default_camera
+from ..cl import OutputPool
 
 if TYPE_CHECKING:  # annotations only
     import pyvista as pv
@@ -486,37 +487,40 @@ class Tracer:
         """The last frame as a ``pyvista.ImageData`` (w x h x 1, spacing 1), see :func:`trace`.
 
         The arrays are assembled on the device (``gbuffer_finish`` in ``kernels/gbuffer.cl``:
-        background values, the closest-approach points on each pixel's ray) into fresh
-        buffers that are handed out mapped (no copy on a CPU device); positions become world
-        coordinates in float64.
+        background values, the closest-approach points on each pixel's ray, positions in
+        float64 world coordinates where the device has float64) into buffers that no earlier
+        G-buffer still in use holds, handed out mapped (:class:`~vesselvtk.cl.OutputPool`:
+        no copy and no fresh memory on a CPU device).
         """
-        import pyopencl as cl
         import pyvista as pv
 
         w, h = self.size
         n = w * h
         rt, q = self.runtime, self.runtime.queue
         if self._kfinish is None:
-            self._kfinish = rt.kernel(rt.program("gbuffer.cl"), "gbuffer_finish")
-        mf = cl.mem_flags
-        out = {name: (cl.Buffer(rt.context, mf.READ_WRITE | mf.ALLOC_HOST_PTR,
-                                np.dtype(dt).itemsize * k * n), dt, k)
-               for name, dt, k in _GBUFFER}
+            fp64 = "cl_khr_fp64" in rt.device.extensions
+            self._fp64 = fp64
+            self._kfinish = rt.kernel(rt.program("gbuffer.cl", ["-DVV_FP64"] if fp64 else []),
+                                      "gbuffer_finish")
+            pos_t = np.float64 if fp64 else np.float32
+            self._outputs = OutputPool(rt, [(name, pos_t if name.endswith("position") else dt,
+                                             (n, k) if k > 1 else (n,))
+                                            for name, dt, k in _GBUFFER])
+        out = self._outputs.acquire()
         b = self.buffers
+        org = np.asarray(self.sdf.origin, np.float64)
+        scal = np.float64 if self._fp64 else np.float32
         ev = self._kfinish(q, (w, h), None, np.int32(w), np.int32(h), self._cam_buf,
-                           np.float32(1e37), b["segment"], b["depth"], b["t"], b["position"],
+                           np.float32(1e37), *(scal(v) for v in (org if self._fp64 else (0, 0, 0))),
+                           b["segment"], b["depth"], b["t"], b["position"],
                            b["dmin"], b["dmin_t"], b["contour_dmin"], b["contour_t"],
                            b["normal"], b["steps"],
-                           *(out[name][0] for name, _, _ in _GBUFFER), wait_for=[self.last_event])
-        host = {}
-        for name, (buf, dt, k) in out.items():
-            host[name], _ = cl.enqueue_map_buffer(q, buf, cl.map_flags.READ, 0,
-                                                  (n, k) if k > 1 else (n,), dt, wait_for=[ev],
-                                                  is_blocking=False)
-        q.finish()
-        origin = np.asarray(self.sdf.origin, np.float64)
-        for name in ("position", "dmin_position", "contour_position"):
-            host[name] = host[name] + origin          # float64 world (NaN stays NaN)
+                           *(out[name] for name, _, _ in _GBUFFER), wait_for=[self.last_event])
+        self._events = (*self._events, ev)
+        host = self._outputs.hand_out(out, wait_for=[ev])
+        if not self._fp64:
+            for name in ("position", "dmin_position", "contour_position"):
+                host[name] = host[name] + org          # float64 world (NaN stays NaN)
         img = pv.ImageData(dimensions=(w, h, 1))
         for name in ("depth", "t", "position", "normal", "segment", "mask", "dmin", "dmin_t",
                      "dmin_position", "contour_dmin", "contour_t", "contour_position", "steps"):

@@ -2,8 +2,8 @@
  * vesselvtk.render.trace.Tracer.gbuffer hands out, on the device, so that the host only
  * copies them (one work-item per pixel).
  *
- * Every output is a fresh buffer of this frame (the host hands it out mapped, so a
- * G-buffer the user keeps is not overwritten by the next frame).
+ * The outputs are buffers that no G-buffer the caller still holds uses (the host hands
+ * them out mapped, vesselvtk.cl.OutputPool), so the next frame never overwrites a kept one.
  * Background (segment < 0): depth 1, t +inf, position NaN, mask 0. dmin / contour_dmin at or
  * above BIG (no closest approach recorded): the distance and its t +inf, its point NaN; else
  * the point o + t d on the pixel's ray (local coordinates, world - origin), the ray built
@@ -13,18 +13,27 @@
  */
 #include "vv_builtins.h"
 
+/* positions in world coordinates: float64 where the device has it (POS_T double, the host
+ * passes the origin), else float32 local coordinates that the host shifts */
+#ifdef VV_FP64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double POS_T;
+#else
+typedef float POS_T;
+#endif
+
 __kernel void gbuffer_finish(const int w, const int h, __global const float* cam,
-                             const float big,
+                             const float big, const POS_T ox, const POS_T oy, const POS_T oz,
                              __global const int* segment, __global const float* depth_in,
                              __global const float* t_in, __global const float* pos_in,
                              __global const float* dmin_in, __global const float* dmin_t_in,
                              __global const float* cdmin_in, __global const float* ct_in,
                              __global const float* normal_in, __global const int* steps_in,
-                             __global float* depth, __global float* t, __global float* pos,
+                             __global float* depth, __global float* t, __global POS_T* pos,
                              __global uchar* mask,
                              __global float* dmin, __global float* dmin_t,
-                             __global float* dmin_p,
-                             __global float* cdmin, __global float* ct, __global float* cp,
+                             __global POS_T* dmin_p,
+                             __global float* cdmin, __global float* ct, __global POS_T* cp,
                              __global float* normal, __global int* seg_out,
                              __global int* steps)
 {
@@ -39,16 +48,16 @@ __kernel void gbuffer_finish(const int w, const int h, __global const float* cam
     mask[k] = (uchar)hit;
     seg_out[k] = segment[k];
     steps[k] = steps_in[k];
-    for (int c = 0; c < 3; ++c) {
-        pos[3 * k + c] = hit ? pos_in[3 * k + c] : nan;
-        normal[3 * k + c] = normal_in[3 * k + c];
-    }
+    pos[3 * k] = hit ? (POS_T)pos_in[3 * k] + ox : nan;
+    pos[3 * k + 1] = hit ? (POS_T)pos_in[3 * k + 1] + oy : nan;
+    pos[3 * k + 2] = hit ? (POS_T)pos_in[3 * k + 2] + oz : nan;
+    for (int c = 0; c < 3; ++c) normal[3 * k + c] = normal_in[3 * k + c];
 
     const float x = 2.0f * ((float)i + 0.5f) / (float)w - 1.0f;
     const float y = 2.0f * ((float)j + 0.5f) / (float)h - 1.0f;
-    const float ox = cam[0] + x * cam[3] + y * cam[6];
-    const float oy = cam[1] + x * cam[4] + y * cam[7];
-    const float oz = cam[2] + x * cam[5] + y * cam[8];
+    const float rx = cam[0] + x * cam[3] + y * cam[6];     /* ray origin, local */
+    const float ry = cam[1] + x * cam[4] + y * cam[7];
+    const float rz = cam[2] + x * cam[5] + y * cam[8];
     float dx = cam[9] + x * cam[12] + y * cam[15];
     float dy = cam[10] + x * cam[13] + y * cam[16];
     float dz = cam[11] + x * cam[14] + y * cam[17];
@@ -59,15 +68,15 @@ __kernel void gbuffer_finish(const int w, const int h, __global const float* cam
     const int ok = dm < big;
     dmin[k] = ok ? dm : inf;
     dmin_t[k] = ok ? tm : inf;
-    dmin_p[3 * k] = ok ? ox + tm * dx : nan;
-    dmin_p[3 * k + 1] = ok ? oy + tm * dy : nan;
-    dmin_p[3 * k + 2] = ok ? oz + tm * dz : nan;
+    dmin_p[3 * k] = ok ? (POS_T)(rx + tm * dx) + ox : nan;
+    dmin_p[3 * k + 1] = ok ? (POS_T)(ry + tm * dy) + oy : nan;
+    dmin_p[3 * k + 2] = ok ? (POS_T)(rz + tm * dz) + oz : nan;
 
     const float cd = cdmin_in[k], tc = ct_in[k];
     const int okc = cd < big;
     cdmin[k] = okc ? cd : inf;
     ct[k] = okc ? tc : inf;
-    cp[3 * k] = okc ? ox + tc * dx : nan;
-    cp[3 * k + 1] = okc ? oy + tc * dy : nan;
-    cp[3 * k + 2] = okc ? oz + tc * dz : nan;
+    cp[3 * k] = okc ? (POS_T)(rx + tc * dx) + ox : nan;
+    cp[3 * k + 1] = okc ? (POS_T)(ry + tc * dy) + oy : nan;
+    cp[3 * k + 2] = okc ? (POS_T)(rz + tc * dz) + oz : nan;
 }
