@@ -198,6 +198,24 @@ def test_click_2d_edge_selects_in_both_views(server, browser):
         page.close()
 
 
+def test_click_3d_vessel_selects_its_branch(server, browser):
+    rows = _get(server, "/api/edges?view=3d&limit=3")["edges"]
+    assert rows, "the server found no vessel pixel in the 3D view"
+    row = rows[0]
+    page = _open(browser, server["url"])
+    try:
+        f3, f2 = _frames(page)
+        before2d = _png(page, "#view2d")
+        page.click("#view3d", position={"x": row["x"], "y": row["y"]})
+        page.wait_for_function(
+            f"document.getElementById('selection').textContent.startsWith('edge {row['edge']} ')")
+        _wait_frames(page, f3 + 1, f2 + 1)
+        assert _png(page, "#view2d") != before2d  # the branch lit up in 2D
+        assert page.evaluate("window.vv.state.selection") == [row["edge"]]
+    finally:
+        page.close()
+
+
 def test_drag_3d_brings_new_frames(server, browser):
     page = _open(browser, server["url"])
     try:

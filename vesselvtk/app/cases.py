@@ -208,13 +208,27 @@ class Case:
         wx = float(x) + (W if view == "2d" else 0)
         return self.lv.pick(wx, H - 1 - float(y))
 
-    def edge_positions(self, state: ViewState, limit=None):
-        """Image pixel positions (origin top left of the 2D view) of graph line midpoints
-        that pick their own edge: ``[(edge, x, y), ...]``, longest lines first (for tests
-        and users' automation)."""
+    def edge_positions(self, state: ViewState, limit=None, view="2d"):
+        """Image pixel positions (origin top left of the view) where a click picks an edge:
+        ``[(edge, x, y), ...]`` (for tests and users' automation). In 2D: graph line
+        midpoints that pick their own edge, longest lines first; in 3D: pixels on a 4 px
+        grid whose 3 x 3 neighbourhood shows one edge only."""
         self._apply(state)
         self.lv.render()
         W, H = self.size
+        if view == "3d":
+            out3 = []
+            for y in range(4, H - 4, 4):
+                for x in range(4, W - 4, 4):
+                    e = self.lv.pick(x, H - 1 - y)
+                    if e is None:
+                        continue
+                    if all(self.lv.pick(x + dx, H - 1 - y - dy) == e
+                           for dx in (-1, 0, 1) for dy in (-1, 0, 1)):
+                        out3.append((int(e), float(x) + 0.5, float(y) + 0.5))
+                        if limit is not None and len(out3) >= limit:
+                            return out3
+            return out3
         pts = self.lv.graph_display_points()
         g = self.lv.graph
         lines = np.asarray(g.lines).reshape(-1, 3)[:, 1:]

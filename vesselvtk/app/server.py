@@ -11,8 +11,9 @@ Routes:
 * ``POST /upload?tab=ID``: a tree file (multipart field ``file``); the tab sees the
   build stages as ``progress`` messages and switches to the new case, or gets an
   ``error`` naming the file (the server keeps running);
-* ``GET /api/edges?file=KEY&mode=radial&limit=N``: 2D image positions of graph lines that
-  pick their own edge (for tests and users' automation); ``GET /api/health``.
+* ``GET /api/edges?file=KEY&mode=radial&limit=N&view=2d``: image positions where a click
+  picks an edge, in the default view of the case (2D: graph line midpoints; ``view=3d``:
+  vessel pixels of the home camera), for tests and users' automation; ``GET /api/health``.
 
 Every tab has its own :class:`~vesselvtk.app.state.ViewState` (camera, selection,
 pattern...); tabs on the same file share one :class:`~vesselvtk.app.cases.Case`. All
@@ -368,17 +369,18 @@ class VesselApp:
         key = q.get("file", self.default_key)
         mode = q.get("mode", "radial")
         limit = int(q.get("limit", "20"))
+        view = "3d" if q.get("view") == "3d" else "2d"
 
         def work():
             case = self._case(key)
             state = case.check(replace(case.default_state(), mode=mode))
-            return case.edge_positions(state, limit=limit)
+            return case.edge_positions(state, limit=limit, view=view)
 
         try:
             rows = await asyncio.get_running_loop().run_in_executor(self._pool, work)
         except (CaseError, ValueError) as err:
             return web.json_response({"error": str(err)}, status=400)
-        return web.json_response({"file": key, "mode": mode, "size": self.size,
+        return web.json_response({"file": key, "mode": mode, "view": view, "size": self.size,
                                   "edges": [{"edge": e, "x": x, "y": y} for e, x, y in rows]})
 
     async def _health(self, request):
