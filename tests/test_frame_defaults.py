@@ -206,3 +206,12 @@ def test_default_quality_random_views(trees, name):
         assert q["dropped_U"] < 0.1 and q["dropped_V"] < 0.1
         assert q["period_U"] == pytest.approx(per, rel=0.15)
         assert q["period_V"] == pytest.approx(per, rel=0.15)
+
+
+def test_l_p_is_the_paper_name_of_lp():
+    import vesselvtk as vv
+    tree = vv.VesselTree([[-5, 0, 0], [5, 0, 0]], [1.0, 1.0], [-1, 0])
+    sdf = vv.SkeletonSDF(tree, resolution=32)
+    assert vv.FramePipeline(sdf, size=(32, 32), l_p=2).lp == 2
+    with pytest.raises(ValueError, match="give lp or l_p, not both"):
+        vv.FramePipeline(sdf, size=(32, 32), lp=1, l_p=2)

@@ -158,8 +158,9 @@ class FramePipeline:
         mean angle of grad U to the guide 7.6 / 8.1 deg, of grad V to its normal 9.9 / 10.1,
         and the regular-pixel CV of the period 0.18 either way (issue 12).
     pattern : {"stipple", "hatch", "grid", None}, default: "stipple"
-    lp : int or "auto", default: "auto"
-        The pyramid level l_p the reprojected phases are pulled up to. ``"auto"`` follows
+    lp, l_p : int or "auto", default: "auto"
+        The pyramid level l_p the reprojected phases are pulled up to (``l_p``: the paper's
+        name, an alias). ``"auto"`` follows
         the rule of thumb 2^l_p px < one projected period (algorithms.md section 7) with a
         factor 4 of margin, from the period's size on screen at the focal point each frame:
         l_p = clip(floor(log2(period_px / 4)), 0, 3), the paper's 3 from 32 px up (measured
@@ -196,8 +197,13 @@ class FramePipeline:
                  iterations=4, pattern_where=None, brightness=None, colors=None,
                  silhouette=1.5, line_width=1.0, cross_below=0.5, min_cell=3.0,
                  period_pixels=8.0, period_hysteresis=1.25, coherent_iterations=(1, 2),
-                 **trace_kw):
+                 l_p=None, **trace_kw):
         import pyopencl as cl
+
+        if l_p is not None:  # the paper's name
+            if lp not in ("auto", l_p):
+                raise ValueError(f"give lp or l_p, not both (lp={lp!r}, l_p={l_p!r})")
+            lp = l_p
 
         from vesselvtk.render.guiding import GuidingField
         from vesselvtk.render.pyramid import PullPush

@@ -378,7 +378,7 @@ class GuidingField:
 
         from vesselvtk.cl import get_runtime, kernel_source
 
-        from .pyramid import _PUSH_1D, _kbits, pyramid_shapes
+        from .pyramid import PUSH_1D, integer_k, pyramid_shapes
 
         _check_opts(t, w_f, orientation, push)
         if mask not in ("mask", "segment"):
@@ -394,7 +394,7 @@ class GuidingField:
         self.orientation, self.mask_kind = orientation, mask
         self.rt = runtime or get_runtime()
         self.queue = self.rt.queue
-        fusable = w % 32 == 0 and _kbits(self.k) > 0
+        fusable = w % 32 == 0 and integer_k(self.k) > 0
         if impl == "fused" and not fusable:
             raise ValueError("impl='fused' needs a width that is a multiple of 32 and an "
                              "integer k in 1..4095")
@@ -422,8 +422,8 @@ class GuidingField:
             self._k_push = cl.Kernel(prg, "gp_push")
             self._k_tiny = cl.Kernel(prg, "gp_tiny")
             self._k_final = cl.Kernel(prg, "gp_push_eigen")
-            self._ha, self._hb = (np.float32(v) for v in _PUSH_1D[push])
-            self._kb = np.int32(_kbits(self.k))
+            self._ha, self._hb = (np.float32(v) for v in PUSH_1D[push])
+            self._kb = np.int32(integer_k(self.k))
             # levels >= 1 in one buffer: 7 planes (w, A, B, C, px, py, pz) per level, rows
             # of pitch roundup(W_l, 32), planes rounded to 16 floats plus 32 floats of slack
             self.shapes = pyramid_shapes((h, w))

@@ -246,8 +246,6 @@ def integer_k(k) -> int:
     return int(k) if float(k).is_integer() and 1 <= k <= 4095 else 0
 
 
-_PUSH_1D, _kbits = PUSH_1D, integer_k  # the names guiding.py imported before
-
 
 class PullPush:
     """Device-resident pull-push pyramid for one image shape and channel count.
