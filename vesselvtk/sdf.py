@@ -729,10 +729,11 @@ class SkeletonSDF:
         The seed's closest-segment look-up (section 5, Fig. 11 left) made exact, on the
         device (kernel ``closest_segment`` of ``kernels/scene.cl``), 16 points a work-item:
         the volume's ``segment`` at each point's nearest voxel is the candidate, and its
-        exact distance ``U`` an upper bound; every edge whose bounding sphere (the hull of
-        its two spheres) comes within ``U`` of a lane is then evaluated exactly for the 16
-        lanes, the rest cost one squared-distance test each. Points are grouped by voxel
-        so that the lanes of a work-item lie close together. Equal to brute force up to
+        exact distance ``U`` an upper bound; the edges, in clusters of 16 along a Morton
+        order with a bounding sphere each, are visited only where a cluster's and then an
+        edge's bounding sphere (the hull of its two spheres) comes within ``U`` of a lane,
+        and a visited edge is evaluated exactly for the 16 lanes. Points are grouped by
+        cell so that the lanes of a work-item lie close together. Equal to brute force up to
         exact ties (e.g. points nearest to a node sphere shared by two edges) and float32
         rounding (~2e-5 mm).
 
@@ -771,34 +772,56 @@ class SkeletonSDF:
         cache = getattr(self, "_closest_cache", None)
         if cache is None:
             a, b, ra, rb, ids = tree_segments(self.tree)
+            mid = 0.5 * (a + b) - self.origin
+            rho = (0.5 * np.linalg.norm(b - a, axis=1) + np.maximum(ra, rb)) * (1 + 1e-5) + 1e-4
+            # clusters of 16 segments consecutive along a Morton order of their midpoints
+            qm = np.clip((mid - mid.min(0)) / max(float(np.ptp(mid, axis=0).max()), 1e-9)
+                        * 1023, 0, 1023).astype(np.int64)
+            code = np.zeros(len(ids), np.int64)
+            for bit in range(10):
+                for k in range(3):
+                    code |= ((qm[:, k] >> bit) & 1) << (3 * bit + k)
+            perm = np.argsort(code, kind="stable").astype(np.int32)
             sph = np.zeros((len(ids), 4), np.float32)
-            sph[:, :3] = 0.5 * (a + b) - self.origin
-            sph[:, 3] = (0.5 * np.linalg.norm(b - a, axis=1) + np.maximum(ra, rb)) * (1 + 1e-5) + 1e-4
+            sph[:, :3], sph[:, 3] = mid[perm], rho[perm]
+            nc = -(-len(ids) // 16)
+            clus = np.zeros((nc, 4), np.float32)
+            for c in range(nc):
+                cm, cr = mid[perm[16 * c:16 * c + 16]], rho[perm[16 * c:16 * c + 16]]
+                centre = 0.5 * (cm.min(0) + cm.max(0))
+                clus[c, :3] = centre
+                clus[c, 3] = np.max(np.linalg.norm(cm - centre, axis=1) + cr) * (1 + 1e-5) + 1e-4
             index = np.full(len(self.tree.points), -1, np.int32)
             index[ids] = np.arange(len(ids), dtype=np.int32)
             prg = rt.program("scene.cl", tuple(getattr(self, "kernel_options", ())))
             cache = self._closest_cache = (
                 cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=sph),
+                cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=perm),
+                cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=clus), nc,
                 cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=index),
                 rt.kernel(prg, "closest_segment"))
-        sph_buf, index_buf, kern = cache
-        loc = p - self.origin
-        # group the points by voxel (x fastest) so that each 16-lane block is compact
-        cell = np.clip((loc / (4.0 * self.spacing)).astype(np.int32), 0,
-                       np.asarray(self.cell_dims, np.int32) - 1)
-        key = cell[:, 0] + np.int32(self.cell_dims[0]) * (
-            cell[:, 1] + np.int32(self.cell_dims[1]) * cell[:, 2])
+        sph_buf, perm_buf, clus_buf, nclus, index_buf, kern = cache
+        loc = (p - self.origin).astype(np.float32)
+        # group the points by cell (x fastest) so that each 16-lane block is compact; the
+        # keys fit 16 bits on grids up to 65536 cells, where numpy's stable sort is a radix sort
+        ncx, ncy, ncz = self.cell_dims
+        cell = (loc * (0.25 / self.spacing).astype(np.float32)).astype(np.int32)
+        np.clip(cell, 0, np.asarray(self.cell_dims, np.int32) - 1, out=cell)
+        key = cell[:, 0] + np.int32(ncx) * (cell[:, 1] + np.int32(ncy) * cell[:, 2])
+        if ncx * ncy * ncz <= 65536:
+            key = key.astype(np.uint16)
         order = np.argsort(key, kind="stable")
         nb = -(-m // 16)
-        xyz = np.zeros((3, nb * 16), np.float32)
+        xyz = np.empty((3, nb * 16), np.float32)
         xyz[:, :m] = loc[order].T
         xyz[:, m:] = xyz[:, m - 1:m]
         bufs = [cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=xyz[k]) for k in range(3)]
         dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
         sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
         nx, ny, nz = self.dims
-        kern(q, (nb,), None, *bufs, np.int32(nb), self.segments_buf, sph_buf,
-             np.int32(self.n_segments), index_buf, self.segment_buf, np.int32(nx), np.int32(ny),
+        kern(q, (nb,), None, *bufs, np.int32(nb), self.segments_buf, sph_buf, perm_buf,
+             clus_buf, np.int32(nclus), np.int32(self.n_segments), index_buf, self.segment_buf,
+             np.int32(nx), np.int32(ny),
              np.int32(nz), *(np.float32(v) for v in self.spacing), dbuf, sbuf,
              wait_for=[self._done])
         d32 = np.empty(nb * 16, np.float32)
@@ -810,9 +833,9 @@ class SkeletonSDF:
         dist[order] = d32[:m]
         seg[order] = s32[:m]
         # far from the grid float32 local coordinates lose precision: float64 there
-        ext = float(np.max(np.asarray(self.dims) * self.spacing))
-        far = np.max(np.abs(loc), axis=1) > max(4.0 * ext, 2000.0)
-        if far.any():
+        lim = max(4.0 * float(np.max(np.asarray(self.dims) * self.spacing)), 2000.0)
+        if loc.min() < -lim or loc.max() > lim:
+            far = np.max(np.abs(loc), axis=1) > lim
             dist[far], seg[far] = exact_sdf(self.tree, p[far])
         return seg, dist
 

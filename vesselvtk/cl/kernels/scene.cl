@@ -140,15 +140,21 @@ __kernel void trace_scene(__global const float16* segs, __global const uint* off
 
 /* Closest segment at arbitrary points (SkeletonSDF.closest_segment), 16 points a
  * work-item as float16 lanes. The volume's segment at each point's nearest voxel gives a
- * candidate and so an upper bound U of the distance; every segment whose bounding sphere
- * (centre m, radius rho: the hull of its two spheres) could hold a nearer wall,
- * |p - m| - rho <= U, is evaluated exactly (sphere_cone.h) for all 16 lanes at once, the
- * others cost one squared-distance test. Exact: equal to brute force up to ties. */
+ * candidate and so an upper bound U of the distance. The segments come in clusters of 16
+ * (consecutive in a spatial order, host), each with a bounding sphere of the bounding
+ * spheres (centre m, radius rho: the hull of a segment's two spheres) of its members: a
+ * cluster or a segment is visited only where |p - m| - rho <= U for some lane, and a
+ * visited segment is evaluated exactly (sphere_cone.h) for the 16 lanes at once. Exact:
+ * equal to brute force up to ties. */
+#define ANY16(M, OUT) do { const int8 a8_ = (M).lo | (M).hi; const int4 a4_ = a8_.lo | a8_.hi; \
+    const int2 a2_ = a4_.lo | a4_.hi; OUT = a2_.x | a2_.y; } while (0)
+
 __kernel void closest_segment(__global const float16* xs, __global const float16* ys,
                               __global const float16* zs, const int nblocks,
                               __global const float16* segs, __global const float4* spheres,
-                              const int nseg, __global const int* segindex,
-                              __global const int* voxseg,
+                              __global const int* perm, __global const float4* clusters,
+                              const int nclusters, const int nseg,
+                              __global const int* segindex, __global const int* voxseg,
                               const int nx, const int ny, const int nz,
                               const float hx, const float hy, const float hz,
                               __global float16* dist, __global int16* segout)
@@ -176,21 +182,28 @@ __kernel void closest_segment(__global const float16* xs, __global const float16
     }
     float16 B = *(float16*)best;
     int16 BS = *(int16*)bs;
-    for (int k = 0; k < nseg; ++k) {
-        const float4 m = spheres[k];
-        const float16 dx = px - m.x, dy = py - m.y, dz = pz - m.z;
-        const float16 reach = B + m.w;
-        const int16 need = (reach >= 0.0f) & (dx * dx + dy * dy + dz * dz <= reach * reach);
-        const int8 n8 = need.lo | need.hi;
-        const int4 n4 = n8.lo | n8.hi;
-        const int2 n2 = n4.lo | n4.hi;
-        if (!(n2.x | n2.y)) continue;
-        const float16 S = segs[k];
-        float16 d;
-        SC_DIST(float16, int16, VV_SQRT16, S, px, py, pz, d);
-        const int16 better = d < B;
-        B = better ? d : B;
-        BS = better ? (int16)(as_int(S.sf)) : BS;
+    for (int c = 0; c < nclusters; ++c) {
+        const float4 M = clusters[c];
+        const float16 cx = px - M.x, cy = py - M.y, cz = pz - M.z;
+        const float16 creach = B + M.w;
+        const int16 cneed = (creach >= 0.0f) & (cx * cx + cy * cy + cz * cz <= creach * creach);
+        int cany; ANY16(cneed, cany);
+        if (!cany) continue;
+        const int k1 = (c + 1) * 16 < nseg ? (c + 1) * 16 : nseg;
+        for (int j = c * 16; j < k1; ++j) {
+            const float4 m = spheres[j];
+            const float16 dx = px - m.x, dy = py - m.y, dz = pz - m.z;
+            const float16 reach = B + m.w;
+            const int16 need = (reach >= 0.0f) & (dx * dx + dy * dy + dz * dz <= reach * reach);
+            int any; ANY16(need, any);
+            if (!any) continue;
+            const float16 S = segs[perm[j]];
+            float16 d;
+            SC_DIST(float16, int16, VV_SQRT16, S, px, py, pz, d);
+            const int16 better = d < B;
+            B = better ? d : B;
+            BS = better ? (int16)(as_int(S.sf)) : BS;
+        }
     }
     dist[i] = B;
     segout[i] = BS;
