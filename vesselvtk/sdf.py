@@ -801,19 +801,23 @@ class SkeletonSDF:
                 cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=index),
                 rt.kernel(prg, "closest_segment"))
         sph_buf, perm_buf, clus_buf, nclus, index_buf, kern = cache
-        loc = (p - self.origin).astype(np.float32)
+        loc = np.empty((3, m), np.float32)  # local coordinates, one row per axis
+        np.subtract(p.T, self.origin[:, None], out=loc, casting="unsafe")
         # group the points by cell (x fastest) so that each 16-lane block is compact; the
         # keys fit 16 bits on grids up to 65536 cells, where numpy's stable sort is a radix sort
         ncx, ncy, ncz = self.cell_dims
-        cell = (loc * (0.25 / self.spacing).astype(np.float32)).astype(np.int32)
-        np.clip(cell, 0, np.asarray(self.cell_dims, np.int32) - 1, out=cell)
-        key = cell[:, 0] + np.int32(ncx) * (cell[:, 1] + np.int32(ncy) * cell[:, 2])
+        key = np.zeros(m, np.int32)
+        for k, stride in ((2, ncx * ncy), (1, ncx), (0, 1)):
+            c = (loc[k] * np.float32(0.25 / self.spacing[k])).astype(np.int32)
+            np.clip(c, 0, self.cell_dims[k] - 1, out=c)
+            key += c * np.int32(stride)
         if ncx * ncy * ncz <= 65536:
             key = key.astype(np.uint16)
         order = np.argsort(key, kind="stable")
         nb = -(-m // 16)
         xyz = np.empty((3, nb * 16), np.float32)
-        xyz[:, :m] = loc[order].T
+        for k in range(3):
+            np.take(loc[k], order, out=xyz[k, :m])
         xyz[:, m:] = xyz[:, m - 1:m]
         bufs = [cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=xyz[k]) for k in range(3)]
         dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
@@ -835,7 +839,7 @@ class SkeletonSDF:
         # far from the grid float32 local coordinates lose precision: float64 there
         lim = max(4.0 * float(np.max(np.asarray(self.dims) * self.spacing)), 2000.0)
         if loc.min() < -lim or loc.max() > lim:
-            far = np.max(np.abs(loc), axis=1) > lim
+            far = np.max(np.abs(loc), axis=0) > lim
             dist[far], seg[far] = exact_sdf(self.tree, p[far])
         return seg, dist
 
