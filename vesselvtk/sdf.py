@@ -820,22 +820,20 @@ class SkeletonSDF:
             np.take(loc[k], order, out=xyz[k, :m])
         xyz[:, m:] = xyz[:, m - 1:m]
         bufs = [cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=xyz[k]) for k in range(3)]
-        dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
-        sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
+        obuf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=order.astype(np.int32))
+        dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * m)
+        sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * m)
         nx, ny, nz = self.dims
         kern(q, (nb,), None, *bufs, np.int32(nb), self.segments_buf, sph_buf, perm_buf,
              clus_buf, np.int32(nclus), np.int32(self.n_segments), index_buf, self.segment_buf,
-             np.int32(nx), np.int32(ny),
-             np.int32(nz), *(np.float32(v) for v in self.spacing), dbuf, sbuf,
-             wait_for=[self._done])
-        d32 = np.empty(nb * 16, np.float32)
-        s32 = np.empty(nb * 16, np.int32)
+             np.int32(nx), np.int32(ny), np.int32(nz), *(np.float32(v) for v in self.spacing),
+             obuf, np.int32(m), dbuf, sbuf, wait_for=[self._done])
+        d32 = np.empty(m, np.float32)
+        s32 = np.empty(m, np.int32)
         cl.enqueue_copy(q, d32, dbuf)
         cl.enqueue_copy(q, s32, sbuf, is_blocking=True)
-        dist = np.empty(m)
-        seg = np.empty(m, np.int64)
-        dist[order] = d32[:m]
-        seg[order] = s32[:m]
+        dist = d32.astype(np.float64)
+        seg = s32.astype(np.int64)
         # far from the grid float32 local coordinates lose precision: float64 there
         lim = max(4.0 * float(np.max(np.asarray(self.dims) * self.spacing)), 2000.0)
         if loc.min() < -lim or loc.max() > lim:

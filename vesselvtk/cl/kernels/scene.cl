@@ -157,7 +157,8 @@ __kernel void closest_segment(__global const float16* xs, __global const float16
                               __global const int* segindex, __global const int* voxseg,
                               const int nx, const int ny, const int nz,
                               const float hx, const float hy, const float hz,
-                              __global float16* dist, __global int16* segout)
+                              __global const int* order, const int npts,
+                              __global float* dist, __global int* segout)
 {
     const int i = get_global_id(0);
     if (i >= nblocks) return;
@@ -205,6 +206,11 @@ __kernel void closest_segment(__global const float16* xs, __global const float16
             BS = better ? (int16)(as_int(S.sf)) : BS;
         }
     }
-    dist[i] = B;
-    segout[i] = BS;
+    /* back to the caller's order */
+    *(float16*)best = B; *(int16*)bs = BS;
+    for (int l = 0; l < 16 && 16 * i + l < npts; ++l) {
+        const int at = order[16 * i + l];
+        dist[at] = best[l];
+        segout[at] = bs[l];
+    }
 }
