@@ -709,12 +709,12 @@ class Scene:
         edge = np.zeros((h, w), bool)
         edge[:, 1:] |= lab[:, 1:] != lab[:, :-1]
         edge[1:, :] |= lab[1:, :] != lab[:-1, :]
-        img = img.reshape(h, w, 4)
+        out = img.reshape(h, w, 4)
         if outline < 1:
-            img[edge, :3] = img[edge, :3] * outline if background[3] else \
-                np.where(img[edge, 3:] > 0, img[edge, :3] * outline, 40.0)
-            img[edge, 3] = 255.0
-        return np.ascontiguousarray(img[::-1]).astype(np.uint8)
+            out[edge, :3] = out[edge, :3] * outline if background[3] else \
+                np.where(out[edge, 3:] > 0, out[edge, :3] * outline, 40.0)
+            out[edge, 3] = 255.0
+        return np.ascontiguousarray(out[::-1]).astype(np.uint8)
 
     def trace_reference(self, camera=None, size=(64, 64), *, eps=None, max_steps=1024):
         """The float64 numpy oracle of :meth:`trace`: the same sphere tracing of the same
