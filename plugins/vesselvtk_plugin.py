@@ -250,7 +250,8 @@ class VesselSDF(_Algorithm):
     """The exact signed distance volume of the tree (vesselvtk.SkeletonSDF, OpenCL): point
     arrays ``sdf`` (negative inside) and ``segment`` (nearest edge id). Streams by extent:
     RequestInformation announces the whole extent of the grid, RequestData returns the
-    requested extent (plus the ghost layers asked for, marked in ``vtkGhostType``)."""
+    requested extent only (plus the ghost layers asked for, marked in ``vtkGhostType``),
+    built by ``SkeletonSDF(extent=...)``: each MPI rank computes just its piece."""
 
     label = "Vessel SDF"
 
@@ -284,29 +285,32 @@ class VesselSDF(_Algorithm):
         """OpenCL device (a substring of its platform or name); empty: the default."""
         self._set("_device", str(d or ""))
 
-    def _build(self, inInfo):
-        """The whole grid's volume for the current input and properties (cached): a dict
-        with ``dims``, ``origin``, ``spacing`` and the (nz, ny, nx) arrays ``sdf`` and
-        ``segment``. Only this copy is kept (the SkeletonSDF and its buffers are freed)."""
-        import numpy as np
-
+    def _grid(self, inInfo):
+        """The grid for the current input and properties (cached, nothing built): a dict
+        with the tree, ``dims``, ``origin``, ``spacing`` and the SkeletonSDF keywords."""
         poly = self._input(inInfo)
         key = (poly.GetMTime() if poly is not None else None, self._resolution,
                self._spacing, self._padding, self._device)
         if self._sdf is None or key != self._key:
-            self._sdf = None
             tree = _tree(poly)
             kw = _grid_kwargs(self._resolution, self._spacing, self._padding, self._device)
-            sdf = _vv().SkeletonSDF(tree, **kw)
-            vol = sdf.volume
-            nx, ny, nz = sdf.dims
-            self._sdf = {"dims": sdf.dims, "origin": tuple(sdf.origin),
-                         "spacing": tuple(sdf.spacing)}
-            for name in ("sdf", "segment"):
-                self._sdf[name] = np.asarray(vol.point_data[name]).reshape(nz, ny, nx)
-            del sdf, vol
+            grid_kw = {k: v for k, v in kw.items() if k != "device"}
+            origin, spacing, dims = _vv().SkeletonSDF.grid_of(tree, **grid_kw)
+            self._sdf = {"tree": tree, "kw": kw, "dims": dims, "origin": tuple(origin),
+                         "spacing": tuple(spacing)}
             self._key = key
         return self._sdf
+
+    def _piece(self, grid, ext):
+        """The (nz, ny, nx) arrays ``sdf`` and ``segment`` of the voxels of ``ext`` only
+        (``SkeletonSDF(extent=...)``: the same voxels as the whole build, bit for bit)."""
+        import numpy as np
+
+        sdf = _vv().SkeletonSDF(grid["tree"], extent=ext, **grid["kw"])
+        nx, ny, nz = sdf.out_dims
+        vol = sdf.volume
+        return {name: np.asarray(vol.point_data[name]).reshape(nz, ny, nx)
+                for name in ("sdf", "segment")}
 
     @_guarded
     def RequestInformation(self, request, inInfo, outInfo):
@@ -316,7 +320,7 @@ class VesselSDF(_Algorithm):
 
         sddp = _sddp()
         self.GetInputAlgorithm(0, 0).UpdatePiece(0, 1, 0)
-        sdf = self._build(inInfo)
+        sdf = self._grid(inInfo)
         nx, ny, nz = sdf["dims"]
         info = outInfo.GetInformationObject(0)
         info.Set(sddp.WHOLE_EXTENT(), 0, nx - 1, 0, ny - 1, 0, nz - 1)
@@ -332,7 +336,7 @@ class VesselSDF(_Algorithm):
         from vtkmodules.vtkCommonDataModel import vtkImageData
 
         sddp = _sddp()
-        sdf = self._build(inInfo)
+        sdf = self._grid(inInfo)
         nx, ny, nz = sdf["dims"]
         whole = (0, nx - 1, 0, ny - 1, 0, nz - 1)
         info = outInfo.GetInformationObject(0)
@@ -347,9 +351,9 @@ class VesselSDF(_Algorithm):
         out.SetExtent(*ext)
         out.SetOrigin(*sdf["origin"])
         out.SetSpacing(*sdf["spacing"])
-        sl = (slice(ext[4], ext[5] + 1), slice(ext[2], ext[3] + 1), slice(ext[0], ext[1] + 1))
+        piece = self._piece(sdf, ext)
         for name in ("sdf", "segment"):
-            arr = numpy_to_vtk(np.ascontiguousarray(sdf[name][sl]).ravel(), deep=1)
+            arr = numpy_to_vtk(np.ascontiguousarray(piece[name]).ravel(), deep=1)
             arr.SetName(name)
             out.GetPointData().AddArray(arr)
         out.GetPointData().SetActiveScalars("sdf")
