@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import os
 import types
 import warnings
+from pathlib import Path
 
 import numpy as np
-from conftest import shared_data_dir
 
 import vesselvtk as vv
 
-DATA = shared_data_dir()                      # $VESSELVTK_DATA or ../shared/data
+# the real trees: $VESSELVTK_DATA, else ../shared/data beside the repository (as conftest.py)
+DATA = Path(os.environ.get("VESSELVTK_DATA")
+            or Path(__file__).resolve().parents[1].parent / "shared" / "data")
 BRAVA = DATA / "brava" / "BH0002.CNG.swc"
 
 

@@ -14,9 +14,7 @@ from hypothesis import strategies as st
 import vesselvtk as vv
 from vesselvtk.layout import TreeLayout, closeness_weights, layout_tree
 
-from conftest import shared_data_dir
-
-DATA = shared_data_dir()  # $VESSELVTK_DATA or ../shared/data
+from sdf_trees import DATA  # $VESSELVTK_DATA or ../shared/data
 
 
 # -- helpers ------------------------------------------------------------------------------
