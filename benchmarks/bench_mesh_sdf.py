@@ -1,4 +1,4 @@
-"""Benchmark of the mesh SDF (vesselvtk.mesh_sdf) against vtkImplicitPolyDataDistance.
+"""Benchmark of the mesh SDF vesselvtk.triangle_sdf against vtkImplicitPolyDataDistance.
 
     python benchmarks/bench_mesh_sdf.py [--repeat 5] [--res 64 128]
 
@@ -32,7 +32,7 @@ sys.path.insert(0, str(HERE.parent))
 import pyvista as pv  # noqa: E402
 
 import vesselvtk as vv  # noqa: E402
-from vesselvtk.mesh_sdf import MeshSDF, mesh_sdf_reference, mesh_triangles  # noqa: E402
+from vesselvtk.triangle_sdf import MeshSDF, mesh_sdf_reference, mesh_triangles  # noqa: E402
 from vesselvtk.samples import sample_path  # noqa: E402
 from _reference import reference_ms  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""Mesh SDF (vesselvtk.mesh_sdf): the OpenCL volume against the float64 oracle
+"""Mesh SDF vesselvtk.triangle_sdf: the OpenCL volume against the float64 oracle
 (mesh_sdf_reference), closed forms (sphere, torus), the sample liver and random closed
 meshes; signs against the winding number and VTK's enclosed-point test; bad meshes."""
 
@@ -10,7 +10,7 @@ import pytest
 pv = pytest.importorskip("pyvista")
 
 import vesselvtk as vv  # noqa: E402
-from vesselvtk.mesh_sdf import (MeshError, MeshSDF, MeshVolumeTooLargeError,  # noqa: E402
+from vesselvtk.triangle_sdf import (MeshError, MeshSDF, MeshVolumeTooLargeError,  # noqa: E402
                                 mesh_sdf_reference, mesh_triangles, winding_number)
 from vesselvtk.samples import sample_path  # noqa: E402
 

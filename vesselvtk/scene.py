@@ -33,7 +33,7 @@ import numpy as np
 
 from .camera import as_camera, default_camera
 from .geometry import exact_sdf
-from .mesh_sdf import MeshSDF, mesh_sdf
+from .triangle_sdf import MeshSDF, mesh_sdf
 from .sdf import SkeletonSDF
 
 __all__ = ["GridMismatchError", "Scene", "carve", "expose", "transfer", "sdf_union", "sdf_intersection",
@@ -790,7 +790,7 @@ def expose(tree, organ, target, margin=15.0, **kwargs) -> Scene:
     >>> round(s.carve.radius, 1), s.labels["part 0"]
     (12.0, -4)
     """
-    from .mesh_sdf import mesh_sdf_reference
+    from .triangle_sdf import mesh_sdf_reference
 
     largest = target.connectivity(extraction_mode="largest")  # of several tumours, the largest
     pts = np.asarray(largest.points if largest.n_points else target.points, np.float64)

@@ -224,7 +224,7 @@ def _risk_views(args, tree, risk):
     import numpy as np
     import pyvista as pv
 
-    from ..mesh_sdf import MeshError
+    from ..triangle_sdf import MeshError
     from ..scene import expose, transfer
     from ..sdf import SkeletonSDF
 

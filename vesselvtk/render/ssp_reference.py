@@ -358,13 +358,14 @@ def check_parameters(period, iterations, schedule, background_weight):
 
 
 def coherent_iteration_counts(counts):
-    """Validated ``coherent_iterations``: None, or a tuple of counts >= 0 from level 0.
+    """Validated ``coherent_iterations``: None, or a tuple of counts >= 0 from level 0; one
+    int is that count at every level (marked by a trailing None).
 
     Examples
     --------
     >>> from vesselvtk.render.ssp_reference import coherent_iteration_counts
     >>> coherent_iteration_counts(2), coherent_iteration_counts([1, 2])
-    ((2,), (1, 2))
+    ((2, None), (1, 2))
     """
     if counts is None:
         return None

@@ -42,8 +42,6 @@ True
 from __future__ import annotations
 
 import math
-import sys
-import types
 
 import numpy as np
 
@@ -98,7 +96,7 @@ def mesh_triangles(mesh, *, what="mesh"):
     Examples
     --------
     >>> import pyvista as pv
-    >>> from vesselvtk.mesh_sdf import mesh_triangles
+    >>> from vesselvtk.triangle_sdf import mesh_triangles
     >>> v, f = mesh_triangles(pv.Cube().triangulate())
     >>> v.shape, f.shape
     ((8, 3), (12, 3))
@@ -268,7 +266,7 @@ def mesh_sdf_reference(mesh, points, *, chunk=_CHUNK_PAIRS, return_triangle=Fals
     Examples
     --------
     >>> import pyvista as pv
-    >>> from vesselvtk.mesh_sdf import mesh_sdf_reference
+    >>> from vesselvtk.triangle_sdf import mesh_sdf_reference
     >>> cube = pv.Cube(x_length=2, y_length=2, z_length=2)
     >>> mesh_sdf_reference(cube, [[0, 0, 0], [3, 0, 0], [2, 2, 1]]).round(6).tolist()
     [-1.0, 2.0, 1.414214]
@@ -311,7 +309,7 @@ def winding_number(mesh, points, *, chunk=_CHUNK_PAIRS):
     Examples
     --------
     >>> import pyvista as pv
-    >>> from vesselvtk.mesh_sdf import winding_number
+    >>> from vesselvtk.triangle_sdf import winding_number
     >>> winding_number(pv.Cube(), [[0, 0, 0], [2, 0, 0]]).round(6).tolist()
     [1.0, 0.0]
     """
@@ -390,7 +388,7 @@ class MeshSDF:
     Examples
     --------
     >>> import pyvista as pv
-    >>> from vesselvtk.mesh_sdf import MeshSDF
+    >>> from vesselvtk.triangle_sdf import MeshSDF
     >>> m = MeshSDF(pv.Icosphere(radius=5.0, nsub=3), resolution=32)
     >>> m.dims, sorted(m.timings)[-1]
     ((32, 32, 32), 'upload')
@@ -730,19 +728,7 @@ def mesh_sdf(mesh, *, like=None, resolution: int = 128, spacing=None, bounds=Non
     >>> vv.mesh_sdf(pv.Plane())
     Traceback (most recent call last):
     ...
-    vesselvtk.mesh_sdf.MeshError: mesh is not closed: 40 open edges (used by one triangle); a closed surface is needed (try .fill_holes() or .clean())
+    vesselvtk.triangle_sdf.MeshError: mesh is not closed: 40 open edges (used by one triangle); a closed surface is needed (try .fill_holes() or .clean())
     """
     return MeshSDF(mesh, like=like, resolution=resolution, spacing=spacing, bounds=bounds,
                    padding=padding, device=device).volume
-
-
-class _CallableModule(types.ModuleType):
-    """Once this module is imported, ``vesselvtk.mesh_sdf`` names the module rather than
-    the function; calling the module calls :func:`mesh_sdf`, so ``vv.mesh_sdf(mesh)``
-    works whatever was imported first."""
-
-    def __call__(self, *args, **kwargs):
-        return mesh_sdf(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
