@@ -44,7 +44,9 @@ Filters (the names ParaView shows, under the "vesselvtk" category):
 * "Vessel Surface" (the zero level set), "Vessel Convolution Surface" (Oeltze & Preim),
   "Vessel Layout" (the 2D graph of Algorithm 1, linear or radial, weights), "Vessel Risk"
   (input 1 a tumour surface: per-edge ``surface`` and ``at_risk`` within Margin), "Vessel
-  Branch Table" (a vtkTable, one row a branch).
+  Branch Table" (a vtkTable, one row a branch), "Vessel Mesh SDF" (the distance volume of a
+  closed surface: an organ, a tumour) and "Vessel Carve" (an organ's distance volume minus a
+  ball of Radius around Centre: contour it at 0 for the cut organ).
 
 Under MPI the tree filters need the whole tree: they ask their inputs for piece 0 of 1 on
 every rank and produce their output on the first piece only (empty elsewhere), so nothing
@@ -549,6 +551,132 @@ class VesselRisk(_Algorithm):
         if surface is None or surface.GetNumberOfPoints() == 0:
             raise ValueError("the surface (input 1) is empty")
         return self._output(outInfo, risk_polydata(tree, surfaces=[surface], margin=self._margin))
+
+
+class _ImageFilter(_Algorithm):
+    """A filter whose output is a whole ImageData computed from its inputs (cached until an
+    input or a property changes): RequestInformation announces its extent, RequestData
+    hands it out (on every rank the whole image; it is small beside the vessel SDF)."""
+
+    def __init__(self, n_inputs):
+        VTKPythonAlgorithmBase.__init__(self, nInputPorts=n_inputs, nOutputPorts=1,
+                                        outputType="vtkImageData")
+        self._resolution, self._spacing = 128, 0.0
+        self._image, self._image_key = None, None
+
+    def _grid_kw(self):
+        return ({"spacing": self._spacing} if self._spacing > 0
+                else {"resolution": self._resolution})
+
+    def _make(self, inInfo):  # pragma: no cover - each subclass
+        raise NotImplementedError
+
+    def _cached(self, inInfo):
+        key = (tuple(self._input(inInfo, k).GetMTime() if self._input(inInfo, k) else None
+                     for k in range(self.GetNumberOfInputPorts())), self.GetMTime())
+        if self._image is None or key != self._image_key:
+            self._image = self._make(inInfo)
+            self._image_key = key
+        return self._image
+
+    @_guarded
+    def RequestInformation(self, request, inInfo, outInfo):
+        from vtkmodules.vtkCommonDataModel import vtkDataObject
+
+        for port in range(self.GetNumberOfInputPorts()):
+            self.GetInputAlgorithm(port, 0).UpdatePiece(0, 1, 0)
+        img = self._cached(inInfo)
+        nx, ny, nz = img.GetDimensions()
+        info = outInfo.GetInformationObject(0)
+        info.Set(_sddp().WHOLE_EXTENT(), 0, nx - 1, 0, ny - 1, 0, nz - 1)
+        info.Set(vtkDataObject.ORIGIN(), *img.GetOrigin())
+        info.Set(vtkDataObject.SPACING(), *img.GetSpacing())
+        return 1
+
+    @_guarded
+    def RequestData(self, request, inInfo, outInfo):
+        return self._output(outInfo, self._cached(inInfo))
+
+
+def _surface(poly, what):
+    """A closed triangle surface from an input polydata (MeshError from vesselvtk if not)."""
+    if poly is None or poly.GetNumberOfPoints() == 0:
+        raise ValueError(f"the {what} input is empty")
+    import pyvista as pv
+
+    return pv.wrap(poly).triangulate()
+
+
+@smproxy.filter(name="VesselMeshSDF", label="Vessel Mesh SDF")
+@smproperty.input(name="Input", port_index=0)
+@smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+class VesselMeshSDF(_ImageFilter):
+    """The signed distance volume of a closed triangle surface (an organ, a tumour;
+    vesselvtk.mesh_sdf, OpenCL): point array ``sdf``, negative inside. An open or
+    inconsistently oriented surface is refused with the count of open edges."""
+
+    label = "Vessel Mesh SDF"
+
+    def __init__(self):
+        _ImageFilter.__init__(self, 1)
+
+    # ParaView reads the properties of the decorated class itself, not of its bases
+    @smproperty.intvector(name="Resolution", default_values=128)
+    @smdomain.intrange(min=8, max=1024)
+    def SetResolution(self, n):
+        self._set("_resolution", int(n))
+
+    @smproperty.doublevector(name="Spacing", default_values=0.0)
+    @smdomain.doublerange(min=0.0, max=100.0)
+    def SetSpacing(self, h):
+        """Voxel size in data units; 0 uses Resolution."""
+        self._set("_spacing", float(h))
+
+    def _make(self, inInfo):
+        return _vv().mesh_sdf(_surface(self._input(inInfo), "surface"), **self._grid_kw())
+
+
+@smproxy.filter(name="VesselCarve", label="Vessel Carve")
+@smproperty.input(name="Input", port_index=0)
+@smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+class VesselCarve(_ImageFilter):
+    """An organ surface carved by a ball (seed Fig. 11 right): the distance volume of the
+    organ minus the ball (vesselvtk.sdf_difference of vesselvtk.mesh_sdf and
+    vesselvtk.carve.sphere on the same grid), point array ``sdf``; its zero level set is the
+    cut organ, always a closed surface."""
+
+    label = "Vessel Carve"
+
+    def __init__(self):
+        _ImageFilter.__init__(self, 1)
+        self._centre, self._radius = (0.0, 0.0, 0.0), 30.0
+
+    # ParaView reads the properties of the decorated class itself, not of its bases
+    @smproperty.intvector(name="Resolution", default_values=128)
+    @smdomain.intrange(min=8, max=1024)
+    def SetResolution(self, n):
+        self._set("_resolution", int(n))
+
+    @smproperty.doublevector(name="Spacing", default_values=0.0)
+    @smdomain.doublerange(min=0.0, max=100.0)
+    def SetSpacing(self, h):
+        """Voxel size in data units; 0 uses Resolution."""
+        self._set("_spacing", float(h))
+
+    @smproperty.doublevector(name="Centre", default_values=[0.0, 0.0, 0.0])
+    def SetCentre(self, x, y, z):
+        self._set("_centre", (float(x), float(y), float(z)))
+
+    @smproperty.doublevector(name="Radius", default_values=30.0)
+    @smdomain.doublerange(min=0.0, max=1000.0)
+    def SetRadius(self, r):
+        self._set("_radius", float(r))
+
+    def _make(self, inInfo):
+        vv = _vv()
+        organ = vv.mesh_sdf(_surface(self._input(inInfo), "organ"), **self._grid_kw())
+        return vv.sdf_difference(organ, vv.carve.sphere(self._centre, self._radius)
+                                 .on_grid(organ))
 
 
 @smproxy.filter(name="VesselBranchTable", label="Vessel Branch Table")

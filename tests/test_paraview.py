@@ -69,7 +69,8 @@ from paraview.simple import *
 from paraview import servermanager as sm
 from vtkmodules.vtkIOXML import vtkXMLImageDataWriter, vtkXMLPolyDataWriter, vtkXMLTableWriter
 
-out, swc, tumour, bad = sys.argv[1:5]
+out, swc, tumour, bad, liver = sys.argv[1:6]
+cx, cy, cz = (float(v) for v in sys.argv[6:9])
 
 def save(proxy, name):
     proxy.UpdatePipeline()
@@ -91,6 +92,9 @@ save(VesselLayout(Input=r, Radial=1), "layout_radial.vtp")
 save(VesselLayout(Input=r, Weights=2, ReferencePoint=[10.0, -20.0, 5.0]), "layout_distance.vtp")
 save(VesselBranchTable(Input=r), "branches.vtt")
 save(VesselRisk(Input=r, Surface=XMLPolyDataReader(FileName=tumour), Margin=15.0), "risk.vtp")
+organ = XMLPolyDataReader(FileName=liver)
+save(VesselMeshSDF(Input=organ, Resolution=40), "mesh_sdf.vti")
+save(VesselCarve(Input=organ, Resolution=40, Centre=[cx, cy, cz], Radius=25.0), "carve.vti")
 VesselTreeReader(FileName=bad).UpdatePipeline()
 print("DONE", flush=True)
 """
@@ -103,8 +107,10 @@ def filters_run(tmp_path_factory):
     script.write_text(FILTERS)
     bad = tmp / "bad.swc"
     bad.write_text("1 1 0 0 0 1 -1\n2 1 0 0 nan 1 1\n")
+    centre = pv.read(SAMPLES / "liver_surface.vtp").center
     res, log = _vesselvtk_paraview("pvpython", str(script), str(tmp), str(SAMPLES / "liver_portal.swc"),
-                                   str(SAMPLES / "tumours.vtp"), str(bad))
+                                   str(SAMPLES / "tumours.vtp"), str(bad),
+                                   str(SAMPLES / "liver_surface.vtp"), *(repr(c) for c in centre))
     assert "DONE" in res.stdout, log[-4000:]
     return tmp, log
 
@@ -185,6 +191,19 @@ def test_pvpython_layout_table_risk_equal_library(filters_run, tree):
     np.testing.assert_allclose(risk.cell_data["surface"], ref.cell_data["surface"], atol=1e-6)
     np.testing.assert_array_equal(risk.cell_data["at_risk"], ref.cell_data["at_risk"])
     assert 0 < int(np.sum(ref.cell_data["at_risk"])) < tree.n_edges
+
+
+def test_pvpython_mesh_sdf_and_carve_equal_library(filters_run):
+    out, _ = filters_run
+    liver = pv.read(SAMPLES / "liver_surface.vtp").triangulate()
+    ref = vv.mesh_sdf(liver, resolution=40)
+    got = pv.read(out / "mesh_sdf.vti")
+    assert got.dimensions == ref.dimensions
+    np.testing.assert_array_equal(np.asarray(got["sdf"]), np.asarray(ref["sdf"]))
+    carved = vv.sdf_difference(ref, vv.carve.sphere(liver.center, 25.0).on_grid(ref))
+    got = pv.read(out / "carve.vti")
+    np.testing.assert_array_equal(np.asarray(got["sdf"]), np.asarray(carved["sdf"]))
+    assert (np.asarray(got["sdf"]) > np.asarray(ref["sdf"])).any()   # something was cut
 
 
 SPLIT = r"""

@@ -214,3 +214,45 @@ def test_paraview_command_requirements_and_environment(monkeypatch, tmp_path):
     with pytest.raises(UsageError, match="unknown ParaView program 'vtk'"):
         find_program("vtk")
     assert main(["paraview", "--paraview", str(tmp_path), "pvpython"]) == 2  # options first
+
+
+def test_mesh_sdf_and_carve_filters_equal_the_library(vp):
+    import pyvista as pv
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
+
+    import vesselvtk as vv
+    from vesselvtk.samples import sample_path
+
+    r = vtkXMLPolyDataReader()
+    r.SetFileName(str(sample_path("liver_surface.vtp")))
+    f = vp.VesselMeshSDF()
+    f.SetInputConnection(r.GetOutputPort())
+    f.SetResolution(40)
+    f.Update()
+    liver = pv.read(sample_path("liver_surface.vtp")).triangulate()
+    ref = vv.mesh_sdf(liver, resolution=40)
+    got = pv.wrap(f.GetOutputDataObject(0))
+    assert np.array_equal(np.asarray(got["sdf"]), np.asarray(ref["sdf"]))
+    c = vp.VesselCarve()
+    c.SetInputConnection(r.GetOutputPort())
+    c.SetResolution(40)
+    c.SetCentre(*liver.center)
+    c.SetRadius(25.0)
+    c.Update()
+    carved = vv.sdf_difference(ref, vv.carve.sphere(liver.center, 25.0).on_grid(ref))
+    assert np.array_equal(np.asarray(pv.wrap(c.GetOutputDataObject(0))["sdf"]),
+                          np.asarray(carved["sdf"]))
+    # an open surface: one error line naming the filter, no output
+    from vtkmodules.vtkFiltersSources import vtkSphereSource
+    from vtkmodules.vtkFiltersCore import vtkClipPolyData
+    from vtkmodules.vtkCommonDataModel import vtkPlane
+
+    sphere = vtkSphereSource()
+    plane = vtkPlane()
+    clip = vtkClipPolyData()
+    clip.SetInputConnection(sphere.GetOutputPort())
+    clip.SetClipFunction(plane)
+    bad = vp.VesselMeshSDF()
+    bad.SetInputConnection(clip.GetOutputPort())
+    bad.Update()
+    assert "open edges" in (bad.error_message or "")
