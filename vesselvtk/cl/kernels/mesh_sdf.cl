@@ -39,13 +39,7 @@
  */
 #include "vv_builtins.h"
 
-#ifndef MAXN
-#define MAXN 64
-#endif
-
-#define MS_BIG 3.0e38f
-#define CELL_IDX(cx, cy, cz) ((cx) + ncx * ((cy) + ncy * (cz)))
-#define VV_PACK(cx, cy, cz) ((cx) | ((cy) << 10) | ((cz) << 20))
+#include "cell_edt.h"
 
 /* Squared distance from (PX, PY, PZ) to a triangle (Ericson, Real-Time Collision Detection
  * 5.1.5, arranged for lanes): inside the prism over the triangle the squared distance to
@@ -99,7 +93,7 @@ float tri_sign(__global const float16* tri, __global const float* pn, const int 
         s = R0.s9 * ax + R0.sa * ay + R0.sb * az;
     } else {
         /* the nearest edge; its parameter decides edge or end vertex */
-        float best = MS_BIG, wx = 0.0f, wy = 0.0f, wz = 0.0f;
+        float best = VV_BIG, wx = 0.0f, wy = 0.0f, wz = 0.0f;
         int feat = 0;
         float t, ux, uy, uz, e;
         t = (R0.s3 * ax + R0.s4 * ay + R0.s5 * az) * R1.s9;
@@ -220,54 +214,17 @@ __kernel void edt_x(__global const uchar* core, __global const uint* offsets,
     if (cy >= ncy || cz >= ncz) return;
     const int row = CELL_IDX(0, cy, cz);
     for (int cx = 0; cx < ncx; ++cx) {
-        const uint a = offsets[row + cx], b = offsets[row + cx + 1];
-        float best = MS_BIG; int bi = -1;
-        for (uint k = a; k < b; ++k) {
-            const float d = listd[k]; const int i = lists[k];
-            if (d < best || (d == best && i < bi)) { best = d; bi = i; }
-        }
+        int bi;
+        NEAREST_LISTED(offsets[row + cx], offsets[row + cx + 1], bi);
         sgn[row + cx] = bi < 0 ? 0 : (tri_sign(tri, pn, bi, (4.0f * cx + 1.5f) * hx,
                                                (4.0f * cy + 1.5f) * hy,
                                                (4.0f * cz + 1.5f) * hz) > 0.0f ? 1 : -1);
     }
     SIGN_FILL(ncx, 1, row)
-    int last = -1;
-    for (int cx = 0; cx < ncx; ++cx) {
-        last = core[row + cx] ? cx : last;
-        idx[row + cx] = last;
-    }
-    last = -1;
-    const float wx = 4.0f * hx;
-    for (int cx = ncx - 1; cx >= 0; --cx) {
-        last = core[row + cx] ? cx : last;
-        const int fwd = idx[row + cx];
-        int best = fwd;
-        if (last >= 0 && (fwd < 0 || last - cx < cx - fwd)) best = last;
-        const float dd = (float)(best - cx) * wx;
-        g[row + cx] = best < 0 ? MS_BIG : dd * dd;
-        idx[row + cx] = best < 0 ? -1 : VV_PACK(best, cy, cz);
-    }
+    NEAREST_CORE_ROW(row, 4.0f * hx, cy, cz);
 }
 
-/* 1D lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012), as in sdf.cl */
-#define FH_PASS(N, STRIDE, BASE, W2)                                                   \
-    float f[MAXN]; int id[MAXN]; int v[MAXN]; float zb[MAXN + 1];                     \
-    for (int q = 0; q < (N); ++q) { f[q] = g[(BASE) + q * (STRIDE)];                  \
-                                    id[q] = idx[(BASE) + q * (STRIDE)]; }             \
-    int kk = -1;                                                                      \
-    for (int q = 0; q < (N); ++q) {                                                   \
-        if (f[q] >= MS_BIG) continue;                                                 \
-        if (kk < 0) { kk = 0; v[0] = q; zb[0] = -MS_BIG; zb[1] = MS_BIG; continue; }  \
-        float s;                                                                      \
-        for (;;) {                                                                    \
-            const int p = v[kk];                                                      \
-            s = ((f[q] + (W2) * q * q) - (f[p] + (W2) * p * p)) / (2.0f * (W2) * (q - p)); \
-            if (s <= zb[kk] && kk > 0) { --kk; continue; }                            \
-            break;                                                                    \
-        }                                                                             \
-        if (s <= zb[kk]) { v[kk] = q; zb[kk + 1] = MS_BIG; continue; }                \
-        ++kk; v[kk] = q; zb[kk] = s; zb[kk + 1] = MS_BIG;                             \
-    }
+/* FH_PASS: cell_edt.h */
 
 __kernel void edt_y(__global float* g, __global int* idx, __global char* sgn,
                     const int ncx, const int ncy, const int ncz, const float wy)
@@ -280,7 +237,7 @@ __kernel void edt_y(__global float* g, __global int* idx, __global char* sgn,
     FH_PASS(ncy, ncx, base, w2)
     int j = 0;
     for (int q = 0; q < ncy; ++q) {
-        float out = MS_BIG; int oid = -1;
+        float out = VV_BIG; int oid = -1;
         if (kk >= 0) {
             while (zb[j + 1] < q) ++j;
             const float dq = (float)(q - v[j]);
@@ -307,7 +264,7 @@ __kernel void edt_z(__global const float* g, __global const int* idx, __global c
     SIGN_FILL(ncz, stride, base)
     const float w2 = wz * wz;
     FH_PASS(ncz, stride, base, w2)
-    float bdxy = MS_BIG;
+    float bdxy = VV_BIG;
     if (outside) {
         const float ax = 4.0f * hx * (cx < ncx - 1 - cx ? cx : ncx - 1 - cx) + 2.0f * hx;
         const float ay = 4.0f * hy * (cy < ncy - 1 - cy ? cy : ncy - 1 - cy) + 2.0f * hy;
@@ -319,7 +276,7 @@ __kernel void edt_z(__global const float* g, __global const int* idx, __global c
         if (!sgn[c]) sgn[c] = (char)sign0;
         int near = -1;
         if (kk >= 0) { while (zb[j + 1] < q) ++j; near = id[v[j]]; }
-        float D = MS_BIG;
+        float D = VV_BIG;
         if (near >= 0) {
             const int nx_ = near & 1023, ny_ = (near >> 10) & 1023, nz_ = near >> 20;
             const float dx = (float)(nx_ - cx) * 4.0f * hx, dy = (float)(ny_ - cy) * 4.0f * hy;
@@ -365,7 +322,7 @@ __kernel void refine(__global const float16* tri, __global const float* pn,
     if (ka == kb) {
         val = sc * bound;
     } else {
-        float16 best = (float16)(MS_BIG);
+        float16 best = (float16)(VV_BIG);
         int16 bi = (int16)(0);
         for (uint k = ka; k < kb; ++k) {
             const int t = lists[k];

@@ -21,14 +21,7 @@
  * that is U (the whole band and everything inside the vessels), a lower bound elsewhere.
  */
 #include "sphere_cone.h"
-
-#ifndef MAXN
-#define MAXN 64
-#endif
-
-#define CELL_IDX(cx, cy, cz) ((cx) + ncx * ((cy) + ncy * (cz)))
-/* a cell's coordinates packed in one int (at most 1024 cells per axis) */
-#define VV_PACK(cx, cy, cz) ((cx) | ((cy) << 10) | ((cz) << 20))
+#include "cell_edt.h"
 
 /* Binning, pass 1: one work-item per segment visits the cells of its box (computed by the
  * host: the cells whose centre lies within T of the segment's bounding box), 16 cells at a
@@ -113,51 +106,14 @@ __kernel void edt_x(__global const uchar* core, __global const uint* offsets,
     if (cy >= ncy || cz >= ncz) return;
     const int row = CELL_IDX(0, cy, cz);
     for (int cx = 0; cx < ncx; ++cx) {
-        const uint a = offsets[row + cx], b = offsets[row + cx + 1];
-        float best = VV_BIG; int bi = -1;
-        for (uint k = a; k < b; ++k) {
-            const float d = listd[k]; const int i = lists[k];
-            if (d < best || (d == best && i < bi)) { best = d; bi = i; }
-        }
+        int bi;
+        NEAREST_LISTED(offsets[row + cx], offsets[row + cx + 1], bi);
         cellseg[row + cx] = bi >= 0 ? as_int(segs[bi].sf) : -1;
     }
-    int last = -1;
-    for (int cx = 0; cx < ncx; ++cx) {
-        last = core[row + cx] ? cx : last;
-        idx[row + cx] = last;
-    }
-    last = -1;
-    for (int cx = ncx - 1; cx >= 0; --cx) {
-        last = core[row + cx] ? cx : last;
-        const int fwd = idx[row + cx];
-        int best = fwd;
-        if (last >= 0 && (fwd < 0 || last - cx < cx - fwd)) best = last;
-        const float dd = (float)(best - cx) * wx;
-        g[row + cx] = best < 0 ? VV_BIG : dd * dd;
-        idx[row + cx] = best < 0 ? -1 : VV_PACK(best, cy, cz);
-    }
+    NEAREST_CORE_ROW(row, wx, cy, cz);
 }
 
-/* 1D lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012) along one axis:
- * out[q] = min_p (f[p] + w2 (q - p)^2), carrying the nearest cell index. */
-#define FH_PASS(N, STRIDE, BASE, W2)                                                   \
-    float f[MAXN]; int id[MAXN]; int v[MAXN]; float zb[MAXN + 1];                     \
-    for (int q = 0; q < (N); ++q) { f[q] = g[(BASE) + q * (STRIDE)];                  \
-                                    id[q] = idx[(BASE) + q * (STRIDE)]; }             \
-    int kk = -1;                                                                      \
-    for (int q = 0; q < (N); ++q) {                                                   \
-        if (f[q] >= VV_BIG) continue;                                                 \
-        if (kk < 0) { kk = 0; v[0] = q; zb[0] = -VV_BIG; zb[1] = VV_BIG; continue; }  \
-        float s;                                                                      \
-        for (;;) {                                                                    \
-            const int p = v[kk];                                                      \
-            s = ((f[q] + (W2) * q * q) - (f[p] + (W2) * p * p)) / (2.0f * (W2) * (q - p)); \
-            if (s <= zb[kk] && kk > 0) { --kk; continue; }                            \
-            break;                                                                    \
-        }                                                                             \
-        if (s <= zb[kk]) { v[kk] = q; zb[kk + 1] = VV_BIG; continue; }                \
-        ++kk; v[kk] = q; zb[kk] = s; zb[kk + 1] = VV_BIG;                             \
-    }
+/* FH_PASS: cell_edt.h */
 
 __kernel void edt_y(__global float* g, __global int* idx,
                     const int ncx, const int ncy, const int ncz, const float wy)
