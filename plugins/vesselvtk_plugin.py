@@ -206,6 +206,36 @@ class _Algorithm(VTKPythonAlgorithmBase):
         return 1
 
 
+def _grid_properties(device=True):
+    """Class decorator (put it below the ParaView decorators, so it runs first): the
+    Resolution and Spacing (and Device) properties every volume-building filter has.
+    ParaView reads the properties of the decorated class itself, not of its bases."""
+
+    @smproperty.intvector(name="Resolution", default_values=128)
+    @smdomain.intrange(min=8, max=1024)
+    def SetResolution(self, n):
+        """Voxels along the longest axis (when Spacing is 0)."""
+        self._set("_resolution", int(n))
+
+    @smproperty.doublevector(name="Spacing", default_values=0.0)
+    @smdomain.doublerange(min=0.0, max=100.0)
+    def SetSpacing(self, h):
+        """Voxel size in data units; 0 uses Resolution."""
+        self._set("_spacing", float(h))
+
+    @smproperty.stringvector(name="Device", default_values="")
+    def SetDevice(self, d):
+        """OpenCL device (a substring of its platform or name); empty: the default."""
+        self._set("_device", str(d or ""))
+
+    def add(cls):
+        cls.SetResolution, cls.SetSpacing = SetResolution, SetSpacing
+        if device:
+            cls.SetDevice = SetDevice
+        return cls
+    return add
+
+
 def _grid_kwargs(resolution, spacing, padding, device):
     kw = {"resolution": int(resolution)}
     if spacing > 0:
@@ -248,6 +278,7 @@ class VesselTreeReader(_Algorithm):
 @smproxy.filter(name="VesselSDF", label="Vessel SDF")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+@_grid_properties(device=True)
 class VesselSDF(_Algorithm):
     """The exact signed distance volume of the tree (vesselvtk.SkeletonSDF, OpenCL): point
     arrays ``sdf`` (negative inside) and ``segment`` (nearest edge id). Streams by extent:
@@ -265,27 +296,11 @@ class VesselSDF(_Algorithm):
         self._sdf = None
         self.last_extent = None
 
-    @smproperty.intvector(name="Resolution", default_values=128)
-    @smdomain.intrange(min=8, max=1024)
-    def SetResolution(self, n):
-        self._set("_resolution", int(n))
-
-    @smproperty.doublevector(name="Spacing", default_values=0.0)
-    @smdomain.doublerange(min=0.0, max=100.0)
-    def SetSpacing(self, h):
-        """Voxel size in data units; 0 uses Resolution."""
-        self._set("_spacing", float(h))
-
     @smproperty.doublevector(name="Padding", default_values=-1.0)
     @smdomain.doublerange(min=-1.0, max=100.0)
     def SetPadding(self, p):
         """Margin around the tree; -1 is the default (twice the largest radius)."""
         self._set("_padding", float(p))
-
-    @smproperty.stringvector(name="Device", default_values="")
-    def SetDevice(self, d):
-        """OpenCL device (a substring of its platform or name); empty: the default."""
-        self._set("_device", str(d or ""))
 
     def _grid(self, inInfo):
         """The grid for the current input and properties (cached, nothing built): a dict
@@ -388,6 +403,7 @@ class VesselSDF(_Algorithm):
 @smproxy.filter(name="VesselSurface", label="Vessel Surface")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+@_grid_properties(device=True)
 class VesselSurface(_Algorithm):
     """The zero level set of the exact distance (SkeletonSDF.to_mesh): a closed triangle
     surface with point array ``segment``."""
@@ -398,21 +414,6 @@ class VesselSurface(_Algorithm):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, nOutputPorts=1,
                                         outputType="vtkPolyData")
         self._resolution, self._spacing, self._device = 128, 0.0, ""
-
-    @smproperty.intvector(name="Resolution", default_values=128)
-    @smdomain.intrange(min=8, max=1024)
-    def SetResolution(self, n):
-        self._set("_resolution", int(n))
-
-    @smproperty.doublevector(name="Spacing", default_values=0.0)
-    @smdomain.doublerange(min=0.0, max=100.0)
-    def SetSpacing(self, h):
-        """Voxel size in data units; 0 uses Resolution."""
-        self._set("_spacing", float(h))
-
-    @smproperty.stringvector(name="Device", default_values="")
-    def SetDevice(self, d):
-        self._set("_device", str(d or ""))
 
     @_guarded
     def RequestData(self, request, inInfo, outInfo):
@@ -426,6 +427,7 @@ class VesselSurface(_Algorithm):
 @smproxy.filter(name="VesselConvolutionSurface", label="Vessel Convolution Surface")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+@_grid_properties(device=True)
 class VesselConvolutionSurface(_Algorithm):
     """The convolution surface of the tree (Oeltze & Preim; vesselvtk.convolution_surface),
     point array ``segment``: the comparison reference of the seed paper's Fig. 7."""
@@ -435,17 +437,7 @@ class VesselConvolutionSurface(_Algorithm):
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, nOutputPorts=1,
                                         outputType="vtkPolyData")
-        self._resolution, self._spacing, self._iso = 128, 0.0, 0.5
-
-    @smproperty.intvector(name="Resolution", default_values=128)
-    @smdomain.intrange(min=8, max=1024)
-    def SetResolution(self, n):
-        self._set("_resolution", int(n))
-
-    @smproperty.doublevector(name="Spacing", default_values=0.0)
-    @smdomain.doublerange(min=0.0, max=100.0)
-    def SetSpacing(self, h):
-        self._set("_spacing", float(h))
+        self._resolution, self._spacing, self._iso, self._device = 128, 0.0, 0.5, ""
 
     @smproperty.doublevector(name="Iso", default_values=0.5)
     @smdomain.doublerange(min=0.01, max=0.99)
@@ -457,7 +449,7 @@ class VesselConvolutionSurface(_Algorithm):
         if not self._first_piece(outInfo):
             return 1
         tree = _tree(self._input(inInfo))
-        kw = {"resolution": self._resolution, "iso": self._iso}
+        kw = {"resolution": self._resolution, "iso": self._iso, "device": self._device or None}
         if self._spacing > 0:
             kw["spacing"] = self._spacing
         return self._output(outInfo, _vv().convolution_surface(tree, **kw))
@@ -610,6 +602,7 @@ def _surface(poly, what):
 @smproxy.filter(name="VesselMeshSDF", label="Vessel Mesh SDF")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+@_grid_properties(device=False)
 class VesselMeshSDF(_ImageFilter):
     """The signed distance volume of a closed triangle surface (an organ, a tumour;
     vesselvtk.mesh_sdf, OpenCL): point array ``sdf``, negative inside. An open or
@@ -620,18 +613,6 @@ class VesselMeshSDF(_ImageFilter):
     def __init__(self):
         _ImageFilter.__init__(self, 1)
 
-    # ParaView reads the properties of the decorated class itself, not of its bases
-    @smproperty.intvector(name="Resolution", default_values=128)
-    @smdomain.intrange(min=8, max=1024)
-    def SetResolution(self, n):
-        self._set("_resolution", int(n))
-
-    @smproperty.doublevector(name="Spacing", default_values=0.0)
-    @smdomain.doublerange(min=0.0, max=100.0)
-    def SetSpacing(self, h):
-        """Voxel size in data units; 0 uses Resolution."""
-        self._set("_spacing", float(h))
-
     def _make(self, inInfo):
         return _vv().mesh_sdf(_surface(self._input(inInfo), "surface"), **self._grid_kw())
 
@@ -639,6 +620,7 @@ class VesselMeshSDF(_ImageFilter):
 @smproxy.filter(name="VesselCarve", label="Vessel Carve")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+@_grid_properties(device=False)
 class VesselCarve(_ImageFilter):
     """An organ surface carved by a ball (seed Fig. 11 right): the distance volume of the
     organ minus the ball (vesselvtk.sdf_difference of vesselvtk.mesh_sdf and
@@ -650,18 +632,6 @@ class VesselCarve(_ImageFilter):
     def __init__(self):
         _ImageFilter.__init__(self, 1)
         self._centre, self._radius = (0.0, 0.0, 0.0), 30.0
-
-    # ParaView reads the properties of the decorated class itself, not of its bases
-    @smproperty.intvector(name="Resolution", default_values=128)
-    @smdomain.intrange(min=8, max=1024)
-    def SetResolution(self, n):
-        self._set("_resolution", int(n))
-
-    @smproperty.doublevector(name="Spacing", default_values=0.0)
-    @smdomain.doublerange(min=0.0, max=100.0)
-    def SetSpacing(self, h):
-        """Voxel size in data units; 0 uses Resolution."""
-        self._set("_spacing", float(h))
 
     @smproperty.doublevector(name="Centre", default_values=[0.0, 0.0, 0.0])
     def SetCentre(self, x, y, z):
