@@ -611,7 +611,7 @@ class Scene:
             *(np.float32(v) for v in sdf.spacing), np.float32(sdf.list_threshold), vbuf,
             np.int32(self.organ is not None), np.int32(self.carve_volume is not None),
             np.int32(len(self.parts)), rbuf, np.int32(n), np.float32(eps), np.int32(max_steps),
-            *(bufs[k] for k, _, _ in names), wait_for=[sdf._done])
+            *(bufs[k] for k, _, _ in names), wait_for=[sdf.done_event])
         a = {}
         for k, dt, c in names:
             a[k] = np.empty((n, c) if c > 1 else n, dt)

@@ -552,6 +552,12 @@ class SkeletonSDF:
         self._done.wait()
         return self
 
+    @property
+    def done_event(self):
+        """The event of the build's last kernel: kernels reading this SDF's buffers on the
+        same device can wait for it instead of the host (``wait_for=[sdf.done_event]``)."""
+        return self._done
+
     # -- results ---------------------------------------------------------------------------
     def _read(self):
         import pyopencl as cl
