@@ -1,8 +1,8 @@
-/* cell_edt.h -- what the cell-grid distance transforms of sdf.cl (segments) and mesh_sdf.cl
- * (triangles) share: cells of 4^3 voxels indexed cx + ncx (cy + ncy cz) (the kernel's ncx,
- * ncy in scope), a cell packed in one int, the nearest listed item of a cell's list, the
- * nearest core cell along a row, and the 1D lower envelope of parabolas
- * (Felzenszwalb & Huttenlocher 2012) of the y and z passes. */
+/* cell_edt.h -- what the cell grids of sdf.cl (segments) and mesh_sdf.cl (triangles) share:
+ * cells of 4^3 voxels indexed cx + ncx (cy + ncy cz) (the kernel's ncx, ncy in scope), a
+ * cell packed in one int, the binning of items into cell lists (count, fill), the nearest
+ * listed item of a cell's list, the nearest core cell along a row, and the 1D lower envelope
+ * of parabolas (Felzenszwalb & Huttenlocher 2012) of the distance transform's y and z passes. */
 #ifndef VV_CELL_EDT_H
 #define VV_CELL_EDT_H
 
@@ -16,6 +16,63 @@
 #define CELL_IDX(cx, cy, cz) ((cx) + ncx * ((cy) + ncy * (cz)))
 /* a cell's coordinates packed in one int (at most 1024 cells per axis) */
 #define VV_PACK(cx, cy, cz) ((cx) | ((cy) << 10) | ((cz) << 20))
+
+/* Binning, pass 1, the body of a work-item for item i: the cells of its box (boxes[6 i ..],
+ * computed by the host) 16 at a time (4 x 4 in x, y as float16 lanes). EVAL(PX, PY, PZ, D)
+ * sets the float16 D at the cell centres; a cell is hit where D <= TLIM (it takes a slot of
+ * the item's part of the hit arrays, from hitoff[i], with list distance HITD(one lane of D)),
+ * and core where D <= RBLIM. */
+#define BIN_COUNT_CELLS(EVAL, TLIM, RBLIM, HITD) do {                                 \
+    const int x0 = boxes[6 * i], y0 = boxes[6 * i + 1], z0 = boxes[6 * i + 2];        \
+    const int x1 = boxes[6 * i + 3], y1 = boxes[6 * i + 4], z1 = boxes[6 * i + 5];    \
+    const int16 LXI = (int16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3);        \
+    const int16 LYI = (int16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3);        \
+    uint pos = hitoff[i];                                                             \
+    const uint pos0 = pos;                                                            \
+    for (int cz = z0; cz <= z1; ++cz) {                                               \
+        const float pz = (4.0f * cz + 1.5f) * hz;                                     \
+        for (int by = y0; by <= y1; by += 4) {                                        \
+            const int16 cy = LYI + by;                                                \
+            const float16 py = (4.0f * VV_CVT_F16(cy) + 1.5f) * hy;                   \
+            for (int bx = x0; bx <= x1; bx += 4) {                                    \
+                const int16 cx = LXI + bx;                                            \
+                const float16 px = (4.0f * VV_CVT_F16(cx) + 1.5f) * hx;               \
+                float16 d;                                                            \
+                EVAL(px, py, pz, d);                                                  \
+                const int16 hit = (d <= (TLIM)) & (cx <= x1) & (cy <= y1);            \
+                float td[16]; int th[16];                                             \
+                *(float16*)td = d; *(int16*)th = hit;                                 \
+                for (int l = 0; l < 16; ++l) {                                        \
+                    if (th[l]) {                                                      \
+                        const int c = (bx + (l & 3)) + ncx * ((by + (l >> 2)) + ncy * cz); \
+                        hitcell[pos] = c;                                             \
+                        hitslot[pos] = VV_ATOMIC_INC(&counts[c]);                     \
+                        hitd[pos] = HITD(td[l]);                                      \
+                        ++pos;                                                        \
+                        if (td[l] <= (RBLIM)) core[c] = 1;                            \
+                    }                                                                 \
+                }                                                                     \
+            }                                                                         \
+        }                                                                             \
+    }                                                                                 \
+    nhits[i] = pos - pos0;                                                            \
+} while (0)
+
+/* Binning, pass 2 (after the scan of the counts): scatter the hits into the cell lists. */
+__kernel void bin_fill(const int n, __global const uint* hitoff, __global const uint* nhits,
+                       __global const uint* hitcell, __global const uint* hitslot,
+                       __global const float* hitd, __global const uint* offsets,
+                       __global int* lists, __global float* listd)
+{
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    const uint a = hitoff[i], b = a + nhits[i];
+    for (uint k = a; k < b; ++k) {
+        const uint at = offsets[hitcell[k]] + hitslot[k];
+        lists[at] = i;
+        listd[at] = hitd[k];
+    }
+}
 
 /* BI: the item of the cell list [A, B) nearest the cell centre (ties: the lower index), or -1 */
 #define NEAREST_LISTED(A, B, BI) do {                                                 \

@@ -135,57 +135,13 @@ __kernel void bin_count(__global const float16* tri, const int ntri,
     const int i = get_global_id(0);
     if (i >= ntri) return;
     const float16 R0 = tri[2 * i], R1 = tri[2 * i + 1];
-    const int x0 = boxes[6 * i], y0 = boxes[6 * i + 1], z0 = boxes[6 * i + 2];
-    const int x1 = boxes[6 * i + 3], y1 = boxes[6 * i + 4], z1 = boxes[6 * i + 5];
-    const int16 LXI = (int16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3);
-    const int16 LYI = (int16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3);
     const float T2 = T * T, RB2 = RB * RB;
-    uint pos = hitoff[i];
-    const uint pos0 = pos;
-    for (int cz = z0; cz <= z1; ++cz) {
-        const float pz = (4.0f * cz + 1.5f) * hz;
-        for (int by = y0; by <= y1; by += 4) {
-            const int16 cy = LYI + by;
-            const float16 py = (4.0f * VV_CVT_F16(cy) + 1.5f) * hy;
-            for (int bx = x0; bx <= x1; bx += 4) {
-                const int16 cx = LXI + bx;
-                const float16 px = (4.0f * VV_CVT_F16(cx) + 1.5f) * hx;
-                float16 d2;
-                TRI_D2(float16, int16, R0, R1, px, py, pz, d2);
-                const int16 hit = (d2 <= T2) & (cx <= x1) & (cy <= y1);
-                float td[16]; int th[16];
-                *(float16*)td = d2; *(int16*)th = hit;
-                for (int l = 0; l < 16; ++l) {
-                    if (th[l]) {
-                        const int c = (bx + (l & 3)) + ncx * ((by + (l >> 2)) + ncy * cz);
-                        hitcell[pos] = c;
-                        hitslot[pos] = VV_ATOMIC_INC(&counts[c]);
-                        hitd[pos] = VV_SQRT1(td[l]);
-                        ++pos;
-                        if (td[l] <= RB2) core[c] = 1;
-                    }
-                }
-            }
-        }
-    }
-    nhits[i] = pos - pos0;
+#define TRI_SQ(PX, PY, PZ, D) TRI_D2(float16, int16, R0, R1, PX, PY, PZ, D)
+    BIN_COUNT_CELLS(TRI_SQ, T2, RB2, VV_SQRT1);   /* squared distances; lists keep d */
+#undef TRI_SQ
 }
 
-/* Binning, pass 2: scatter the hits into the cell lists (after the scan of the counts). */
-__kernel void bin_fill(const int ntri, __global const uint* hitoff, __global const uint* nhits,
-                       __global const uint* hitcell, __global const uint* hitslot,
-                       __global const float* hitd, __global const uint* offsets,
-                       __global int* lists, __global float* listd)
-{
-    const int i = get_global_id(0);
-    if (i >= ntri) return;
-    const uint a = hitoff[i], b = a + nhits[i];
-    for (uint k = a; k < b; ++k) {
-        const uint at = offsets[hitcell[k]] + hitslot[k];
-        lists[at] = i;
-        listd[at] = hitd[k];
-    }
-}
+/* Binning, pass 2: bin_fill of cell_edt.h. */
 
 /* carry the known signs (+-1) of a line of cells into its unknown (0) ones */
 #define SIGN_FILL(N, STRIDE, BASE) {                                                   \

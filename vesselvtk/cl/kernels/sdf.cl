@@ -41,56 +41,14 @@ __kernel void bin_count(__global const float16* segs, const int nseg,
     const int i = get_global_id(0);
     if (i >= nseg) return;
     const float16 S = segs[i];
-    const int x0 = boxes[6 * i], y0 = boxes[6 * i + 1], z0 = boxes[6 * i + 2];
-    const int x1 = boxes[6 * i + 3], y1 = boxes[6 * i + 4], z1 = boxes[6 * i + 5];
-    const int16 LXI = (int16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3);
-    const int16 LYI = (int16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3);
-    uint pos = hitoff[i];
-    const uint pos0 = pos;
-    for (int cz = z0; cz <= z1; ++cz) {
-        const float pz = (4.0f * cz + 1.5f) * hz;
-        for (int by = y0; by <= y1; by += 4) {
-            const int16 cy = LYI + by;
-            const float16 py = (4.0f * convert_float16(cy) + 1.5f) * hy;
-            for (int bx = x0; bx <= x1; bx += 4) {
-                const int16 cx = LXI + bx;
-                const float16 px = (4.0f * convert_float16(cx) + 1.5f) * hx;
-                float16 d;
-                SC_DIST(float16, int16, VV_SQRT16, S, px, py, pz, d);
-                const int16 hit = (d <= T) & (cx <= x1) & (cy <= y1);
-                float td[16]; int th[16];
-                *(float16*)td = d; *(int16*)th = hit;
-                for (int l = 0; l < 16; ++l) {
-                    if (th[l]) {
-                        const int c = (bx + (l & 3)) + ncx * ((by + (l >> 2)) + ncy * cz);
-                        hitcell[pos] = c;
-                        hitslot[pos] = VV_ATOMIC_INC(&counts[c]);
-                        hitd[pos] = td[l];
-                        ++pos;
-                        if (td[l] <= RB) core[c] = 1;
-                    }
-                }
-            }
-        }
-    }
-    nhits[i] = pos - pos0;
+#define SEG_DIST(PX, PY, PZ, D) SC_DIST(float16, int16, VV_SQRT16, S, PX, PY, PZ, D)
+#define AS_IS(X) (X)
+    BIN_COUNT_CELLS(SEG_DIST, T, RB, AS_IS);
+#undef SEG_DIST
+#undef AS_IS
 }
 
-/* Binning, pass 2 (after the scan of the counts): scatter the hits into the cell lists. */
-__kernel void bin_fill(const int nseg, __global const uint* hitoff, __global const uint* nhits,
-                       __global const uint* hitcell, __global const uint* hitslot,
-                       __global const float* hitd, __global const uint* offsets,
-                       __global int* lists, __global float* listd)
-{
-    const int i = get_global_id(0);
-    if (i >= nseg) return;
-    const uint a = hitoff[i], b = a + nhits[i];
-    for (uint k = a; k < b; ++k) {
-        const uint at = offsets[hitcell[k]] + hitslot[k];
-        lists[at] = i;
-        listd[at] = hitd[k];
-    }
-}
+/* Binning, pass 2: bin_fill of cell_edt.h. */
 
 /* EDT pass 1, one work-item per (cy, cz) row: for each cell of the row the segment
  * nearest to its centre (the far-field segment of the empty cells that have this one as
