@@ -57,14 +57,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import math
-import os
 import warnings
 import weakref
 
 import numpy as np
 
 from .cl import DeviceMemoryError, get_runtime, gib, profile_ms
+from .cl.cellgrid import bin_into_cells, maxn_option, row_sizes
 from .geometry import exact_sdf, tree_segments
 from .progress import progress
 
@@ -417,11 +416,10 @@ class SkeletonSDF:
     def kernel_options(self) -> tuple:
         """The build options of the kernels that read this SDF's grid (``-DMAXN``: the
         longest cell axis rounded up to a power of two, at least 64)."""
-        return (f"-DMAXN={max(64, 1 << int(math.ceil(math.log2(max(self.cell_dims)))))}",)
+        return (maxn_option(self.cell_dims),)
 
     def _build(self, rec, a, b, ra, rb):
         import pyopencl as cl
-        import pyopencl.array as cla
 
         rt = self.runtime
         ctx, q = rt.context, rt.queue
@@ -442,49 +440,25 @@ class SkeletonSDF:
 
         self.segments_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=rec)
         boxes, hitoff, n_hits_cap = self._box_info
-        boxes_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=boxes)
-        hitoff_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=hitoff)
-        cap = max(n_hits_cap, 1)
-        hitcell = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
-        hitslot = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
-        hitd = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
-        nhits = cl.Buffer(ctx, mf.READ_WRITE, 4 * nseg)
-        counts = cla.empty(q, ncells + 1, np.uint32)
-        core = cl.Buffer(ctx, mf.READ_WRITE, max(ncells, 1))
-        ev["upload"] = [cl.enqueue_fill_buffer(q, core, np.uint8(0), 0, ncells),
-                        cl.enqueue_fill_buffer(q, counts.data, np.uint32(0), 0, 4 * (ncells + 1))]
-        ev["bin_count"] = [K('bin_count')(
-            q, (-(-nseg // 16) * 16,), (16,), self.segments_buf, np.int32(nseg), boxes_buf, hitoff_buf,
-            np.int32(ncx), np.int32(ncy), hx, hy, hz, T, RB, counts.data, core,
-            hitcell, hitslot, hitd, nhits)]
-        offsets = cla.empty(q, ncells + 1, np.uint32)
-        scan_ev = rt.exclusive_scan(counts, offsets, ncells + 1)
-        ev["scan"] = [(ev["bin_count"][0], scan_ev)]
-        total = np.empty(1, np.uint32)
-        cl.enqueue_copy(q, total, offsets.data, src_offset=4 * ncells, wait_for=[scan_ev])
-        self.n_list_entries = n_lists = int(total[0])
+        cells = bin_into_cells(rt, prg, self.segments_buf, nseg, boxes, hitoff, n_hits_cap,
+                               self.cell_dims, self.spacing, T, RB)
+        ev.update(cells.events)
+        offsets, core = cells.offsets, cells.core
+        self.n_list_entries = cells.n_entries
         self.cell_offsets_buf = offsets.data
         self._offsets_array = offsets
-        self.cell_lists_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_lists, 1))
-        self.cell_listd_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_lists, 1))
-        ev["bin_fill"] = [K('bin_fill')(
-            q, (-(-nseg // 16) * 16,), (16,), np.int32(nseg), hitoff_buf, nhits, hitcell, hitslot, hitd,
-            offsets.data, self.cell_lists_buf, self.cell_listd_buf)]
+        self.cell_lists_buf, self.cell_listd_buf = cells.lists, cells.listd
         g = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
         idx = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
         cw = [np.float32(CELL * v) for v in self.spacing]
         self.cell_bound_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
         self.cell_segment_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
-        def lsz(*n):  # explicit small work-groups for the loop kernels (PoCL: 1.5x)
-            loc = (16,) + (1,) * (len(n) - 1)
-            return tuple(-(-a // b) * b for a, b in zip(n, loc)), loc
-
-        e1 = K('edt_x')(q, *lsz(ncy, ncz), core, offsets.data, self.cell_lists_buf,
+        e1 = K('edt_x')(q, *row_sizes(ncy, ncz), core, offsets.data, self.cell_lists_buf,
                         self.cell_listd_buf, np.int32(ncx), np.int32(ncy), np.int32(ncz),
                         cw[0], g, idx, self.segments_buf, self.cell_segment_buf)
-        e2 = K('edt_y')(q, *lsz(ncx, ncz), g, idx, np.int32(ncx), np.int32(ncy),
+        e2 = K('edt_y')(q, *row_sizes(ncx, ncz), g, idx, np.int32(ncx), np.int32(ncy),
                        np.int32(ncz), cw[1])
-        e3 = K('edt_z')(q, *lsz(ncx, ncy), g, idx, np.int32(ncx), np.int32(ncy),
+        e3 = K('edt_z')(q, *row_sizes(ncx, ncy), g, idx, np.int32(ncx), np.int32(ncy),
                        np.int32(ncz), cw[2], offsets.data, hx, hy, hz, T, RB,
                        np.int32(self._outside),
                        self.cell_bound_buf, self.cell_segment_buf)

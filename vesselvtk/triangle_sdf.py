@@ -41,11 +41,11 @@ True
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from .cl import DeviceMemoryError, available_memory
+from .cl.cellgrid import bin_into_cells, maxn_option, row_sizes
 
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
            "mesh_triangles", "winding_number"]
@@ -527,25 +527,13 @@ class MeshSDF:
         if max(self.cell_dims) > 1024:
             raise MeshVolumeTooLargeError(f"{where}: at most {CELL * 1024} voxels per axis")
 
-    def _scan(self, counts, offsets, n):
-        scan = getattr(self.runtime, "exclusive_scan", None)
-        if scan is not None:
-            return scan(counts, offsets, n)
-        import pyopencl as cl  # older runtimes: on the host
-        host = counts.get()[:n]
-        out = np.zeros(n, np.uint32)
-        np.cumsum(host[:-1], out=out[1:])
-        return cl.enqueue_copy(self.runtime.queue, offsets.data, out)
-
     def _build(self):
         import pyopencl as cl
-        import pyopencl.array as cla
 
         rt = self.runtime
         ctx, q = rt.context, rt.queue
         mf = cl.mem_flags
-        maxn = max(64, 1 << int(math.ceil(math.log2(max(self.cell_dims)))))
-        prg = rt.program("mesh_sdf.cl", (f"-DMAXN={maxn}",))
+        prg = rt.program("mesh_sdf.cl", (maxn_option(self.cell_dims),))
 
         def K(name):
             return rt.kernel(prg, name)
@@ -560,35 +548,14 @@ class MeshSDF:
         ev = {}
         self.triangles_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._records)
         self.pseudonormals_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._pn)
-        boxes_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._boxes)
-        hitoff_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._hitoff)
-        cap = max(self._n_hits, 1)
-        hitcell = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
-        hitslot = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
-        hitd = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
-        nhits = cl.Buffer(ctx, mf.READ_WRITE, 4 * ntri)
-        counts = cla.empty(q, ncells + 1, np.uint32)
-        core = cl.Buffer(ctx, mf.READ_WRITE, ncells)
-        ev["upload"] = [cl.enqueue_fill_buffer(q, core, np.uint8(0), 0, ncells),
-                        cl.enqueue_fill_buffer(q, counts.data, np.uint32(0), 0, 4 * (ncells + 1))]
-        g16 = (-(-ntri // 16) * 16,)
-        ev["bin_count"] = [K("bin_count")(
-            q, g16, (16,), self.triangles_buf, np.int32(ntri), boxes_buf, hitoff_buf,
-            np.int32(ncx), np.int32(ncy), hx, hy, hz, T, RB, counts.data, core,
-            hitcell, hitslot, hitd, nhits)]
-        offsets = cla.empty(q, ncells + 1, np.uint32)
-        scan_ev = self._scan(counts, offsets, ncells + 1)
-        ev["scan"] = [(ev["bin_count"][0], scan_ev)]
-        total = np.empty(1, np.uint32)
-        cl.enqueue_copy(q, total, offsets.data, src_offset=4 * ncells, wait_for=[scan_ev])
-        self.n_list_entries = n_lists = int(total[0])
+        cells = bin_into_cells(rt, prg, self.triangles_buf, ntri, self._boxes, self._hitoff,
+                               self._n_hits, self.cell_dims, self.spacing, T, RB)
+        ev.update(cells.events)
+        offsets, core, listd = cells.offsets, cells.core, cells.listd
+        self.n_list_entries = n_lists = cells.n_entries
         self.cell_offsets_buf = offsets.data
         self._offsets_array = offsets
-        self.cell_lists_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_lists, 1))
-        listd = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_lists, 1))
-        ev["bin_fill"] = [K("bin_fill")(
-            q, g16, (16,), np.int32(ntri), hitoff_buf, nhits, hitcell, hitslot, hitd,
-            offsets.data, self.cell_lists_buf, listd)]
+        self.cell_lists_buf = cells.lists
         sign0 = 1
         if n_lists == 0:  # no cell near the surface: one sign for the whole grid
             centre = self.origin + 0.5 * (np.asarray(self.dims) - 1) * self.spacing
@@ -599,16 +566,12 @@ class MeshSDF:
         self.cell_sign_buf = cl.Buffer(ctx, mf.READ_WRITE, ncells)
         self.cell_bound_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
 
-        def lsz(*n):
-            loc = (16,) + (1,) * (len(n) - 1)
-            return tuple(-(-a // b) * b for a, b in zip(n, loc)), loc
-
-        e1 = K("edt_x")(q, *lsz(ncy, ncz), core, offsets.data, self.cell_lists_buf, listd,
+        e1 = K("edt_x")(q, *row_sizes(ncy, ncz), core, offsets.data, self.cell_lists_buf, listd,
                         self.triangles_buf, self.pseudonormals_buf, np.int32(ncx), np.int32(ncy),
                         np.int32(ncz), hx, hy, hz, g, idx, self.cell_sign_buf)
-        e2 = K("edt_y")(q, *lsz(ncx, ncz), g, idx, self.cell_sign_buf, np.int32(ncx),
+        e2 = K("edt_y")(q, *row_sizes(ncx, ncz), g, idx, self.cell_sign_buf, np.int32(ncx),
                         np.int32(ncy), np.int32(ncz), np.float32(CELL * self.spacing[1]))
-        e3 = K("edt_z")(q, *lsz(ncx, ncy), g, idx, self.cell_sign_buf, np.int32(ncx),
+        e3 = K("edt_z")(q, *row_sizes(ncx, ncy), g, idx, self.cell_sign_buf, np.int32(ncx),
                         np.int32(ncy), np.int32(ncz), np.float32(CELL * self.spacing[2]),
                         hx, hy, hz, T, RB, np.int32(self._outside), np.int32(sign0),
                         self.cell_bound_buf)

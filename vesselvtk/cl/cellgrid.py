@@ -1,0 +1,93 @@
+"""Host side of the cell-grid kernels of ``kernels/cell_edt.h`` that the vessel SDF
+(``sdf.cl``, segments) and the mesh SDF (``mesh_sdf.cl``, triangles) share: the build options,
+the binning of items into the cells' lists (count, scan, fill) and the work sizes of the
+distance-transform row kernels.
+
+Examples
+--------
+>>> from vesselvtk.cl.cellgrid import maxn_option, row_sizes
+>>> maxn_option((40, 30, 20))
+'-DMAXN=64'
+>>> row_sizes(30, 20)
+((32, 20), (16, 1))
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["maxn_option", "row_sizes", "CellLists", "bin_into_cells"]
+
+
+def maxn_option(cell_dims) -> str:
+    """``-DMAXN``: the longest cell axis rounded up to a power of two, at least 64 (the
+    length of the distance transform's per-row arrays)."""
+    return f"-DMAXN={max(64, 1 << int(math.ceil(math.log2(max(cell_dims)))))}"
+
+
+def row_sizes(*n):
+    """Global and local work sizes of a row kernel over ``n`` rows: explicit small
+    work-groups of 16 (1.5x faster than PoCL's choice for these loop kernels)."""
+    loc = (16,) + (1,) * (len(n) - 1)
+    return tuple(-(-a // b) * b for a, b in zip(n, loc)), loc
+
+
+@dataclass
+class CellLists:
+    """The binning's result on the device: ``offsets`` (pyopencl uint32 array, ncells + 1;
+    cell ``c`` lists ``lists[offsets[c]:offsets[c + 1]]``), ``lists`` (item indices) and
+    ``listd`` (their distances at the cell centre), ``core`` (uchar per cell: an item within
+    RB of the centre), ``n_entries`` and the events of the stages."""
+
+    offsets: object
+    lists: object
+    listd: object
+    core: object
+    n_entries: int
+    events: dict
+
+
+def bin_into_cells(runtime, program, items, n_items, boxes, hitoff, n_hits, cell_dims,
+                   spacing, T, RB) -> CellLists:
+    """Bin ``n_items`` device records (``items``, as ``program``'s ``bin_count`` reads them)
+    into the cells of ``cell_dims``: every cell whose centre is within ``T`` of an item lists
+    it. ``boxes``, ``hitoff`` (int32 per item) and ``n_hits`` (their total capacity) come from
+    the host's box pass. Enqueues ``bin_count``, the scan and ``bin_fill``; one blocking read
+    of the entry count sizes the lists."""
+    import pyopencl as cl
+    import pyopencl.array as cla
+
+    ctx, q = runtime.context, runtime.queue
+    mf = cl.mem_flags
+    ncx, ncy, ncz = cell_dims
+    ncells = ncx * ncy * ncz
+    hx, hy, hz = (np.float32(v) for v in spacing)
+    boxes_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=boxes)
+    hitoff_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=hitoff)
+    cap = max(int(n_hits), 1)
+    hitcell, hitslot, hitd = (cl.Buffer(ctx, mf.READ_WRITE, 4 * cap) for _ in range(3))
+    nhits = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_items, 1))
+    counts = cla.empty(q, ncells + 1, np.uint32)
+    core = cl.Buffer(ctx, mf.READ_WRITE, max(ncells, 1))
+    ev = {"upload": [cl.enqueue_fill_buffer(q, core, np.uint8(0), 0, ncells),
+                     cl.enqueue_fill_buffer(q, counts.data, np.uint32(0), 0, 4 * (ncells + 1))]}
+    g16 = (-(-n_items // 16) * 16,)
+    ev["bin_count"] = [runtime.kernel(program, "bin_count")(
+        q, g16, (16,), items, np.int32(n_items), boxes_buf, hitoff_buf, np.int32(ncx),
+        np.int32(ncy), hx, hy, hz, np.float32(T), np.float32(RB), counts.data, core,
+        hitcell, hitslot, hitd, nhits)]
+    offsets = cla.empty(q, ncells + 1, np.uint32)
+    scan_ev = runtime.exclusive_scan(counts, offsets, ncells + 1)
+    ev["scan"] = [(ev["bin_count"][0], scan_ev)]
+    total = np.empty(1, np.uint32)
+    cl.enqueue_copy(q, total, offsets.data, src_offset=4 * ncells, wait_for=[scan_ev])
+    n_entries = int(total[0])
+    lists = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_entries, 1))
+    listd = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_entries, 1))
+    ev["bin_fill"] = [runtime.kernel(program, "bin_fill")(
+        q, g16, (16,), np.int32(n_items), hitoff_buf, nhits, hitcell, hitslot, hitd,
+        offsets.data, lists, listd)]
+    return CellLists(offsets, lists, listd, core, n_entries, ev)
