@@ -173,37 +173,19 @@ def _rgba_of(color):
 
 
 def _dilate(mask, r):
-    """Binary dilation by a (2r+1)^2 square, numpy shifts (no copy of the input)."""
-    out = mask.copy()
-    h, w = mask.shape
-    for dy in range(-r, r + 1):
-        for dx in range(-r, r + 1):
-            if dx == 0 and dy == 0:
-                continue
-            ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h),
-                                                                         slice(0, h + dy))
-            xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w),
-                                                                         slice(0, w + dx))
-            out[yd, xd] |= mask[ys, xs]
-    return out
+    """Binary dilation by a (2r+1)^2 square (outside the image counts as empty)."""
+    from scipy import ndimage
+
+    return ndimage.binary_dilation(mask, structure=np.ones((2 * r + 1, 2 * r + 1), bool))
 
 
 def _min_filter(values, mask, r):
     """Per pixel, the minimum of ``values`` over the ``mask`` pixels in a (2r+1)^2 square
     (inf where none)."""
-    src = np.where(mask, values, np.inf)
-    out = src.copy()
-    h, w = src.shape
-    for dy in range(-r, r + 1):
-        for dx in range(-r, r + 1):
-            if dx == 0 and dy == 0:
-                continue
-            ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h),
-                                                                         slice(0, h + dy))
-            xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w),
-                                                                         slice(0, w + dx))
-            np.minimum(out[yd, xd], src[ys, xs], out=out[yd, xd])
-    return out
+    from scipy import ndimage
+
+    return ndimage.minimum_filter(np.where(mask, values, np.inf), size=2 * r + 1,
+                                  mode="constant", cval=np.inf)
 
 
 def _texture(width, height):
