@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Camera"]
+__all__ = ["Camera", "camera_coefficients"]
 
 
 def _matrix(vtk_matrix) -> np.ndarray:
@@ -323,3 +323,48 @@ def orbit_camera(sdf_or_bounds, size=(512, 512), *, azimuth=0.0, elevation=20.0,
     return Camera(position=tuple(pos), focal_point=tuple(c), view_up=(0.0, 0.0, 1.0),
                   view_angle=30.0, clipping_range=(max(dist - 1.2 * rad, 1e-3 * dist),
                                                    dist + 1.2 * rad), size=tuple(size))
+
+
+_BIG = 1.0e38  # no far limit on the ray length (coefficient 28)
+
+
+def camera_coefficients(cam: Camera, origin) -> np.ndarray:
+    """The 32 float32 coefficients the ray kernels read per frame, in a grid's local
+    coordinates (``world - origin``), computed in float64: ``[0:3]`` the ray origin on the
+    near plane at NDC (0, 0) and ``[3:6]``, ``[6:9]`` its steps per unit NDC x and y;
+    ``[9:12]`` the (unnormalised) ray direction and ``[12:15]``, ``[15:18]`` its steps;
+    ``[18:22]``, ``[22:26]`` rows 2 and 3 of the local view-projection matrix (the z-buffer
+    depth ``0.5 z / w + 0.5``); ``[26]`` the pixel footprint on the near plane and ``[27]``
+    its growth per unit ray length; ``[28]`` the largest ray length.
+
+    Examples
+    --------
+    >>> from vesselvtk.camera import Camera, camera_coefficients
+    >>> cam = Camera(position=(0, 0, 10), focal_point=(0, 0, 0), clipping_range=(1, 100),
+    ...              size=(64, 64))
+    >>> c = camera_coefficients(cam, (0, 0, 0))
+    >>> c.shape, c.dtype.name, [round(float(v), 3) for v in c[0:3]]
+    ((32,), 'float32', [0.0, 0.0, 9.0])
+    """
+    w, h = cam.size
+    vp = cam.view_projection @ np.array([[1, 0, 0, origin[0]], [0, 1, 0, origin[1]],
+                                         [0, 0, 1, origin[2]], [0, 0, 0, 1.0]])
+    inv = np.linalg.inv(vp)
+
+    def unp(x, y, z):
+        p = inv @ np.array([x, y, z, 1.0])
+        return p[:3] / p[3]
+
+    n0, f0 = unp(0, 0, -1), unp(0, 0, 1)
+    nxv, nyv = unp(1, 0, -1) - n0, unp(0, 1, -1) - n0
+    fx, fy = unp(1, 0, 1) - f0, unp(0, 1, 1) - f0
+    d0 = f0 - n0
+    c = np.zeros(32)
+    c[0:3], c[3:6], c[6:9] = n0, nxv, nyv
+    c[9:12], c[12:15], c[15:18] = d0, fx - nxv, fy - nyv
+    c[18:22], c[22:26] = vp[2], vp[3]
+    ny, fyn, dn = np.linalg.norm(nyv), np.linalg.norm(fy), np.linalg.norm(d0)
+    c[26] = 2.0 * ny / h                       # pixel footprint on the near plane
+    c[27] = 2.0 * (fyn - ny) / h / dn          # its growth per unit t
+    c[28] = _BIG
+    return c.astype(np.float32)

@@ -36,7 +36,7 @@ from .geometry import exact_sdf
 from .triangle_sdf import MeshSDF, mesh_sdf
 from .sdf import SkeletonSDF
 
-__all__ = ["GridMismatchError", "Scene", "carve", "expose", "transfer", "sdf_union", "sdf_intersection",
+__all__ = ["GridMismatchError", "Scene", "SceneTracer", "carve", "expose", "transfer", "sdf_union", "sdf_intersection",
            "sdf_difference", "sdf_smooth_union", "sample_volume", "ORGAN_LABEL", "CUT_LABEL"]
 
 #: Labels of the non-vessel parts of a :class:`Scene` (``segment`` of a hit).
@@ -571,7 +571,6 @@ class Scene:
         ((32, 32, 1), 1)
         """
         import pyopencl as cl
-        import pyvista as pv
 
         size = (int(size[0]), int(size[1]))
         cam = as_camera(camera, size) if camera is not None else self.default_camera(size)
@@ -579,8 +578,7 @@ class Scene:
         rt = sdf.runtime
         ctx, q = rt.context, rt.queue
         mf = cl.mem_flags
-        opts = tuple(getattr(sdf, "kernel_options", ()))
-        prg = rt.program("scene.cl", opts)
+        prg = rt.program("scene.cl", tuple(getattr(sdf, "kernel_options", ())))
         o, d, t0, t1 = self._rays(cam)
         n = len(o)
         rays = np.zeros((n, 8), np.float32)
@@ -588,30 +586,16 @@ class Scene:
         rays[:, 3:6] = d
         rays[:, 6] = t0
         rays[:, 7] = t1
-        vols = [v for v in (self.organ, self.carve_volume) if v is not None] + self.parts
-        if vols:
-            vh = np.concatenate([np.asarray(v.point_data["sdf"], np.float32) for v in vols])
-        else:
-            vh = np.zeros(1, np.float32)
-        if self._tracer is None or self._tracer[0] != len(vh):
-            self._tracer = (len(vh), cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=vh))
-        vbuf = self._tracer[1]
         rbuf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=rays)
         names = (("t", np.float32, 1), ("position", np.float32, 3), ("normal", np.float32, 3),
                  ("segment", np.int32, 1), ("dmin", np.float32, 1), ("dmin_t", np.float32, 1),
                  ("contour_dmin", np.float32, 1), ("contour_t", np.float32, 1),
                  ("steps", np.int32, 1))
         bufs = {k: cl.Buffer(ctx, mf.WRITE_ONLY, 4 * c * n) for k, _, c in names}
-        eps = 1e-3 * sdf.voxel_diagonal if eps is None else float(eps)
-        nx, ny, nz = sdf.dims
-        ncx, ncy, ncz = sdf.cell_dims
+        eps = self.hit_eps if eps is None else float(eps)
         ev = rt.kernel(prg, "trace_scene")(
-            q, (n,), None, sdf.segments_buf, sdf.cell_offsets_buf, sdf.cell_lists_buf,
-            sdf.cell_bound_buf, *(np.int32(v) for v in (nx, ny, nz, ncx, ncy, ncz)),
-            *(np.float32(v) for v in sdf.spacing), np.float32(sdf.list_threshold), vbuf,
-            np.int32(self.organ is not None), np.int32(self.carve_volume is not None),
-            np.int32(len(self.parts)), rbuf, np.int32(n), np.float32(eps), np.int32(max_steps),
-            *(bufs[k] for k, _, _ in names), wait_for=[sdf.done_event])
+            q, (n,), None, *self._field_args(), rbuf, np.int32(n), np.float32(eps),
+            np.int32(max_steps), *(bufs[k] for k, _, _ in names), wait_for=[sdf.done_event])
         a = {}
         for k, dt, c in names:
             a[k] = np.empty((n, c) if c > 1 else n, dt)
@@ -620,6 +604,40 @@ class Scene:
         from .cl import profile_ms
         self.kernel_ms = profile_ms(ev)
         return self._gbuffer(cam, o, d, a)
+
+    @property
+    def hit_eps(self) -> float:
+        """The default hit threshold of :meth:`trace` and :class:`SceneTracer` (world units):
+        1e-3 voxel diagonals."""
+        return 1e-3 * float(self.sdf.voxel_diagonal)
+
+    def _volume_buffer(self):
+        """The organ, carve and part volumes in one read-only device buffer, uploaded once
+        per scene (shared by :meth:`trace` and every :class:`SceneTracer`)."""
+        import pyopencl as cl
+
+        vols = [v for v in (self.organ, self.carve_volume) if v is not None] + self.parts
+        nv = max(sum(int(v.n_points) for v in vols), 1)
+        if self._tracer is None or self._tracer[0] != nv:
+            if vols:
+                vh = np.concatenate([np.asarray(v.point_data["sdf"], np.float32) for v in vols])
+            else:
+                vh = np.zeros(1, np.float32)
+            rt = self.sdf.runtime
+            self._tracer = (len(vh), cl.Buffer(rt.context, cl.mem_flags.READ_ONLY |
+                                               cl.mem_flags.COPY_HOST_PTR, hostbuf=vh))
+        return self._tracer[1]
+
+    def _field_args(self):
+        """The kernel arguments of the composed field (``SCENE_FIELD_ARGS`` of scene.cl)."""
+        sdf = self.sdf
+        nx, ny, nz = sdf.dims
+        ncx, ncy, ncz = sdf.cell_dims
+        return (sdf.segments_buf, sdf.cell_offsets_buf, sdf.cell_lists_buf, sdf.cell_bound_buf,
+                *(np.int32(v) for v in (nx, ny, nz, ncx, ncy, ncz)),
+                *(np.float32(v) for v in sdf.spacing), np.float32(sdf.list_threshold),
+                self._volume_buffer(), np.int32(self.organ is not None),
+                np.int32(self.carve_volume is not None), np.int32(len(self.parts)))
 
     def _gbuffer(self, cam, o, d, a):
         import pyvista as pv
@@ -762,6 +780,175 @@ class Scene:
             ([repr(self.carve)] if self.carve is not None else []) + \
             [f"part {k}" for k in range(len(self.parts))]
         return f"Scene({', '.join(parts)}; grid {self.sdf.dims})"
+
+
+class SceneTracer:
+    """A :class:`Scene` traced on the device into persistent buffers, frame after frame:
+    the S3 of :class:`vesselvtk.render.frame.FramePipeline` for a composite scene.
+
+    The interface of :class:`vesselvtk.render.trace.Tracer`: :attr:`buffers` (``depth``
+    (VTK z-buffer, 1 on misses), ``t``, ``position`` (the grid's local coordinates),
+    ``normal``, ``segment`` (edge id, -2 organ, -3 cut face, -4 - i part i, -1 background),
+    ``dmin``, ``dmin_t``, ``contour_dmin``, ``contour_t``, ``steps``), :attr:`camera_buffer`
+    (the frame's :func:`vesselvtk.camera.camera_coefficients`), :meth:`run` (enqueue one
+    frame, return its event), :meth:`read`, :meth:`gbuffer`, :attr:`runtime`. The volumes
+    are uploaded once per scene; a frame uploads only the camera (128 bytes) and builds the
+    rays, the box interval and the depth on the device (``trace_scene_frame`` in
+    ``kernels/scene.cl``, the march of :meth:`Scene.trace`).
+
+    Parameters
+    ----------
+    scene : Scene
+    size : (w, h), default (512, 512)
+    eps : float, optional
+        Hit threshold (world units); default :attr:`Scene.hit_eps`, as :meth:`Scene.trace`.
+    max_steps : int, default 1024
+
+    Examples
+    --------
+    >>> import pyvista as pv
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.scene import SceneTracer
+    >>> tree = vv.VesselTree([[-8, 0, 0], [8, 0, 0]], [1.5, 1.0], [-1, 0])
+    >>> scene = vv.Scene(tree, organ=pv.Icosphere(radius=6.0, nsub=3),
+    ...                  carve=vv.carve.box((0, 10, -10, 10, -10, 10)), resolution=48)
+    >>> cam = vv.camera.Camera(position=(30, -20, 10), focal_point=(0, 0, 0),
+    ...                        view_up=(0, 0, 1), clipping_range=(1, 100), size=(48, 32))
+    >>> tr = SceneTracer(scene, (48, 32))
+    >>> ev = tr.run(cam)
+    >>> sorted(set(tr.read(["segment"])["segment"].tolist()))
+    [-3, -2, -1, 1]
+    """
+
+    FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float32, 3),
+              ("normal", np.float32, 3), ("segment", np.int32, 1), ("dmin", np.float32, 1),
+              ("dmin_t", np.float32, 1), ("contour_dmin", np.float32, 1),
+              ("contour_t", np.float32, 1), ("steps", np.int32, 1))
+
+    def __init__(self, scene, size=(512, 512), *, eps=None, max_steps=1024):
+        import pyopencl as cl
+
+        if not isinstance(scene, Scene):
+            raise TypeError(f"SceneTracer needs a vesselvtk.Scene, got {type(scene).__name__}")
+        try:
+            w, h = int(size[0]), int(size[1])
+        except (TypeError, ValueError, IndexError) as err:
+            raise ValueError(f"size must be (width, height), got {size!r}") from err
+        if not (1 <= w <= 32768 and 1 <= h <= 32768):
+            raise ValueError(f"a traced scene of {w} x {h} pixels: each side must be between "
+                             f"1 and 32768")
+        self.eps = scene.hit_eps if eps is None else float(eps)
+        if not self.eps > 0:
+            raise ValueError(f"eps must be positive, got {eps}")
+        self.max_steps = int(max_steps)
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self.scene, self.sdf, self.size = scene, scene.sdf, (w, h)
+        sdf = self.sdf
+        sdf.finish()
+        rt = self.runtime = sdf.runtime
+        n = w * h
+        rt.check_memory(f"a traced scene of {w} x {h} pixels", 56 * n, 16 * n,
+                        hint="use a smaller size")
+        self.program = rt.program("scene.cl", tuple(getattr(sdf, "kernel_options", ())))
+        self._kernel = rt.kernel(self.program, "trace_scene_frame")
+        mf = cl.mem_flags
+        self.buffers = {name: cl.Buffer(rt.context, mf.READ_WRITE | mf.ALLOC_HOST_PTR,
+                                        np.dtype(dt).itemsize * k * n)
+                        for name, dt, k in self.FIELDS}
+        self._cam_host = np.zeros(32, np.float32)
+        self._cam_buf = cl.Buffer(rt.context, mf.READ_ONLY, 32 * 4)
+        self.camera_buffer = self._cam_buf
+        self._args = scene._field_args()  # the volumes go up here, once
+        self.camera = None
+        self.last_event = None
+        self._events = ()
+
+    def run(self, camera, wait_for=None):
+        """Enqueue one frame for ``camera`` (anything :func:`vesselvtk.camera.as_camera`
+        takes); returns the kernel's event without waiting.
+
+        Examples
+        --------
+        >>> ev = tr.run(cam)                                               # doctest: +SKIP
+        """
+        import pyopencl as cl
+
+        from .camera import camera_coefficients
+
+        cam = as_camera(camera, self.size)
+        self.camera = cam
+        self._cam_host[:] = camera_coefficients(cam, self.sdf.origin)
+        q = self.runtime.queue
+        up = cl.enqueue_copy(q, self._cam_buf, self._cam_host, is_blocking=False,
+                             wait_for=wait_for)
+        w, h = self.size
+        b = self.buffers
+        self.last_event = self._kernel(
+            q, (w, h), None, *self._args, np.int32(w), np.int32(h), self._cam_buf,
+            np.float32(self.eps), np.int32(self.max_steps), b["depth"],
+            *(b[k] for k in ("t", "position", "normal", "segment", "dmin", "dmin_t",
+                             "contour_dmin", "contour_t", "steps")),
+            wait_for=[up, self.sdf.done_event])
+        self._events = (self.last_event,)
+        return self.last_event
+
+    def read(self, names=None) -> dict:
+        """The last frame's buffers as numpy arrays (``(h*w,)`` or ``(h*w, 3)``);
+        ``position`` in world coordinates (float64), NaN on background.
+
+        Examples
+        --------
+        >>> tr.read(["segment"])["segment"].shape                         # doctest: +SKIP
+        (1536,)
+        """
+        import pyopencl as cl
+
+        w, h = self.size
+        n = w * h
+        q = self.runtime.queue
+        want = None if names is None else set(names) | ({"segment"} if "position" in names
+                                                         else set())
+        out = {}
+        for name, dt, k in self.FIELDS:
+            if want is not None and name not in want:
+                continue
+            arr = np.empty((n, k) if k > 1 else n, dt)
+            cl.enqueue_copy(q, arr, self.buffers[name], wait_for=[self.last_event],
+                            is_blocking=False)
+            out[name] = arr
+        q.finish()
+        if "position" in out:
+            pos = out["position"].astype(np.float64) + self.sdf.origin
+            pos[out["segment"] == -1] = np.nan
+            out["position"] = pos
+        return out
+
+    def gbuffer(self):
+        """The last frame as the ``pyvista.ImageData`` G-buffer of :meth:`Scene.trace`
+        (assembled on the host; ``depth`` the device's).
+
+        Examples
+        --------
+        >>> g = tr.gbuffer(); g.dimensions                                 # doctest: +SKIP
+        (48, 32, 1)
+        """
+        if self.camera is None:
+            raise RuntimeError("SceneTracer.gbuffer: no frame yet; call run(camera) first")
+        a = self.read()
+        depth = a.pop("depth")
+        a["position"] = a["position"] - self.sdf.origin
+        o, d = self.camera.rays()
+        img = self.scene._gbuffer(self.camera, o.reshape(-1, 3), d.reshape(-1, 3), a)
+        img.point_data["depth"] = depth
+        img.set_active_scalars("depth")
+        return img
+
+    @property
+    def kernel_ms(self):
+        """Kernel time of the last frame in ms (event profiling)."""
+        from .cl import profile_ms
+        return profile_ms(*self._events)
 
 
 def expose(tree, organ, target, margin=15.0, **kwargs) -> Scene:

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..camera import Camera, as_camera, default_camera
+from ..camera import Camera, as_camera, camera_coefficients, default_camera
 from ..cl import OutputPool
 
 if TYPE_CHECKING:  # annotations only
@@ -42,6 +42,7 @@ if TYPE_CHECKING:  # annotations only
 
 
 __all__ = ["Tracer", "trace", "check_image_size"]
+# camera_coefficients lives in vesselvtk.camera (the scene tracer needs it); importable here too
 
 _FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float32, 3),
            ("normal", np.float32, 3), ("segment", np.int32, 1), ("dmin", np.float32, 1),
@@ -176,33 +177,6 @@ def check_image_size(size, runtime, what: str = "an image",
     runtime.check_memory(f"{what} of {w} x {h} pixels", bytes_per_pixel * w * h,
                          16 * w * h, hint="use a smaller size")
     return w, h
-
-
-def camera_coefficients(cam: Camera, origin) -> np.ndarray:
-    """The 32 floats the kernel reads per frame (rays, depth rows, pixel footprint), in the
-    grid's local coordinates (``world - origin``), computed in float64."""
-    w, h = cam.size
-    vp = cam.view_projection @ np.array([[1, 0, 0, origin[0]], [0, 1, 0, origin[1]],
-                                         [0, 0, 1, origin[2]], [0, 0, 0, 1.0]])
-    inv = np.linalg.inv(vp)
-
-    def unp(x, y, z):
-        p = inv @ np.array([x, y, z, 1.0])
-        return p[:3] / p[3]
-
-    n0, f0 = unp(0, 0, -1), unp(0, 0, 1)
-    nxv, nyv = unp(1, 0, -1) - n0, unp(0, 1, -1) - n0
-    fx, fy = unp(1, 0, 1) - f0, unp(0, 1, 1) - f0
-    d0 = f0 - n0
-    c = np.zeros(32)
-    c[0:3], c[3:6], c[6:9] = n0, nxv, nyv
-    c[9:12], c[12:15], c[15:18] = d0, fx - nxv, fy - nyv
-    c[18:22], c[22:26] = vp[2], vp[3]
-    ny, fyn, dn = np.linalg.norm(nyv), np.linalg.norm(fy), np.linalg.norm(d0)
-    c[26] = 2.0 * ny / h                       # pixel footprint on the near plane
-    c[27] = 2.0 * (fyn - ny) / h / dn          # its growth per unit t
-    c[28] = _BIG
-    return c.astype(np.float32)
 
 
 def cull_coefficients(cam: Camera, origin, coefficients=None) -> np.ndarray:

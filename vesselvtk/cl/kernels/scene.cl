@@ -83,18 +83,67 @@
     }                                                                                 \
 } while (0)
 
-__kernel void trace_scene(__global const float16* segs, __global const uint* offsets,
-                          __global const int* lists, __global const float* cellG,
-                          const int nx, const int ny, const int nz,
-                          const int ncx, const int ncy, const int ncz,
-                          const float hx, const float hy, const float hz, const float T,
-                          __global const float* vols, const int has_organ,
-                          const int has_carve, const int nparts,
+/* The march of one ray (local origin ox..oz, unit direction dx..dz, interval [t0, t1]) and
+ * the writes of pixel i: t, segment, dmin / dmin_t, contour_dmin / contour_t, steps,
+ * position (local) and normal; SCENE_DEPTH(hit, px, py, pz) writes what else a kernel keeps.
+ * The march: hit where F < eps, steps of 0.95 F (at least 0.2 eps); the normal the central
+ * difference gradient of F (0.05 voxels). Shared by trace_scene and trace_scene_frame. */
+#define SCENE_MARCH_WRITE(i) do {                                                     \
+    float t = t0, best = VV_BIG, bt = VV_BIG, cbest = VV_BIG, cbt = VV_BIG;           \
+    float prev = VV_BIG, prevt = t0;                                                  \
+    int hit = -1, n = 0, lab = -1;                                                    \
+    float F = VV_BIG;                                                                 \
+    if (t0 < t1) {                                                                    \
+        for (n = 0; n < max_steps; ++n) {                                             \
+            const float px = ox + t * dx, py = oy + t * dy, pz = oz + t * dz;         \
+            FIELD(px, py, pz, F, lab);                                                \
+            if (F < best) { best = F; bt = t; }                                       \
+            if (F > prev && prev < cbest) { cbest = prev; cbt = prevt; }              \
+            if (F < eps) { hit = lab; break; }                                        \
+            prev = F; prevt = t;                                                      \
+            t += F > 0.2f * eps ? 0.95f * F : 0.2f * eps;                             \
+            if (t > t1) break;                                                        \
+        }                                                                             \
+    }                                                                                 \
+    tout[i] = hit != -1 ? t : VV_BIG;                                                 \
+    segout[i] = hit;                                                                  \
+    dmin[i] = best; dmin_t[i] = bt; cdmin[i] = cbest; ct[i] = cbt;                    \
+    steps[i] = n;                                                                     \
+    float nx_ = 0.0f, ny_ = 0.0f, nz_ = 0.0f;                                         \
+    const float px = ox + t * dx, py = oy + t * dy, pz = oz + t * dz;                 \
+    if (hit != -1) {                                                                  \
+        const float e = 0.05f * hx;                                                   \
+        float a, b; int l;                                                            \
+        FIELD(px + e, py, pz, a, l); FIELD(px - e, py, pz, b, l); nx_ = a - b;        \
+        FIELD(px, py + e, pz, a, l); FIELD(px, py - e, pz, b, l); ny_ = a - b;        \
+        FIELD(px, py, pz + e, a, l); FIELD(px, py, pz - e, b, l); nz_ = a - b;        \
+        const float len = VV_SQRT1(nx_ * nx_ + ny_ * ny_ + nz_ * nz_);                \
+        if (len > 0.0f) { nx_ /= len; ny_ /= len; nz_ /= len; }                       \
+    }                                                                                 \
+    pos[3 * i] = px; pos[3 * i + 1] = py; pos[3 * i + 2] = pz;                        \
+    nrm[3 * i] = nx_; nrm[3 * i + 1] = ny_; nrm[3 * i + 2] = nz_;                     \
+    SCENE_DEPTH(hit, px, py, pz);                                                     \
+} while (0)
+
+#define SCENE_FIELD_ARGS                                                              \
+    __global const float16* segs, __global const uint* offsets,                       \
+    __global const int* lists, __global const float* cellG,                           \
+    const int nx, const int ny, const int nz,                                         \
+    const int ncx, const int ncy, const int ncz,                                      \
+    const float hx, const float hy, const float hz, const float T,                    \
+    __global const float* vols, const int has_organ,                                  \
+    const int has_carve, const int nparts
+
+#define SCENE_OUT_ARGS                                                                \
+    __global float* tout, __global float* pos, __global float* nrm,                   \
+    __global int* segout, __global float* dmin, __global float* dmin_t,               \
+    __global float* cdmin, __global float* ct, __global int* steps
+
+/* Rays from the host: 8 floats a pixel (local origin, unit direction, t0, t1). */
+#define SCENE_DEPTH(HIT, PX, PY, PZ) do { } while (0)
+__kernel void trace_scene(SCENE_FIELD_ARGS,
                           __global const float* rays, const int npix,
-                          const float eps, const int max_steps,
-                          __global float* tout, __global float* pos, __global float* nrm,
-                          __global int* segout, __global float* dmin, __global float* dmin_t,
-                          __global float* cdmin, __global float* ct, __global int* steps)
+                          const float eps, const int max_steps, SCENE_OUT_ARGS)
 {
     const int i = get_global_id(0);
     if (i >= npix) return;
@@ -103,40 +152,55 @@ __kernel void trace_scene(__global const float16* segs, __global const uint* off
     __global const float* R = rays + 8 * i;
     const float ox = R[0], oy = R[1], oz = R[2], dx = R[3], dy = R[4], dz = R[5];
     const float t0 = R[6], t1 = R[7];
-    float t = t0, best = VV_BIG, bt = VV_BIG, cbest = VV_BIG, cbt = VV_BIG;
-    float prev = VV_BIG, prevt = t0;
-    int hit = -1, n = 0, lab = -1;
-    float F = VV_BIG;
-    if (t0 < t1) {
-        for (n = 0; n < max_steps; ++n) {
-            const float px = ox + t * dx, py = oy + t * dy, pz = oz + t * dz;
-            FIELD(px, py, pz, F, lab);
-            if (F < best) { best = F; bt = t; }
-            if (F > prev && prev < cbest) { cbest = prev; cbt = prevt; }
-            if (F < eps) { hit = lab; break; }
-            prev = F; prevt = t;
-            t += F > 0.2f * eps ? 0.95f * F : 0.2f * eps;
-            if (t > t1) break;
-        }
-    }
-    tout[i] = hit != -1 ? t : VV_BIG;
-    segout[i] = hit;
-    dmin[i] = best; dmin_t[i] = bt; cdmin[i] = cbest; ct[i] = cbt;
-    steps[i] = n;
-    float nx_ = 0.0f, ny_ = 0.0f, nz_ = 0.0f;
-    const float px = ox + t * dx, py = oy + t * dy, pz = oz + t * dz;
-    if (hit != -1) {
-        const float e = 0.05f * hx;
-        float a, b; int l;
-        FIELD(px + e, py, pz, a, l); FIELD(px - e, py, pz, b, l); nx_ = a - b;
-        FIELD(px, py + e, pz, a, l); FIELD(px, py - e, pz, b, l); ny_ = a - b;
-        FIELD(px, py, pz + e, a, l); FIELD(px, py, pz - e, b, l); nz_ = a - b;
-        const float len = VV_SQRT1(nx_ * nx_ + ny_ * ny_ + nz_ * nz_);
-        if (len > 0.0f) { nx_ /= len; ny_ /= len; nz_ /= len; }
-    }
-    pos[3 * i] = px; pos[3 * i + 1] = py; pos[3 * i + 2] = pz;
-    nrm[3 * i] = nx_; nrm[3 * i + 1] = ny_; nrm[3 * i + 2] = nz_;
+    SCENE_MARCH_WRITE(i);
 }
+#undef SCENE_DEPTH
+
+/* The frame's trace (vesselvtk.scene.SceneTracer, FramePipeline's S3 of a Scene): the same
+ * march, the rays built on the device from the frame's 32 camera coefficients
+ * (vesselvtk.camera.camera_coefficients, as CAMERA_RAY of trace.cl: cam[0..8] near-plane
+ * origin and its NDC x, y steps, cam[9..17] direction and its steps), each clipped to the
+ * grid box [0, (n - 1) h]; also the z-buffer depth 0.5 z / w + 0.5 of the hit (cam[18..25],
+ * rows 2 and 3 of the local view-projection), 1 on misses: the buffers of Tracer. */
+#define SCENE_SLAB(O, D_, B, T0, T1) do {                                             \
+    const float sa_ = D_ != 0.0f ? 1.0f / D_ : VV_BIG;                               \
+    float slo_ = (0.0f - O) * sa_, shi_ = (B - O) * sa_;                              \
+    if (D_ == 0.0f) { slo_ = (O >= 0.0f && O <= B) ? -VV_BIG : VV_BIG; shi_ = -slo_; } \
+    const float smn_ = slo_ < shi_ ? slo_ : shi_, smx_ = slo_ < shi_ ? shi_ : slo_;   \
+    T0 = T0 > smn_ ? T0 : smn_; T1 = T1 < smx_ ? T1 : smx_;                           \
+} while (0)
+#define SCENE_DEPTH(HIT, PX, PY, PZ) do {                                             \
+    const float zc_ = cam[18] * (PX) + cam[19] * (PY) + cam[20] * (PZ) + cam[21];     \
+    const float wc_ = cam[22] * (PX) + cam[23] * (PY) + cam[24] * (PZ) + cam[25];     \
+    depth[i] = (HIT) != -1 ? 0.5f * zc_ / wc_ + 0.5f : 1.0f;                          \
+} while (0)
+__kernel void trace_scene_frame(SCENE_FIELD_ARGS, const int w, const int h,
+                                __global const float* cam, const float eps,
+                                const int max_steps, __global float* depth, SCENE_OUT_ARGS)
+{
+    const int x = get_global_id(0), y = get_global_id(1);
+    if (x >= w || y >= h) return;
+    const int i = x + w * y;
+    const size_t nvox = (size_t)nx * ny * nz;
+    const int part0 = (has_organ ? 1 : 0) + (has_carve ? 1 : 0);
+    const float X = 2.0f * ((float)x + 0.5f) / (float)w - 1.0f;
+    const float Y = 2.0f * ((float)y + 0.5f) / (float)h - 1.0f;
+    const float ox = cam[0] + X * cam[3] + Y * cam[6];
+    const float oy = cam[1] + X * cam[4] + Y * cam[7];
+    const float oz = cam[2] + X * cam[5] + Y * cam[8];
+    float rdx = cam[9] + X * cam[12] + Y * cam[15];
+    float rdy = cam[10] + X * cam[13] + Y * cam[16];
+    float rdz = cam[11] + X * cam[14] + Y * cam[17];
+    const float rin = 1.0f / VV_SQRT1(rdx * rdx + rdy * rdy + rdz * rdz);
+    const float dx = rdx * rin, dy = rdy * rin, dz = rdz * rin;
+    float t0 = 0.0f, t1 = VV_BIG;
+    SCENE_SLAB(ox, dx, (nx - 1) * hx, t0, t1);
+    SCENE_SLAB(oy, dy, (ny - 1) * hy, t0, t1);
+    SCENE_SLAB(oz, dz, (nz - 1) * hz, t0, t1);
+    t1 = t1 < cam[28] ? t1 : cam[28];
+    SCENE_MARCH_WRITE(i);
+}
+#undef SCENE_DEPTH
 
 /* Closest segment at arbitrary points (SkeletonSDF.closest_segment), 16 points a
  * work-item as float16 lanes. The volume's segment at each point's nearest voxel gives a
