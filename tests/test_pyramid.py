@@ -143,6 +143,32 @@ def test_opencl_equals_reference_large(shape, channels):
     assert _rel(a, b) < 1e-5 and np.abs(aw - bw).max() < 1e-5
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32, np.float16])
+def test_input_dtypes_and_layouts_agree(dtype):
+    """float64 and float32 images are read by the kernels where they lie (float64 by the
+    level-0 kernels that convert in their lanes), other dtypes and strided arrays are
+    converted on the host: every path gives the reference's answer, inputs untouched."""
+    from vesselvtk.render.pyramid import _cached
+
+    rng = np.random.default_rng(7)
+    g, w = _sparse(rng, (96, 128), None, frac=0.2)
+    b, bw = pull_push_reference(g, w, k=25.0)
+    gi, wi = g.astype(dtype), w.astype(dtype)
+    keep = (gi.copy(), wi.copy())
+    a, aw = pull_push(gi, wi, k=25.0)
+    assert np.array_equal(gi, keep[0], equal_nan=True)
+    assert np.array_equal(wi, keep[1], equal_nan=True)
+    tol = 2e-3 if dtype == np.float16 else 1e-5
+    assert _rel(a, b) < tol and np.abs(aw - bw).max() < tol
+    # a strided view (not C-contiguous) takes the same answer
+    gs = np.zeros((96, 256), dtype)[:, ::2]
+    gs[:] = gi
+    a2, _ = pull_push(gs, wi, k=25.0)
+    assert np.array_equal(a2, a)
+    if dtype == np.float64:
+        assert _cached((96, 128), 1, 25.0, "bspline", "sum", 0, 1e-6).reads_float64()
+
+
 def test_position_factor_equals_reference():
     rng = np.random.default_rng(5)
     g, w = _sparse(rng, (37, 53), 3, frac=0.1)

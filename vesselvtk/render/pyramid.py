@@ -319,7 +319,8 @@ class PullPush:
         if not self._kb:
             defs.append(f"#define POW_K(r, x) {{ r = (x) > 0.0f ? "
                         f"__builtin_powf((x), {self.k!r}f) : 0.0f; }}\n")
-        prg = self.rt.build("".join(defs) + kernel_source("pullpush.cl"))
+        self._src = "".join(defs) + kernel_source("pullpush.cl")
+        prg = self.rt.build(self._src)
         self._pull = cl.Kernel(prg, "pull")
         self._push = cl.Kernel(prg, "push")
         # explicit float16 kernels for scalar images (rows a multiple of 16 or 32 wide)
@@ -339,23 +340,45 @@ class PullPush:
         self._dummy = cl.Buffer(ctx, mf.READ_WRITE, 4 * f4)
         self.events = []
 
+    def reads_float64(self) -> bool:
+        """Whether :meth:`run` can take float64 level-0 buffers (``input_dtype=np.float64``):
+        scalar images whose width is a multiple of 32, on a device with ``cl_khr_fp64``."""
+        return (self._vec and len(self.shapes) > 1 and self.shapes[0][1] % 32 == 0
+                and "cl_khr_fp64" in self.rt.device.extensions)
+
+    def _level0_kernels(self, input_dtype):
+        """(pull16, push16) reading the level-0 buffers as ``input_dtype``."""
+        if np.dtype(input_dtype) == np.float32:
+            return self._pull16, self._push16
+        if not self.reads_float64():
+            raise ValueError("float64 input buffers need a scalar image with a width that is "
+                             "a multiple of 32 on a device with cl_khr_fp64")
+        if getattr(self, "_k64", None) is None:
+            import pyopencl as cl
+            prg = self.rt.build("#define VV_IN_DOUBLE\n" + self._src)
+            self._k64 = (cl.Kernel(prg, "pull16"), cl.Kernel(prg, "push16"))
+        return self._k64
+
     def run(self, values, weights, out_values=None, out_weights=None, positions=None,
-            wait=True):
+            wait=True, input_dtype=np.float32):
         """Reconstruct on the device.
 
         Parameters
         ----------
         values : pyopencl.Buffer
-            ``(H, W, C)`` float32, C-contiguous. Values under zero weight are ignored (their
-            content may be anything finite or not).
+            ``(H, W, C)`` float32 (or ``input_dtype``), C-contiguous. Values under zero
+            weight are ignored (their content may be anything finite or not).
         weights : pyopencl.Buffer
-            ``(H, W)`` float32, clamped to [0, 1] on use.
+            ``(H, W)`` float32 (or ``input_dtype``), clamped to [0, 1] on use.
         out_values, out_weights : pyopencl.Buffer, optional
             Where the result goes; default: in place (``values`` and ``weights``).
         positions : pyopencl.Buffer, optional
             ``(H, W, P)`` float32, required when the object was built with ``positions=P``.
         wait : bool, default: True
             Finish the queue before returning.
+        input_dtype : numpy dtype, default: float32
+            ``np.float64``: ``values`` and ``weights`` hold float64 (only where
+            :meth:`reads_float64`; the level-0 kernels convert in their lanes).
 
         Returns
         -------
@@ -363,6 +386,7 @@ class PullPush:
             One event per launch (pull levels, then push levels), for
             :func:`vesselvtk.cl.profile_ms`.
         """
+        pull0, push0 = self._level0_kernels(input_dtype) if self._vec else (None, None)
         if self.npos and positions is None:
             raise ValueError(f"this PullPush was built with positions={self.npos}: "
                              "pass a position buffer")
@@ -379,7 +403,8 @@ class PullPush:
             hf, wf = self.shapes[lv]
             hc, wc = self.shapes[lv + 1]
             if self._vec and wf % 32 == 0:
-                evs.append(self._pull16(q, (wc // 16, hc), None, g[lv], w[lv], i32(wf),
+                k16 = pull0 if lv == 0 else self._pull16
+                evs.append(k16(q, (wc // 16, hc), None, g[lv], w[lv], i32(wf),
                                         i32(hf), g[lv + 1], w[lv + 1], i32(wc), self._mean))
                 continue
             evs.append(self._pull(q, (wc, hc), None, g[lv], w[lv], p[lv], i32(wf), i32(hf),
@@ -390,7 +415,8 @@ class PullPush:
             go = out_values if lv == 0 else g[lv]
             wo = out_weights if lv == 0 else w[lv]
             if self._vec and wf % 16 == 0:
-                evs.append(self._push16(q, (wf // 16, hf), None, g[lv + 1], w[lv + 1],
+                k16 = push0 if lv == 0 else self._push16
+                evs.append(k16(q, (wf // 16, hf), None, g[lv + 1], w[lv + 1],
                                         i32(wc), i32(hc), g[lv], w[lv], go, wo, i32(wf),
                                         self._ha, self._hb, self._kb))
                 continue
@@ -515,18 +541,33 @@ def pull_push(values, weights, k: float = 1.0, push: str = "bspline", pull_h: st
                              f"{positions.shape}")
         npos = int(np.prod(positions.shape[2:], dtype=int)) if positions.ndim > 2 else 1
     pp = _cached(weights.shape, shape[2], k, push, pull_h, npos, eps)
-    q, mp = pp.queue, cl.map_flags
-    gbuf, wbuf, pbuf = pp.io_buffers()
-    for buf, arr, shp in ((gbuf, values, shape), (wbuf, weights, weights.shape)) + \
-            (((pbuf, positions, weights.shape + (npos,)),) if npos else ()):
-        dst, _ = cl.enqueue_map_buffer(q, buf, mp.WRITE_INVALIDATE_REGION, 0, shp, np.dtype(np.float32),
-                                       is_blocking=True)
-        np.copyto(dst, np.reshape(arr, shp), casting="unsafe")
-        del dst                                                     # unmap
+    q, mp, mf = pp.queue, cl.map_flags, cl.mem_flags
+    # float32 inputs, and float64 ones where the level-0 kernels read doubles, are read by
+    # the kernels where they lie (USE_HOST_PTR); the others are converted into the mapped
+    # device buffers
+    f64 = np.dtype(np.float64)
+    direct = None
+    for dt in (np.dtype(np.float32), f64):
+        if (values.dtype == dt and weights.dtype == dt and not npos
+                and (dt != f64 or pp.reads_float64())):
+            direct = dt
+    if direct is not None:
+        held = [np.ascontiguousarray(values), np.ascontiguousarray(weights)]
+        gbuf, wbuf = (cl.Buffer(pp.rt.context, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=a)
+                      for a in held)
+        pbuf = None
+    else:
+        gbuf, wbuf, pbuf = pp.io_buffers()
+        for buf, arr, shp in ((gbuf, values, shape), (wbuf, weights, weights.shape)) + \
+                (((pbuf, positions, weights.shape + (npos,)),) if npos else ()):
+            dst, _ = cl.enqueue_map_buffer(q, buf, mp.WRITE_INVALIDATE_REGION, 0, shp,
+                                           np.dtype(np.float32), is_blocking=True)
+            np.copyto(dst, np.reshape(arr, shp), casting="unsafe")
+            del dst                                                     # unmap
     pool = pp.output_pool()
     out = pool.acquire()
     evs = pp.run(gbuf, wbuf, out["values"], out["weights"], positions=pbuf if npos else None,
-                 wait=False)
-    res = pool.hand_out(out, wait_for=evs[-1:])
+                 wait=False, input_dtype=direct or np.float32)
+    res = pool.hand_out(out, wait_for=evs[-1:])   # finishes: `held` may go now
     g, w = res["values"], res["weights"]
     return (g[..., 0] if scalar else g), w

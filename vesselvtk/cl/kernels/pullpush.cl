@@ -145,33 +145,47 @@ __kernel void push(__global const float* gc, __global const float* wc,
  * pull16: one work-item = 16 coarse pixels of one row; needs Wf == 2 Wc and Wc % 16 == 0.
  * push16: one work-item = 16 fine pixels of one row; needs Wf % 16 == 0 (Wc = Wf / 2).
  * Same equations, same border rules as pull / push above (rows may be odd). */
+/* The level-0 inputs gf, wf (the caller's image) are IN_T: float, or double in the program
+ * built with -DVV_IN_DOUBLE (pull_push of float64 numpy arrays: read where they lie and
+ * converted in the lanes, instead of a host conversion pass). */
+/* The caller's memory (USE_HOST_PTR) is aligned only to its element: unaligned vector types. */
+#ifdef VV_IN_DOUBLE
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double IN_T;
+typedef double d16u __attribute__((ext_vector_type(16), aligned(8)));
+#define LD_IN16(p) __builtin_convertvector(*(__global const d16u*)(p), float16)
+#else
+typedef float IN_T;
+typedef float f16u __attribute__((ext_vector_type(16), aligned(4)));
+#define LD_IN16(p) __builtin_convertvector(*(__global const f16u*)(p), float16)
+#endif
 #define CL16(v) ((v) > 1.0f ? (float16)1.0f : ((v) > 0.0f ? (v) : (float16)0.0f))
 #define WG16(w, g) ((w) > 0.0f ? (w) * (g) : (float16)0.0f)
 #define EVEN16(a, b) ((float16)((a).even, (b).even))
 #define ODD16(a, b) ((float16)((a).odd, (b).odd))
 
-__kernel void pull16(__global const float* gf, __global const float* wf, const int Wf,
+__kernel void pull16(__global const IN_T* gf, __global const IN_T* wf, const int Wf,
                      const int Hf, __global float* gc, __global float* wc, const int Wc,
                      const int mean)
 {
     const int X = 16 * get_global_id(0), Y = get_global_id(1);
     const int y0 = 2 * Y, hy = y0 + 1 < Hf;
     const int y1 = hy ? y0 + 1 : y0;
-    __global const float16* g0 = (__global const float16*)(gf + Wf * y0 + 2 * X);
-    __global const float16* g1 = (__global const float16*)(gf + Wf * y1 + 2 * X);
-    __global const float16* w0 = (__global const float16*)(wf + Wf * y0 + 2 * X);
-    __global const float16* w1 = (__global const float16*)(wf + Wf * y1 + 2 * X);
+    __global const IN_T* g0 = gf + Wf * y0 + 2 * X;
+    __global const IN_T* g1 = gf + Wf * y1 + 2 * X;
+    __global const IN_T* w0 = wf + Wf * y0 + 2 * X;
+    __global const IN_T* w1 = wf + Wf * y1 + 2 * X;
     float16 a, b, t;
-    a = w0[0]; a = CL16(a); b = w0[1]; b = CL16(b);
+    a = LD_IN16(w0); a = CL16(a); b = LD_IN16(w0 + 16); b = CL16(b);
     float16 wa = EVEN16(a, b), wb = ODD16(a, b);
-    t = g0[0]; const float16 gA = t; t = g0[1];
+    t = LD_IN16(g0); const float16 gA = t; t = LD_IN16(g0 + 16);
     float16 ga = EVEN16(gA, t), gb = ODD16(gA, t);
     float16 s = WG16(wa, ga) + WG16(wb, gb);
     float16 sw = wa + wb;
-    a = w1[0]; a = CL16(a); b = w1[1]; b = CL16(b);
+    a = LD_IN16(w1); a = CL16(a); b = LD_IN16(w1 + 16); b = CL16(b);
     const float my = hy ? 1.0f : 0.0f;
     wa = my * EVEN16(a, b); wb = my * ODD16(a, b);
-    t = g1[0]; const float16 gB = t; t = g1[1];
+    t = LD_IN16(g1); const float16 gB = t; t = LD_IN16(g1 + 16);
     ga = EVEN16(gB, t); gb = ODD16(gB, t);
     s = s + (WG16(wa, ga) + WG16(wb, gb));
     sw = sw + (wa + wb);
@@ -191,7 +205,7 @@ __kernel void pull16(__global const float* gf, __global const float* wf, const i
                                  (c).s3, (c).s5, (c).s4, (c).s6, (c).s5, (c).s7, (c).s6, (r)))
 
 __kernel void push16(__global const float* gc, __global const float* wc, const int Wc,
-                     const int Hc, __global const float* gf, __global const float* wf,
+                     const int Hc, __global const IN_T* gf, __global const IN_T* wf,
                      __global float* go, __global float* wo, const int Wf,
                      const float ha, const float hb, const int kbits)
 {
@@ -230,9 +244,9 @@ __kernel void push16(__global const float* gc, __global const float* wc, const i
     }
     const float16 ghat = den > 0.0f ? s / den : (float16)0.0f;
     const int i = x + Wf * y;
-    float16 wi = *(__global const float16*)(wf + i);
+    float16 wi = LD_IN16(wf + i);
     wi = CL16(wi);
-    const float16 gi = *(__global const float16*)(gf + i);
+    const float16 gi = LD_IN16(gf + i);
     float16 p = 1.0f - wi, pk = (float16)1.0f;
 #define SQ16(b) if (kbits & (1 << (b))) { pk = pk * p; pk = pk > 1e-18f ? pk : (float16)0.0f; } \
                 if (kbits >> ((b) + 1)) { p = p * p; p = p > 1e-12f ? p : (float16)0.0f; }
