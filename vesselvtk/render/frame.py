@@ -43,8 +43,12 @@ class DeviceShade:
     """
 
     PHONG = (0.25, 0.7, 0.35, 32.0)  # ambient, diffuse, specular, shininess (shading.shade)
+    #: default colours of a Scene's organ, cut face and parts (as :meth:`vesselvtk.Scene.render`)
+    ORGAN_COLOR = (0.92, 0.76, 0.62)
+    CUT_COLOR = (0.72, 0.42, 0.36)
+    PART_COLORS = ((0.55, 0.1, 0.1),)
 
-    def __init__(self, runtime, size, colors=None):
+    def __init__(self, runtime, size, colors=None, *, label_colors=None, outline=0.15):
         import pyopencl as cl
 
         self.rt = runtime
@@ -54,7 +58,12 @@ class DeviceShade:
         w, h = self.size
         self.rgba_buffer = cl.Buffer(ctx, mf.READ_WRITE, 4 * w * h)
         self._dummy = cl.Buffer(ctx, mf.READ_ONLY, 16)
+        outline = float(outline)
+        if not (np.isfinite(outline) and 0.0 <= outline <= 1.0):
+            raise ValueError(f"outline must be a brightness in [0, 1], got {outline!r}")
+        self.outline = outline
         self.set_colors(colors)
+        self.set_label_colors(label_colors)
 
     def set_colors(self, colors=None):
         """RGB per edge id in [0, 1] (uploaded once; ``None``: the default light red)."""
@@ -69,6 +78,28 @@ class DeviceShade:
         self._col = cl.Buffer(self.rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                               hostbuf=col.reshape(-1))
 
+    def set_label_colors(self, label_colors=None):
+        """RGB in [0, 1] of a Scene's labels -2, -3, -4, ... (organ, cut face, part 0, ...),
+        row ``k`` for label ``-2 - k`` (uploaded once; ``None``: :attr:`ORGAN_COLOR`,
+        :attr:`CUT_COLOR`, :attr:`PART_COLORS` [0]).
+
+        Examples
+        --------
+        >>> sh.set_label_colors([(1, 1, 1), (0.5, 0, 0)])                    # doctest: +SKIP
+        """
+        import pyopencl as cl
+
+        if label_colors is None:
+            label_colors = (self.ORGAN_COLOR, self.CUT_COLOR, *self.PART_COLORS)
+        col = np.asarray(label_colors, float)
+        if col.ndim != 2 or col.shape[1] != 3 or len(col) == 0 or not np.isfinite(col).all():
+            raise ValueError(f"label_colors must be RGB rows in [0, 1], got shape {col.shape}")
+        col = np.ascontiguousarray(np.clip(col, 0, 1), np.float32)
+        self._nlcol = len(col)
+        self._lcol = cl.Buffer(self.rt.context,
+                               cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                               hostbuf=col.reshape(-1))
+
     def run(self, tracer, *, silhouette=1.5, contours=None, depth_shadows=False,
             shadow_m=0.1, shadow_a=8.0, shadow_strength=0.55, style=-1, where=None, uv=None,
             guide=None, pattern=(1.0, 0.5, 3.0), wait_for=None):
@@ -77,7 +108,9 @@ class DeviceShade:
         px, ``True`` for the silhouette's or 1.5) and the depth shadows as in
         :func:`vesselvtk.render.shading.shade`; ``style`` 0 grid, 1 stipple, 2 hatch with
         the ``where`` (uchar per edge), ``uv`` and ``guide`` buffers and ``pattern`` =
-        (line width, cross-hatching below, minimum cell); -1 none."""
+        (line width, cross-hatching below, minimum cell); -1 none. Labels <= -2 (a
+        :class:`~vesselvtk.Scene`'s organ, cut face, parts) are shaded in their
+        :meth:`set_label_colors` with outlines (see ``shade`` in ``kernels/frame.cl``)."""
         import pyopencl as cl
 
         g = tracer.buffers
@@ -98,7 +131,8 @@ class DeviceShade:
                        where if where is not None else d, uv if uv is not None else d,
                        guide if guide is not None else d, np.int32(w), np.int32(h), ph[0],
                        np.float32(silhouette), np.int32(style), pat[0], g["t"],
-                       g["contour_dmin"], g["contour_t"], cs[0], self.rgba_buffer,
+                       g["contour_dmin"], g["contour_t"], cs[0], self._lcol,
+                       np.int32(self._nlcol), np.float32(self.outline), self.rgba_buffer,
                        wait_for=wait_for)
 
     def rgba(self):
@@ -133,9 +167,28 @@ class FramePipeline:
     The surface's bounding-box size of the guiding-field contour test is the tree's bounding
     box (points +- radii), fixed for the pipeline, rather than the visible foreground's.
 
+    A :class:`vesselvtk.Scene` (vessels, an organ carved by a shape, solid parts; seed
+    section 5, Fig. 11) is traced by :class:`vesselvtk.scene.SceneTracer` in S3 instead, into
+    buffers of the same names: the vessels stay exact (edge ids, thin vessels kept) and every
+    other hit carries its label (``segment`` -2 organ, -3 cut face, -4 - i part i, -1
+    background). What the later passes make of the labels:
+
+    * S4 background: every hit is data of the depth pull-push (weight 1, kept exactly), so
+      ``depth``, ``position`` and ``normal`` are the traced ones on the organ too and only
+      missed rays are reconstructed;
+    * S4 guiding field: the vessels only (``mask="segment"``: ``segment >= 0``), so the guide
+      follows the vessels; on the organ it is the smooth pull-push fill;
+    * S5: the parameterization's foreground is the vessels only (the organ is background to
+      it, with its true positions);
+    * shading: the labels in ``organ_color``, ``cut_color``, ``part_colors`` (two-sided
+      Blinn-Phong), outlined where the label changes (the rim of the cut, vessels in front
+      of the organ) and where a ray grazed another surface before its hit (silhouettes of
+      the vessels and folds of the organ in front); the pattern only on the vessels that
+      ``pattern_where`` selects.
+
     Parameters
     ----------
-    sdf : vesselvtk.SkeletonSDF
+    sdf : vesselvtk.SkeletonSDF or vesselvtk.Scene
     size : (2,) tuple of int, default: (512, 512)
     period : float, optional
         Grid period (world units), fixed. Default: chosen per frame by
@@ -176,6 +229,16 @@ class FramePipeline:
         light red.
     silhouette : float, default: 1.5
         Silhouette width in pixels (0: none).
+    organ_color, cut_color : RGB in [0, 1], default: (0.92, 0.76, 0.62), (0.72, 0.42, 0.36)
+        A Scene's organ surface and cut face (the defaults of :meth:`vesselvtk.Scene.render`).
+    part_colors : sequence of RGB, default: ((0.55, 0.1, 0.1),)
+        A Scene's extra parts, cycled.
+    outline : float, default: 0.15
+        Brightness factor of a Scene's outlines (1: none).
+    **trace_kw
+        Options of :class:`vesselvtk.render.trace.Tracer` for a SkeletonSDF; for a Scene
+        only those of :class:`vesselvtk.scene.SceneTracer` (``eps`` in world units,
+        ``max_steps``).
     readback : bool, default: True
         ``render`` returns the images; ``False`` keeps them on the device (:meth:`read`).
 
@@ -189,6 +252,19 @@ class FramePipeline:
     >>> img = fp.render(orbit_camera(sdf, (256, 256)))                   # doctest: +SKIP
     >>> sorted(img.point_data.keys())[:3]                                # doctest: +SKIP
     ['U', 'V', 'depth']
+
+    A carved organ (seed Fig. 11 right), stippled vessels inside the cut:
+
+    >>> import pyvista as pv
+    >>> tree = vv.VesselTree([[-8, 0, 0], [8, 0, 0]], [1.5, 1.0], [-1, 0])
+    >>> scene = vv.Scene(tree, organ=pv.Icosphere(radius=6.0, nsub=3),
+    ...                  carve=vv.carve.box((0, 10, -10, 10, -10, 10)), resolution=48)
+    >>> fp = FramePipeline(scene, size=(64, 48))
+    >>> cam = vv.camera.Camera(position=(30, -20, 10), focal_point=(0, 0, 0),
+    ...                        view_up=(0, 0, 1), clipping_range=(1, 100))
+    >>> img = fp.render(cam)
+    >>> sorted(set(img.point_data["segment"].tolist()))
+    [-3, -2, -1, 1]
     """
 
     STYLES = {"grid": 0, "stipple": 1, "hatch": 2}
@@ -197,7 +273,8 @@ class FramePipeline:
                  iterations=4, pattern_where=None, brightness=None, colors=None,
                  silhouette=1.5, line_width=1.0, cross_below=0.5, min_cell=3.0,
                  period_pixels=8.0, period_hysteresis=1.25, coherent_iterations=(1, 2),
-                 l_p=None, **trace_kw):
+                 l_p=None, organ_color=DeviceShade.ORGAN_COLOR, cut_color=DeviceShade.CUT_COLOR,
+                 part_colors=DeviceShade.PART_COLORS, outline=0.15, **trace_kw):
         import pyopencl as cl
 
         if l_p is not None:  # the paper's name
@@ -209,17 +286,32 @@ class FramePipeline:
         from vesselvtk.render.pyramid import PullPush
         from vesselvtk.render.ssp import ScreenSpaceParameterization
         from vesselvtk.render.trace import Tracer
+        from vesselvtk.scene import Scene, SceneTracer
 
         if pattern is not None and pattern not in self.STYLES:
             raise ValueError(f"pattern must be one of {tuple(self.STYLES)} or None, "
                              f"got {pattern!r}")
+        self.scene = sdf if isinstance(sdf, Scene) else None
+        if self.scene is not None:
+            sdf = self.scene.sdf
+            bad = sorted(set(trace_kw) - {"eps", "max_steps"})
+            if bad:
+                raise TypeError(f"FramePipeline of a Scene: {bad} are options of the "
+                                f"SkeletonSDF's Tracer; a Scene's tracer takes eps (world "
+                                f"units) and max_steps")
+        elif not hasattr(sdf, "segments_buf"):
+            raise TypeError(f"FramePipeline needs a vesselvtk.SkeletonSDF or a vesselvtk.Scene, "
+                            f"got {type(sdf).__name__}")
         self.sdf = sdf
         # every pass's buffers (G-buffer, pyramids, guide, phases) and the read-back
         self.size = check_image_size(size, sdf.runtime, "a frame", bytes_per_pixel=800)
         w, h = self.size
-        # dmin is only read for the silhouettes: bin the segments with that band only
-        trace_kw.setdefault("cull_band", max(2.0, float(silhouette) + 1.0))
-        self.tracer = Tracer(sdf, self.size, **trace_kw)
+        if self.scene is not None:
+            self.tracer = SceneTracer(self.scene, self.size, **trace_kw)
+        else:
+            # dmin is only read for the silhouettes: bin the segments with that band only
+            trace_kw.setdefault("cull_band", max(2.0, float(silhouette) + 1.0))
+            self.tracer = Tracer(sdf, self.size, **trace_kw)
         self.rt = self.tracer.runtime
         self.queue = self.rt.queue
         tree = getattr(sdf, "tree", None)
@@ -278,7 +370,13 @@ class FramePipeline:
         def buf(nbytes):
             return cl.Buffer(ctx, mf.READ_WRITE, max(int(nbytes), 16))
 
-        self.shader = DeviceShade(self.rt, self.size, colors)
+        nparts = len(self.scene.parts) if self.scene is not None else 0
+        pcols = np.asarray(part_colors, float).reshape(-1, 3)
+        if len(pcols) == 0:
+            raise ValueError("part_colors must hold at least one RGB colour")
+        labels = [organ_color, cut_color, *(pcols[k % len(pcols)] for k in range(max(nparts, 1)))]
+        self.shader = DeviceShade(self.rt, self.size, colors, label_colors=labels,
+                                  outline=outline)
         self.buffers = {"full_depth": buf(4 * n), "weight": buf(4 * n), "mask": buf(4 * n),
                         "position": buf(12 * n), "normal": buf(12 * n),
                         "rgba": self.shader.rgba_buffer}
@@ -453,8 +551,8 @@ class FramePipeline:
         for a in names:
             if a == "position":
                 pd[a] = out[a] + self.origin.astype(np.float32)
-            elif a == "mask":
-                pd[a] = (out["segment"] >= 0).astype(np.uint8)
+            elif a == "mask":  # every hit (a Scene's organ, cut face and parts too)
+                pd[a] = (out["segment"] != -1).astype(np.uint8)
             elif a in ("U", "V"):
                 pd[a] = out["uv"][:, 0 if a == "U" else 1].copy()
             else:

@@ -16,15 +16,19 @@
 #define LOAD3(b, k) ((float3)((b)[3 * (k)], (b)[3 * (k) + 1], (b)[3 * (k) + 2]))
 #define STORE3(b, k, v) { (b)[3 * (k)] = (v).x; (b)[3 * (k) + 1] = (v).y; (b)[3 * (k) + 2] = (v).z; }
 
-/* Pull-push inputs of the background depth: foreground w = 1, g = depth; background w = 0. */
+/* Pull-push inputs of the background depth: every hit (segment != -1: a vessel, or a
+ * Scene's organ, cut face or part, labels <= -2) w = 1, g = depth (kept exactly); misses
+ * w = 0. The mask of S5 (the foreground its parameterization follows) is the vessels only
+ * (segment >= 0): a Scene's other parts are background to the parameterization, with their
+ * true positions and normals (bg_unproject), and never carry the pattern. */
 __kernel void bg_prep(__global const float* depth, __global const int* seg,
                       __global float* g, __global float* w, __global float* mask)
 {
     const int i = get_global_id(0);
-    const int fg = seg[i] >= 0;
-    g[i] = fg ? depth[i] : 0.0f;
-    w[i] = fg ? 1.0f : 0.0f;
-    mask[i] = fg ? 1.0f : 0.0f;
+    const int hit = seg[i] != -1;
+    g[i] = hit ? depth[i] : 0.0f;
+    w[i] = hit ? 1.0f : 0.0f;
+    mask[i] = seg[i] >= 0 ? 1.0f : 0.0f;
 }
 
 /* (x, y) pixel and z-buffer depth -> local position through IVP (row-major inverse VP). */
@@ -37,7 +41,7 @@ __kernel void bg_prep(__global const float* depth, __global const int* seg,
                      IVP.s4 * _nx + IVP.s5 * _ny + IVP.s6 * _nz + IVP.s7,                 \
                      IVP.s8 * _nx + IVP.s9 * _ny + IVP.sa * _nz + IVP.sb) / _w; }
 
-/* Full positions and normals: foreground from the tracer, background unprojected from the
+/* Full positions and normals: hits (segment != -1) from the tracer, misses unprojected from the
  * reconstructed depth, normal = normalize(dp/dx x dp/dy) (central differences of the
  * unprojected positions, one-sided at the border), turned toward the eye. */
 __kernel void bg_unproject(__global const float* full, __global const int* seg,
@@ -47,7 +51,7 @@ __kernel void bg_unproject(__global const float* full, __global const int* seg,
 {
     const int x = get_global_id(0), y = get_global_id(1);
     const int i = x + W * y;
-    if (seg[i] >= 0) {
+    if (seg[i] != -1) {
         STORE3(pos, i, LOAD3(tpos, i));
         STORE3(nrm, i, LOAD3(tnrm, i));
         return;
@@ -82,14 +86,21 @@ __kernel void bg_unproject(__global const float* full, __global const int* seg,
     const float _ap = _dp < 0.0f ? -_dp : _dp, _am = _dm < 0.0f ? -_dm : _dm;              \
     (out) = (has_m && has_p) ? (_ap < _am ? _dp : _dm) : (has_p ? _dp : (has_m ? _dm : 0.0f)); }
 
-/* Shading + pattern, one pixel: Blinn-Phong headlight (shading.shade); on hit rays depth
+/* Shading + pattern, one pixel: Blinn-Phong headlight (shading.shade); on vessel rays depth
  * shadows (contour_dmin < min(m |t - contour_t|, a footprints), CS = (contour width px,
  * m, a px (0: off), strength)) and inner contours (contour_dmin < CS.x footprints, black);
  * silhouette on missed rays with dmin < d_s (pixel footprint at dmin_t), then the pattern
  * ink (patterns.pattern_ink,
  * STYLE 0 grid, 1 stipple, 2 hatch, -1 none) where the pixel is foreground and its edge is
  * selected (WHERE[segment] != 0), composited in black. Output RGBA, row 0 at the bottom.
- * CAM: the tracer's 32 camera coefficients (rays, footprint). COL: RGB per edge (NCOL edges). */
+ * CAM: the tracer's 32 camera coefficients (rays, footprint). COL: RGB per edge (NCOL edges).
+ * A Scene's other parts (segment -2 organ, -3 cut face, -4 - i part i: k = -2 - segment)
+ * take LCOL[k] (NLCOL colours, grey beyond), two-sided Blinn-Phong (|n . d|), and an
+ * outline (colour times OUTLINE) where a 4-neighbour is a vessel or a part of a larger label
+ * (the rim of the cut drawn on the cut face, a tumour's outline on the tumour, a vessel's
+ * on the organ side, so vessel pixels keep their colour and pattern) and where the ray
+ * passed within SIL footprints of another surface before the hit (contour_dmin: the
+ * silhouette of a vessel or a fold of the organ in front). */
 __kernel void shade(__global const int* seg, __global const float* nrm,
                     __global const float* dmin, __global const float* dmin_t,
                     __global const float* CAM, __global const float* COL, const int NCOL,
@@ -98,6 +109,7 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
                     const int W, const int H, const float4 PH, const float SIL,
                     const int STYLE, const float4 PAT, __global const float* tt,
                     __global const float* cmin, __global const float* ctmin, const float4 CS,
+                    __global const float* LCOL, const int NLCOL, const float OUTLINE,
                     __global uchar4* out)
 {
     const int x = get_global_id(0), y = get_global_id(1);
@@ -131,6 +143,29 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
                 c.xyz *= 1.0f - CS.w;
             if (CS.x > 0.0f && cd < CS.x * fp) c.xyz = (float3)(0.0f);  /* inner contours */
         }
+    } else if (s != -1) {
+        const int k = -2 - s;
+        const float3 n = LOAD3(nrm, i);
+        float ndl = DOT3(n, d);
+        ndl = CLAMP01(ndl < 0.0f ? -ndl : ndl);
+        float sp = 1.0f, b = ndl;
+        int e = (int)PH.w;
+        while (e > 0) { if (e & 1) sp *= b; b *= b; e >>= 1; }
+        const float3 base = k < NLCOL ? (float3)(LCOL[3 * k], LCOL[3 * k + 1], LCOL[3 * k + 2])
+                                      : (float3)(0.7f);
+        float3 rgb = base * (PH.x + PH.y * ndl) + PH.z * sp;
+        const int xl = x > 0 ? x - 1 : x, xr = x + 1 < W ? x + 1 : x;
+        const int yd = y > 0 ? y - 1 : y, yu = y + 1 < H ? y + 1 : y;
+        const int sl = seg[xl + W * y], sr = seg[xr + W * y];
+        const int sd = seg[x + W * yd], su = seg[x + W * yu];
+        int edge = sl >= 0 || sr >= 0 || sd >= 0 || su >= 0;
+        edge = edge || (sl < -1 && sl > s) || (sr < -1 && sr > s) ||
+               (sd < -1 && sd > s) || (su < -1 && su > s);
+        const float cd = cmin[i];
+        if (SIL > 0.0f && cd < 1e37f && cd < SIL * (CAM[26] + CAM[27] * ctmin[i])) edge = 1;
+        rgb = edge ? rgb * OUTLINE : rgb;
+        c = (float4)(CLAMP01(rgb.x) * 255.0f, CLAMP01(rgb.y) * 255.0f, CLAMP01(rgb.z) * 255.0f,
+                     255.0f);
     } else if (SIL > 0.0f) {
         const float dm = dmin[i];
         const float wd = SIL * (CAM[26] + CAM[27] * dmin_t[i]);
