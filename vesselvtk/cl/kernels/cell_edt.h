@@ -124,4 +124,27 @@ __kernel void bin_fill(const int n, __global const uint* hitoff, __global const 
         ++kk; v[kk] = q; zb[kk] = s; zb[kk + 1] = VV_BIG;                             \
     }
 
+/* After FH_PASS: write the lower envelope back along the same line (a middle pass: the
+ * squared distance g and the nearest site's idx of each of the N cells). */
+#define FH_WRITE(N, STRIDE, BASE, W2) {                                                \
+    int j = 0;                                                                        \
+    for (int q = 0; q < (N); ++q) {                                                   \
+        float out = VV_BIG; int oid = -1;                                             \
+        if (kk >= 0) {                                                                \
+            while (zb[j + 1] < q) ++j;                                                \
+            const float dq = (float)(q - v[j]);                                       \
+            out = (W2) * dq * dq + f[v[j]];                                           \
+            oid = id[v[j]];                                                           \
+        }                                                                             \
+        g[(BASE) + q * (STRIDE)] = out;                                               \
+        idx[(BASE) + q * (STRIDE)] = oid;                                             \
+    } }
+
+/* The arguments of bin_count after the primitives (float16 records) and their count. */
+#define BIN_COUNT_ARGS                                                                 \
+    __global const int* boxes, __global const uint* hitoff, const int ncx, const int ncy, \
+    const float hx, const float hy, const float hz, const float T, const float RB,    \
+    __global uint* counts, __global uchar* core, __global uint* hitcell,              \
+    __global uint* hitslot, __global float* hitd, __global uint* nhits
+
 #endif /* VV_CELL_EDT_H */

@@ -55,28 +55,18 @@ __kernel void gbuffer_finish(const int w, const int h, __global const float* cam
 
     const float x = 2.0f * ((float)i + 0.5f) / (float)w - 1.0f;
     const float y = 2.0f * ((float)j + 0.5f) / (float)h - 1.0f;
-    const float rx = cam[0] + x * cam[3] + y * cam[6];     /* ray origin, local */
-    const float ry = cam[1] + x * cam[4] + y * cam[7];
-    const float rz = cam[2] + x * cam[5] + y * cam[8];
-    float dx = cam[9] + x * cam[12] + y * cam[15];
-    float dy = cam[10] + x * cam[13] + y * cam[16];
-    float dz = cam[11] + x * cam[14] + y * cam[17];
-    const float in = 1.0f / VV_SQRT1(dx * dx + dy * dy + dz * dz);
-    dx *= in; dy *= in; dz *= in;
+    VV_CAMERA_RAY(float, VV_SQRT1, cam, x, y, rx, ry, rz, dx, dy, dz)   /* local */
 
-    const float dm = dmin_in[k], tm = dmin_t_in[k];
-    const int ok = dm < big;
-    dmin[k] = ok ? dm : inf;
-    dmin_t[k] = ok ? tm : inf;
-    dmin_p[3 * k] = ok ? (POS_T)(rx + tm * dx) + ox : nan;
-    dmin_p[3 * k + 1] = ok ? (POS_T)(ry + tm * dy) + oy : nan;
-    dmin_p[3 * k + 2] = ok ? (POS_T)(rz + tm * dz) + oz : nan;
-
-    const float cd = cdmin_in[k], tc = ct_in[k];
-    const int okc = cd < big;
-    cdmin[k] = okc ? cd : inf;
-    ct[k] = okc ? tc : inf;
-    cp[3 * k] = okc ? (POS_T)(rx + tc * dx) + ox : nan;
-    cp[3 * k + 1] = okc ? (POS_T)(ry + tc * dy) + oy : nan;
-    cp[3 * k + 2] = okc ? (POS_T)(rz + tc * dz) + oz : nan;
+    /* a closest approach (distance D_IN at T_IN along the ray), or none recorded */
+#define CLOSEST(D_IN, T_IN, D, TT, P) {                                                   \
+    const float _d = (D_IN)[k], _t = (T_IN)[k];                                           \
+    const int _ok = _d < big;                                                             \
+    (D)[k] = _ok ? _d : inf;                                                              \
+    (TT)[k] = _ok ? _t : inf;                                                             \
+    (P)[3 * k] = _ok ? (POS_T)(rx + _t * dx) + ox : nan;                                  \
+    (P)[3 * k + 1] = _ok ? (POS_T)(ry + _t * dy) + oy : nan;                              \
+    (P)[3 * k + 2] = _ok ? (POS_T)(rz + _t * dz) + oz : nan; }
+    CLOSEST(dmin_in, dmin_t_in, dmin, dmin_t, dmin_p)
+    CLOSEST(cdmin_in, ct_in, cdmin, ct, cp)
+#undef CLOSEST
 }

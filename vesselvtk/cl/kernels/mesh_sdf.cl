@@ -96,24 +96,19 @@ float tri_sign(__global const float16* tri, __global const float* pn, const int 
         float best = VV_BIG, wx = 0.0f, wy = 0.0f, wz = 0.0f;
         int feat = 0;
         float t, ux, uy, uz, e;
-        t = (R0.s3 * ax + R0.s4 * ay + R0.s5 * az) * R1.s9;
-        t = t < 0.0f ? 0.0f : (t > 1.0f ? 1.0f : t);
-        ux = ax - R0.s3 * t; uy = ay - R0.s4 * t; uz = az - R0.s5 * t;
-        e = ux * ux + uy * uy + uz * uz;
-        if (e < best) { best = e; wx = ux; wy = uy; wz = uz;
-                        feat = t <= 0.0f ? 4 : (t >= 1.0f ? 5 : 1); }
-        t = (R1.s0 * bx + R1.s1 * by + R1.s2 * bz) * R1.sa;
-        t = t < 0.0f ? 0.0f : (t > 1.0f ? 1.0f : t);
-        ux = bx - R1.s0 * t; uy = by - R1.s1 * t; uz = bz - R1.s2 * t;
-        e = ux * ux + uy * uy + uz * uz;
-        if (e < best) { best = e; wx = ux; wy = uy; wz = uz;
-                        feat = t <= 0.0f ? 5 : (t >= 1.0f ? 6 : 2); }
-        t = (R0.s6 * cx + R0.s7 * cy + R0.s8 * cz) * R1.sb;
-        t = t < 0.0f ? 0.0f : (t > 1.0f ? 1.0f : t);
-        ux = cx - R0.s6 * t; uy = cy - R0.s7 * t; uz = cz - R0.s8 * t;
-        e = ux * ux + uy * uy + uz * uz;
-        if (e < best) { best = e; wx = ux; wy = uy; wz = uz;
-                        feat = t <= 0.0f ? 6 : (t >= 1.0f ? 4 : 3); }
+        /* edge from vertex P (p = q - P) along E (inverse squared length IL): features
+         * EDGE, or the vertices V0 (t = 0) / V1 (t = 1) */
+#define TRI_EDGE(px, py, pz, ex, ey, ez, IL, V0, V1, EDGE) {                              \
+        t = ((ex) * (px) + (ey) * (py) + (ez) * (pz)) * (IL);                             \
+        t = t < 0.0f ? 0.0f : (t > 1.0f ? 1.0f : t);                                      \
+        ux = (px) - (ex) * t; uy = (py) - (ey) * t; uz = (pz) - (ez) * t;                 \
+        e = ux * ux + uy * uy + uz * uz;                                                  \
+        if (e < best) { best = e; wx = ux; wy = uy; wz = uz;                              \
+                        feat = t <= 0.0f ? (V0) : (t >= 1.0f ? (V1) : (EDGE)); } }
+        TRI_EDGE(ax, ay, az, R0.s3, R0.s4, R0.s5, R1.s9, 4, 5, 1)
+        TRI_EDGE(bx, by, bz, R1.s0, R1.s1, R1.s2, R1.sa, 5, 6, 2)
+        TRI_EDGE(cx, cy, cz, R0.s6, R0.s7, R0.s8, R1.sb, 6, 4, 3)
+#undef TRI_EDGE
         s = wx * N[3 * feat] + wy * N[3 * feat + 1] + wz * N[3 * feat + 2];
     }
     return s >= 0.0f ? 1.0f : -1.0f;
@@ -123,14 +118,7 @@ float tri_sign(__global const float16* tri, __global const float* pn, const int 
  * whose centres lie within T of its bounding box, 16 at a time (a 4 x 4 block of cells in
  * x, y as float16 lanes); a hit (d <= T) takes a slot in its cell by an atomic increment
  * and is recorded as (cell, slot, d); d <= RB marks the cell core. */
-__kernel void bin_count(__global const float16* tri, const int ntri,
-                        __global const int* boxes, __global const uint* hitoff,
-                        const int ncx, const int ncy,
-                        const float hx, const float hy, const float hz,
-                        const float T, const float RB,
-                        __global uint* counts, __global uchar* core,
-                        __global uint* hitcell, __global uint* hitslot,
-                        __global float* hitd, __global uint* nhits)
+__kernel void bin_count(__global const float16* tri, const int ntri, BIN_COUNT_ARGS)
 {
     const int i = get_global_id(0);
     if (i >= ntri) return;
@@ -191,18 +179,7 @@ __kernel void edt_y(__global float* g, __global int* idx, __global char* sgn,
     SIGN_FILL(ncy, ncx, base)
     const float w2 = wy * wy;
     FH_PASS(ncy, ncx, base, w2)
-    int j = 0;
-    for (int q = 0; q < ncy; ++q) {
-        float out = VV_BIG; int oid = -1;
-        if (kk >= 0) {
-            while (zb[j + 1] < q) ++j;
-            const float dq = (float)(q - v[j]);
-            out = w2 * dq * dq + f[v[j]];
-            oid = id[v[j]];
-        }
-        g[base + q * ncx] = out;
-        idx[base + q * ncx] = oid;
-    }
+    FH_WRITE(ncy, ncx, base, w2)
 }
 
 /* EDT pass 3 along z, the last sign fill (cells still unknown take `sign0`), and per

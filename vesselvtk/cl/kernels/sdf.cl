@@ -29,14 +29,7 @@
  * its cell with an atomic increment and is recorded as (cell, slot, d) in the segment's
  * part of the hit arrays (capacity: the box size), so the fill needs no second evaluation.
  * A hit with d <= RB marks the cell as core. */
-__kernel void bin_count(__global const float16* segs, const int nseg,
-                        __global const int* boxes, __global const uint* hitoff,
-                        const int ncx, const int ncy,
-                        const float hx, const float hy, const float hz,
-                        const float T, const float RB,
-                        __global uint* counts, __global uchar* core,
-                        __global uint* hitcell, __global uint* hitslot,
-                        __global float* hitd, __global uint* nhits)
+__kernel void bin_count(__global const float16* segs, const int nseg, BIN_COUNT_ARGS)
 {
     const int i = get_global_id(0);
     if (i >= nseg) return;
@@ -81,18 +74,7 @@ __kernel void edt_y(__global float* g, __global int* idx,
     const int base = CELL_IDX(cx, 0, cz);
     const float w2 = wy * wy;
     FH_PASS(ncy, ncx, base, w2)
-    int j = 0;
-    for (int q = 0; q < ncy; ++q) {
-        float out = VV_BIG; int oid = -1;
-        if (kk >= 0) {
-            while (zb[j + 1] < q) ++j;
-            const float dq = (float)(q - v[j]);
-            out = w2 * dq * dq + f[v[j]];
-            oid = id[v[j]];
-        }
-        g[base + q * ncx] = out;
-        idx[base + q * ncx] = oid;
-    }
+    FH_WRITE(ncy, ncx, base, w2)
 }
 
 /* EDT pass 3 along z, then per cell: G (lower-bound offset) and, for an empty cell, the

@@ -177,14 +177,8 @@
 #define CAMERA_RAY(I, J, OX, OY, OZ, DX_, DY_, DZ_) do {                                  \
     const float cr_x = 2.0f * ((float)(I) + 0.5f) * iw - 1.0f;                            \
     const float cr_y = 2.0f * ((float)(J) + 0.5f) * ih - 1.0f;                            \
-    OX = cam[0] + cr_x * cam[3] + cr_y * cam[6];                                          \
-    OY = cam[1] + cr_x * cam[4] + cr_y * cam[7];                                          \
-    OZ = cam[2] + cr_x * cam[5] + cr_y * cam[8];                                          \
-    float cr_dx = cam[9] + cr_x * cam[12] + cr_y * cam[15];                               \
-    float cr_dy = cam[10] + cr_x * cam[13] + cr_y * cam[16];                              \
-    float cr_dz = cam[11] + cr_x * cam[14] + cr_y * cam[17];                              \
-    const float cr_in = 1.0f / VV_SQRT1(cr_dx * cr_dx + cr_dy * cr_dy + cr_dz * cr_dz);   \
-    DX_ = cr_dx * cr_in; DY_ = cr_dy * cr_in; DZ_ = cr_dz * cr_in;                        \
+    VV_CAMERA_RAY(float, VV_SQRT1, cam, cr_x, cr_y, cr_ox, cr_oy, cr_oz, cr_dx, cr_dy, cr_dz) \
+    OX = cr_ox; OY = cr_oy; OZ = cr_oz; DX_ = cr_dx; DY_ = cr_dy; DZ_ = cr_dz;            \
 } while (0)
 
 /* One slab of the ray-box test: clip [T0, T1] by O + t D in [0, B] along one axis. */
@@ -415,16 +409,7 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
                                  2.f, 2.f, 2.f, 2.f, 3.f, 3.f, 3.f, 3.f);
     const float16 X = 2.0f * (LI + ((float)i0 + 0.5f)) * iw - 1.0f;
     const float16 Y = 2.0f * (LJ + ((float)j0 + 0.5f)) * ih - 1.0f;
-    const float16 OX = cam[0] + X * cam[3] + Y * cam[6];
-    const float16 OY = cam[1] + X * cam[4] + Y * cam[7];
-    const float16 OZ = cam[2] + X * cam[5] + Y * cam[8];
-    float16 DX = cam[9] + X * cam[12] + Y * cam[15];
-    float16 DY = cam[10] + X * cam[13] + Y * cam[16];
-    float16 DZ = cam[11] + X * cam[14] + Y * cam[17];
-    {
-        const float16 in = 1.0f / VV_SQRT16(DX * DX + DY * DY + DZ * DZ);
-        DX *= in; DY *= in; DZ *= in;
-    }
+    VV_CAMERA_RAY(float16, VV_SQRT16, cam, X, Y, OX, OY, OZ, DX, DY, DZ)
     /* ray-box entry and exit, per lane (directions never exactly 0 after the tiny nudge) */
     float16 T0 = (float16)(0.0f), T1 = (float16)(VV_BIG);
 #define SLAB(O, D, B) {                                                                   \

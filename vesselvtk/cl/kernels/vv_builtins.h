@@ -9,6 +9,7 @@
  *   VV_FLOOR1(x), VV_CEIL1(x)  floor and ceiling of a float
  *   VV_CVT_I16(v), VV_CVT_F16(v)  lane-wise conversions float16 <-> int16 (truncating)
  *   VV_ATOMIC_INC(p), VV_ATOMIC_DEC(p)  relaxed atomic increment / decrement of a global uint
+ *   VV_CAMERA_RAY(...)  a pixel's ray from the 18 camera coefficients (render.trace)
  */
 #ifndef VV_BUILTINS_H
 #define VV_BUILTINS_H
@@ -37,5 +38,19 @@
 #define VV_ATOMIC_INC(p) atomic_inc(p)
 #define VV_ATOMIC_DEC(p) atomic_dec(p)
 #endif
+
+/* The ray of normalised device coordinates (X, Y) in [-1, 1] from the camera coefficients
+ * ``cam`` of vesselvtk.camera.camera_coefficients (origin on the near plane cam[0..8],
+ * direction cam[9..17], both affine in X, Y; local coordinates): origin (OX, OY, OZ) and
+ * unit direction (DX, DY, DZ), of type T (float or float16) with its square root SQRT. */
+#define VV_CAMERA_RAY(T, SQRT, cam, X, Y, OX, OY, OZ, DX, DY, DZ)                        \
+    const T OX = (cam)[0] + (X) * (cam)[3] + (Y) * (cam)[6];                             \
+    const T OY = (cam)[1] + (X) * (cam)[4] + (Y) * (cam)[7];                             \
+    const T OZ = (cam)[2] + (X) * (cam)[5] + (Y) * (cam)[8];                             \
+    T DX = (cam)[9] + (X) * (cam)[12] + (Y) * (cam)[15];                                 \
+    T DY = (cam)[10] + (X) * (cam)[13] + (Y) * (cam)[16];                                \
+    T DZ = (cam)[11] + (X) * (cam)[14] + (Y) * (cam)[17];                                \
+    { const T _in = 1.0f / SQRT(DX * DX + DY * DY + DZ * DZ);                            \
+      DX *= _in; DY *= _in; DZ *= _in; }
 
 #endif /* VV_BUILTINS_H */
