@@ -115,8 +115,9 @@ class Camera:
             size=(int(size[0]), int(size[1])),
         )
 
-    def to_vtk(self):
-        """A new ``vtkCamera`` with these settings.
+    def to_vtk(self, camera=None, *, clipping=True):
+        """These settings on a ``vtkCamera``: ``camera`` (e.g. a renderer's active camera),
+        or a new one; ``clipping=False`` leaves its clipping range to VTK.
 
         Examples
         --------
@@ -124,17 +125,18 @@ class Camera:
         >>> Camera(position=(0, 0, 5), focal_point=(0, 0, 0)).to_vtk().GetDistance()
         5.0
         """
-        from vtkmodules.vtkRenderingCore import vtkCamera
-
-        cam = vtkCamera()
-        cam.SetPosition(*self.position)
-        cam.SetFocalPoint(*self.focal_point)
-        cam.SetViewUp(*self.view_up)
-        cam.SetViewAngle(self.view_angle)
-        cam.SetParallelProjection(self.parallel_projection)
-        cam.SetParallelScale(self.parallel_scale)
-        cam.SetClippingRange(*self.clipping_range)
-        return cam
+        if camera is None:
+            from vtkmodules.vtkRenderingCore import vtkCamera
+            camera = vtkCamera()
+        camera.SetPosition(*self.position)
+        camera.SetFocalPoint(*self.focal_point)
+        camera.SetViewUp(*self.view_up)
+        camera.SetViewAngle(self.view_angle)
+        camera.SetParallelProjection(self.parallel_projection)
+        camera.SetParallelScale(self.parallel_scale)
+        if clipping:
+            camera.SetClippingRange(*self.clipping_range)
+        return camera
 
     # -- matrices ---------------------------------------------------------------------------
     @property

@@ -540,13 +540,7 @@ class LinkedViews:
             camera = default_camera(self._bounds, (w, h), elevation=20.0)
         elif not isinstance(camera, Camera):
             camera = Camera.from_vtk(camera, (w, h))
-        vc = self._ren3d.GetActiveCamera()
-        vc.SetPosition(*camera.position)
-        vc.SetFocalPoint(*camera.focal_point)
-        vc.SetViewUp(*camera.view_up)
-        vc.SetViewAngle(camera.view_angle)
-        vc.SetParallelProjection(camera.parallel_projection)
-        vc.SetParallelScale(camera.parallel_scale)
+        camera.to_vtk(self._ren3d.GetActiveCamera(), clipping=False)
         self._ren3d.camera_set = True
         self._initial_camera = camera
 

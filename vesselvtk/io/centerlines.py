@@ -335,11 +335,22 @@ def _merge_line(graph, node_of, cell, line_no, points, radii, tolerance, eps):
                 graph.add_edge(a, b)
         return
     prev = _attach(prefix[-1], points[cell[k]], pos) if k > 0 else -1
+    prev = _add_run(graph, node_of, cell, k, s, prev, line_no, points, eps)
+    if s < m:
+        graph.add_edge(prev, _attach(suffix[-1], points[cell[s - 1]], pos))
+
+
+def _add_run(graph, node_of, cell, k, s, prev, line_no, points, eps):
+    """Chain the points ``cell[k:s]`` of line ``line_no`` after node ``prev`` (-1: none):
+    a point id seen before is its node again, a point within ``eps`` of the one before it
+    (``eps=None``: never) is a consecutive exact copy of it, any other a new node. Returns
+    the last node."""
     for i in range(k, s):
         p = cell[i]
         if node_of[p] >= 0:      # the same point id again within this line
             node = node_of[p]
-        elif i > k and np.linalg.norm(points[p] - points[cell[i - 1]]) <= eps:
+        elif eps is not None and i > k and \
+                np.linalg.norm(points[p] - points[cell[i - 1]]) <= eps:
             node = prev          # consecutive exact copy
         else:
             node = graph.add_node(p, line_no)
@@ -347,8 +358,7 @@ def _merge_line(graph, node_of, cell, line_no, points, radii, tolerance, eps):
         if prev >= 0:
             graph.add_edge(prev, node)
         prev = node
-    if s < m:
-        graph.add_edge(prev, _attach(suffix[-1], points[cell[s - 1]], pos))
+    return prev
 
 
 def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=None,
@@ -460,19 +470,9 @@ def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=N
                 graph.add_edge(match[s - 1], match[s])
             s -= 1
         prev = match[k - 1] if k > 0 else -1
-        for i in range(k, s):
-            p = cell[i]
-            if node_of[p] >= 0:      # the same point id again within this line
-                node = node_of[p]
-            elif by_position and i > 0 and prev >= 0 and graph.line[prev] == line_no and \
-                    np.linalg.norm(points[p] - points[cell[i - 1]]) <= eps:
-                node = prev          # consecutive exact copy
-            else:
-                node = graph.add_node(p, line_no)
-            node_of[p] = node
-            if prev >= 0:
-                graph.add_edge(prev, node)
-            prev = node
+        # (a soup's first line has no shared ids: k = 0, and its exact copies merge)
+        prev = _add_run(graph, node_of, cell, k, s, prev, line_no, points,
+                        eps if by_position else None)
         if s < m and prev >= 0:
             graph.add_edge(prev, match[s])
 

@@ -95,7 +95,7 @@ def parse(lines, *, source=None):
         try:
             xyzr = [float(c) for c in cols[2:6]]
         except ValueError:
-            bad = next(c for c in cols[2:6] if not _is_float(c))
+            bad = next(c for c in cols[2:6] if not is_float(c))
             raise TreeError(f"malformed SWC line: {bad!r} is not a number",
                             nodes=[node], path=source, line=lineno) from None
         ids.append(node)
@@ -114,7 +114,15 @@ def parse(lines, *, source=None):
     }
 
 
-def _is_float(text):
+def is_float(text) -> bool:
+    """Whether ``float(text)`` succeeds (the readers name the first bad number).
+
+    Examples
+    --------
+    >>> from vesselvtk.io.swc import is_float
+    >>> is_float("1e-3"), is_float("x")
+    (True, False)
+    """
     try:
         float(text)
     except ValueError:

@@ -50,6 +50,7 @@ import os
 import numpy as np
 
 from ..errors import TreeError
+from .swc import is_float
 
 __all__ = ["read", "parse"]
 
@@ -176,7 +177,7 @@ def _read_points(obj, lines, i, source, lineno):
         try:
             rows.append([float(v) for v in values])
         except ValueError:
-            bad = next(v for v in values if not _is_float(v))
+            bad = next(v for v in values if not is_float(v))
             raise TreeError(f"point row value {bad!r} is not a number", path=source,
                             line=i) from None
         row_lines.append(i)
@@ -190,13 +191,6 @@ def _read_points(obj, lines, i, source, lineno):
     obj["ndims"] = ndims
     return i
 
-
-def _is_float(text):
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def _ndims(obj):
