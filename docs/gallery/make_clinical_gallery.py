@@ -10,7 +10,9 @@ tumour coloured by the nearest vessel's radius. Fig. 11 right
 (``clinical_fig11_carve.png``): :class:`vesselvtk.Scene` of the tree, the liver (a mesh SDF
 on the vessels' grid) carved by a ball around the largest tumour, and the tumour, traced
 directly (kernels/scene.cl): the liver a solid, the vessels exposed inside the cut, the
-cut face darker.
+cut face darker. ``clinical_fig11_frame.png``: the same Scene through
+:class:`vesselvtk.render.frame.FramePipeline` (S3 the scene's device trace, then S4, S5 and
+the device shading), the vessels within 15 mm of the tumour stippled.
 
 Traces the shipped 1000-edge liver sample through the device frame pipeline (S3-S5) with
 the camera framing a 90 mm box around the largest sample tumour; edges whose vessel wall is
@@ -105,9 +107,18 @@ rgba11 = carved.render(cam11, (700, 700), colors=layout_colors)
 right = folder / "clinical_fig11_carve.png"
 matplotlib.image.imsave(right, rgba11)
 print(f"wrote {right}: traced in {carved.kernel_ms:.0f} ms (kernel)")
+
+# -- Fig. 11 right through the frame pipeline: the same Scene, S3-S5 on the device ---------
+near = np.asarray(risk["at_risk"], bool)
+fp11 = FramePipeline(carved, size=(700, 700), pattern="stipple", pattern_where=near,
+                     colors=layout_colors, silhouette=1.5)
+fp11.render(cam11, arrays=FramePipeline.VIEW_ARRAYS)
+frame11 = folder / "clinical_fig11_frame.png"
+matplotlib.image.imsave(frame11, fp11.rgba())
+print(f"wrote {frame11}: FramePipeline(Scene) frame {fp11.timings['frame']:.0f} ms "
+      f"(S3 {fp11.timings['S3 trace']:.0f} ms), stipple on {int(near.sum())} edges")
 if fig11_only:
     raise SystemExit(0)
-near = np.asarray(risk["at_risk"], bool)
 fp = FramePipeline(sdf, size=size, pattern="stipple", pattern_where=near,
                    colors=edge_colors(tree, "layout"), silhouette=1.5,
                    period=screen_period(cam, tree, min_pixels=7.0))
