@@ -21,40 +21,7 @@ import argparse
 import json
 import os
 import shutil
-import socket
-import subprocess
 import sys
-import time
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def start_server(size, resolution, file=None, timeout=300):
-    port = _free_port()
-    args = ["serve", "--port", str(port), "--size", str(size), "--resolution", str(resolution)]
-    if file:
-        args.insert(1, file)
-    code = f"import sys; from vesselvtk.cli.main import main; sys.exit(main({args!r}))"
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True,
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    url = f"http://127.0.0.1:{port}/"
-    t0 = time.monotonic()
-    for line in proc.stdout:
-        if url in line:
-            break
-        if time.monotonic() - t0 > timeout:
-            break
-    if proc.poll() is not None:
-        raise RuntimeError("vesselvtk serve did not start")
-    import threading
-
-    threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
-    return proc, url, time.monotonic() - t0
 
 
 def percentile(v, q):
@@ -76,45 +43,41 @@ def main(argv=None):
         sys.exit("no chromium on PATH (apt-get install chromium)")
     from playwright.sync_api import sync_playwright
 
-    proc, url, startup = start_server(args.size, args.resolution, args.file)
-    try:
-        with sync_playwright() as p:
-            b = p.chromium.launch(executable_path=chromium, headless=True,
-                                  args=["--no-sandbox", "--disable-gpu"])
-            page = b.new_page(viewport={"width": 2 * args.size + 400,
-                                        "height": args.size + 200})
-            page.set_default_timeout(120_000)
-            page.goto(url)
-            page.wait_for_function("Number(document.getElementById('view3d').dataset.frames)"
-                                   " >= 1 && window.vv.state !== null")
-            box = page.locator("#view3d").bounding_box()
-            cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-            page.mouse.move(cx, cy)
-            page.mouse.down()
-            server_ms, trace_ms, encode_ms = [], [], []
-            x = cx
-            for k in range(args.events + 1):  # the first one warms up
-                n = page.evaluate("window.vv.latencies.length")
-                x += 4 if (k // 10) % 2 == 0 else -4
-                page.mouse.move(x, cy)
-                page.wait_for_function(f"window.vv.latencies.length > {n} && "
-                                       "window.vv.sent.size === 0")
-                page.wait_for_function(f"window.vv.state && window.vv.lastStateSeq >= "
-                                       f"window.vv.seq")
-                t = page.evaluate("window.vv.timings")
-                if k:
-                    server_ms.append(t.get("render", 0.0) + t.get("encode", 0.0))
-                    trace_ms.append(t.get("lv_trace", 0.0))
-                    encode_ms.append(t.get("encode", 0.0))
-            page.mouse.up()
-            lat = page.evaluate("window.vv.latencies")[1:]
-            b.close()
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+    from vesselvtk.app.launch import serve_subprocess
+
+    with serve_subprocess(["--size", args.size, "--resolution", args.resolution],
+                          file=args.file, timeout=300) as served, sync_playwright() as p:
+        url, startup = served.url, served.started_s
+        b = p.chromium.launch(executable_path=chromium, headless=True,
+                              args=["--no-sandbox", "--disable-gpu"])
+        page = b.new_page(viewport={"width": 2 * args.size + 400,
+                                    "height": args.size + 200})
+        page.set_default_timeout(120_000)
+        page.goto(url)
+        page.wait_for_function("Number(document.getElementById('view3d').dataset.frames)"
+                               " >= 1 && window.vv.state !== null")
+        box = page.locator("#view3d").bounding_box()
+        cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        page.mouse.move(cx, cy)
+        page.mouse.down()
+        server_ms, trace_ms, encode_ms = [], [], []
+        x = cx
+        for k in range(args.events + 1):  # the first one warms up
+            n = page.evaluate("window.vv.latencies.length")
+            x += 4 if (k // 10) % 2 == 0 else -4
+            page.mouse.move(x, cy)
+            page.wait_for_function(f"window.vv.latencies.length > {n} && "
+                                   "window.vv.sent.size === 0")
+            page.wait_for_function(f"window.vv.state && window.vv.lastStateSeq >= "
+                                   f"window.vv.seq")
+            t = page.evaluate("window.vv.timings")
+            if k:
+                server_ms.append(t.get("render", 0.0) + t.get("encode", 0.0))
+                trace_ms.append(t.get("lv_trace", 0.0))
+                encode_ms.append(t.get("encode", 0.0))
+        page.mouse.up()
+        lat = page.evaluate("window.vv.latencies")[1:]
+        b.close()
     med = percentile(lat, 50)
     srv = percentile(server_ms, 50)
     res = {"size": args.size, "events": len(lat), "cores": os.cpu_count(),

@@ -13,8 +13,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import socket
-import subprocess
 import sys
 import time
 import urllib.request
@@ -73,12 +71,6 @@ def test_cli_serve_usage_errors(tmp_path, capsys):
 
 
 # -- the server and the browser ------------------------------------------------------------
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def server():
     pytest.importorskip("PIL")
@@ -86,41 +78,13 @@ def server():
         import aiohttp  # noqa: F401
     except ImportError:
         _need(False, "aiohttp is not installed (pip install 'vesselvtk[app]')")
-    port = _free_port()
-    code = ("import sys; from vesselvtk.cli.main import main; "
-            f"sys.exit(main(['serve', '--host', '127.0.0.1', '--port', '{port}', "
-            "'--size', '256', '--resolution', '64']))")
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=env)
-    url = f"http://127.0.0.1:{port}/"
-    lines = []
-    deadline = time.monotonic() + 180
-    try:
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if url in line:
-                break
-        else:
-            pass
-        if proc.poll() is not None or not any(url in ln for ln in lines):
-            pytest.fail("vesselvtk serve did not start:\n" + "".join(lines[-30:]))
-        # drain the server's output so its pipe never fills
-        import threading
+    from vesselvtk.app.launch import serve_subprocess
 
-        threading.Thread(target=lambda: [lines.append(ln) for ln in proc.stdout],
-                         daemon=True).start()
-        yield {"url": url, "port": port, "proc": proc, "log": lines}
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=15)
+    try:
+        with serve_subprocess(["--size", "256", "--resolution", "64"]) as srv:
+            yield {"url": srv.url, "port": srv.port, "proc": srv.proc, "log": srv.log}
+    except RuntimeError as e:
+        pytest.fail(str(e))
 
 
 @pytest.fixture(scope="module")

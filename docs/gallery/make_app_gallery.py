@@ -16,10 +16,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import socket
-import subprocess
 import sys
-import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -28,31 +25,16 @@ HERE = Path(__file__).resolve().parent
 SIZE = 448
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def main():
     from playwright.sync_api import sync_playwright
 
     chromium = os.environ.get("VESSELVTK_CHROMIUM") or shutil.which("chromium")
     if chromium is None:
         sys.exit("no chromium on PATH (apt-get install chromium)")
-    port = _free_port()
-    args = ["serve", "--port", str(port), "--size", str(SIZE)]
-    code = f"import sys; from vesselvtk.cli.main import main; sys.exit(main({args!r}))"
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True,
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    url = f"http://127.0.0.1:{port}/"
-    try:
-        t0 = time.monotonic()
-        for line in proc.stdout:
-            if url in line or time.monotonic() - t0 > 300:
-                break
-        threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
+    from vesselvtk.app.launch import serve_subprocess
+
+    with serve_subprocess(["--size", SIZE], timeout=300) as served:
+        url = served.url
         with urllib.request.urlopen(url + "api/edges?limit=40", timeout=120) as r:
             rows = json.loads(r.read())["edges"]
         with sync_playwright() as p:
@@ -88,12 +70,6 @@ def main():
             print("wrote", HERE / "app_page.png", "and", HERE / "app_selection.png",
                   "URL:", page.url)
             b.close()
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
 
 
 if __name__ == "__main__":
