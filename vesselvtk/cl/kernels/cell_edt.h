@@ -140,6 +140,41 @@ __kernel void bin_fill(const int n, __global const uint* hitoff, __global const 
         idx[(BASE) + q * (STRIDE)] = oid;                                             \
     } }
 
+/* The last pass along z (after FH_PASS of column (cx, cy)): per cell q the nearest core
+ * cell's index ``near`` (-1: none) and centre distance ``D``, and the lower bound
+ * G = max(T, min(D - RB, Bd)) (Bd: the distance to the grid's boundary when ``outside``:
+ * the surface may lie beyond it), stored in cellG; BODY runs after, per cell c. */
+#define EDT_Z_CELLS(BODY) {                                                            \
+    float bdxy = VV_BIG;                                                              \
+    if (outside) {                                                                    \
+        const float ax = 4.0f * hx * (cx < ncx - 1 - cx ? cx : ncx - 1 - cx) + 2.0f * hx; \
+        const float ay = 4.0f * hy * (cy < ncy - 1 - cy ? cy : ncy - 1 - cy) + 2.0f * hy; \
+        bdxy = ax < ay ? ax : ay;                                                     \
+    }                                                                                 \
+    int j = 0;                                                                        \
+    for (int q = 0; q < ncz; ++q) {                                                   \
+        const int c = base + q * stride;                                              \
+        int near = -1;                                                                \
+        if (kk >= 0) { while (zb[j + 1] < q) ++j; near = id[v[j]]; }                  \
+        float D = VV_BIG;                                                             \
+        int nx_ = 0, ny_ = 0, nz_ = 0;                                                \
+        if (near >= 0) {                                                              \
+            nx_ = near & 1023; ny_ = (near >> 10) & 1023; nz_ = near >> 20;           \
+            const float dx = (float)(nx_ - cx) * 4.0f * hx;                           \
+            const float dy = (float)(ny_ - cy) * 4.0f * hy;                           \
+            const float dz = (float)(nz_ - q) * 4.0f * hz;                            \
+            D = VV_SQRT1(dx * dx + dy * dy + dz * dz);                                \
+        }                                                                             \
+        float L = D - RB;                                                             \
+        if (outside) {                                                                \
+            const float az = 4.0f * hz * (q < ncz - 1 - q ? q : ncz - 1 - q) + 2.0f * hz; \
+            const float bd = bdxy < az ? bdxy : az;                                   \
+            L = L < bd ? L : bd;                                                      \
+        }                                                                             \
+        cellG[c] = L > T ? L : T;                                                     \
+        BODY                                                                          \
+    } }
+
 /* The arguments of bin_count after the primitives (float16 records) and their count. */
 #define BIN_COUNT_ARGS                                                                 \
     __global const int* boxes, __global const uint* hitoff, const int ncx, const int ncy, \

@@ -197,33 +197,7 @@ __kernel void edt_z(__global const float* g, __global const int* idx, __global c
     SIGN_FILL(ncz, stride, base)
     const float w2 = wz * wz;
     FH_PASS(ncz, stride, base, w2)
-    float bdxy = VV_BIG;
-    if (outside) {
-        const float ax = 4.0f * hx * (cx < ncx - 1 - cx ? cx : ncx - 1 - cx) + 2.0f * hx;
-        const float ay = 4.0f * hy * (cy < ncy - 1 - cy ? cy : ncy - 1 - cy) + 2.0f * hy;
-        bdxy = ax < ay ? ax : ay;
-    }
-    int j = 0;
-    for (int q = 0; q < ncz; ++q) {
-        const int c = base + q * stride;
-        if (!sgn[c]) sgn[c] = (char)sign0;
-        int near = -1;
-        if (kk >= 0) { while (zb[j + 1] < q) ++j; near = id[v[j]]; }
-        float D = VV_BIG;
-        if (near >= 0) {
-            const int nx_ = near & 1023, ny_ = (near >> 10) & 1023, nz_ = near >> 20;
-            const float dx = (float)(nx_ - cx) * 4.0f * hx, dy = (float)(ny_ - cy) * 4.0f * hy;
-            const float dz = (float)(nz_ - q) * 4.0f * hz;
-            D = VV_SQRT1(dx * dx + dy * dy + dz * dz);
-        }
-        float L = D - RB;
-        if (outside) {
-            const float az = 4.0f * hz * (q < ncz - 1 - q ? q : ncz - 1 - q) + 2.0f * hz;
-            const float bd = bdxy < az ? bdxy : az;
-            L = L < bd ? L : bd;
-        }
-        cellG[c] = L > T ? L : T;
-    }
+    EDT_Z_CELLS(if (!sgn[c]) sgn[c] = (char)sign0;)
 }
 
 /* Refine: one work-item = one cell's 4 x 4 voxel tile (x, y) at one z, the 16 lanes of a

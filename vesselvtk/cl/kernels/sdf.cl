@@ -92,35 +92,9 @@ __kernel void edt_z(__global const float* g, __global const int* idx,
     const int stride = ncx * ncy;
     const float w2 = wz * wz;
     FH_PASS(ncz, stride, base, w2)
-    float bdxy = VV_BIG;
-    if (outside) {
-        const float ax = 4.0f * hx * (cx < ncx - 1 - cx ? cx : ncx - 1 - cx) + 2.0f * hx;
-        const float ay = 4.0f * hy * (cy < ncy - 1 - cy ? cy : ncy - 1 - cy) + 2.0f * hy;
-        bdxy = ax < ay ? ax : ay;
-    }
-    int j = 0;
-    for (int q = 0; q < ncz; ++q) {
-        const int c = base + q * stride;
-        int near = -1;
-        if (kk >= 0) { while (zb[j + 1] < q) ++j; near = id[v[j]]; }
-        float D = VV_BIG;
-        int nearc = -1;
-        if (near >= 0) {
-            const int nx_ = near & 1023, ny_ = (near >> 10) & 1023, nz_ = near >> 20;
-            nearc = CELL_IDX(nx_, ny_, nz_);
-            const float dx = (float)(nx_ - cx) * 4.0f * hx, dy = (float)(ny_ - cy) * 4.0f * hy;
-            const float dz = (float)(nz_ - q) * 4.0f * hz;
-            D = VV_SQRT1(dx * dx + dy * dy + dz * dz);
-        }
-        float L = D - RB;
-        if (outside) {
-            const float az = 4.0f * hz * (q < ncz - 1 - q ? q : ncz - 1 - q) + 2.0f * hz;
-            const float bd = bdxy < az ? bdxy : az;
-            L = L < bd ? L : bd;
-        }
-        cellG[c] = L > T ? L : T;
-        if (offsets[c] == offsets[c + 1]) cellseg[c] = nearc >= 0 ? cellseg[nearc] : -1;
-    }
+    EDT_Z_CELLS(
+        if (offsets[c] == offsets[c + 1])
+            cellseg[c] = near >= 0 ? cellseg[CELL_IDX(nx_, ny_, nz_)] : -1;)
 }
 
 /* Refine: one work-item = 16 x 4 voxels (x, y) at one z: 4 cells side by side. Each cell's
