@@ -15,7 +15,9 @@ carved by a shape, and further solid parts, and traces the composed field on the
 (``kernels/scene.cl``) into a G-buffer with the arrays and conventions of
 :func:`vesselvtk.render.trace.trace`; every hit carries a label: the edge id of a vessel,
 else ``-1 - k`` for part ``k`` (``k = 1`` the organ, ``2`` the cut face, ``3 + i`` the
-``i``-th extra part), never the background's ``-1``.
+``i``-th extra part), never the background's ``-1``. :class:`SceneTracer` traces it frame
+after frame into persistent device buffers (the S3 of
+:class:`vesselvtk.render.frame.FramePipeline` for a Scene).
 
 Examples
 --------

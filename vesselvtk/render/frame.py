@@ -4,7 +4,10 @@
 Krayer, Hansen, Mueller, Lawonn, VCBM 2019, sections 3.2-3.7): sphere tracing (S3), background
 reconstruction and guiding field (S4), the screen-space periodic parameterization with
 reprojection (S5, :mod:`vesselvtk.render.ssp`), then shading with a stipple / hatch / grid
-pattern (:mod:`vesselvtk.render.patterns`, after Son et al. 2011).
+pattern (:mod:`vesselvtk.render.patterns`, after Son et al. 2011). It takes a
+:class:`~vesselvtk.SkeletonSDF` or a composite :class:`~vesselvtk.Scene` (vessels, an organ
+carved open, solid parts; seed section 5, Fig. 11), whose S3 is
+:class:`vesselvtk.scene.SceneTracer`.
 
 :func:`synthetic_gbuffer` makes analytic G-buffers (cylinder, two crossing cylinders, torus)
 for tests, benchmarks and the gallery, independent of the tracer and of the guiding pass (the
@@ -511,7 +514,10 @@ class FramePipeline:
         """The last frame's images as a ``pyvista.ImageData`` (w x h x 1) with point data
         ``arrays`` (default :attr:`ARRAYS`: ``depth position normal segment mask guide U V
         rgba``; :attr:`VIEW_ARRAYS` is the cheap ``rgba depth segment``), row 0 at the bottom.
-        Only the buffers behind the requested arrays are copied back.
+        Only the buffers behind the requested arrays are copied back. ``depth``,
+        ``position`` and ``normal`` are the traced ones on every hit and the S4 background's
+        elsewhere; ``mask`` is 1 on every hit (for a Scene its organ, cut face and parts
+        too; the vessels alone are ``segment >= 0``).
 
         Examples
         --------
