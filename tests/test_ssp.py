@@ -1,6 +1,10 @@
 """Screen-space periodic parameterization (S5): kernel vs numpy reference, quality on analytic
 G-buffers (alignment, regularity, coherence under rotation), schedules (pitfall P8).
 
+The kernel-vs-reference and whole-image energy tests run unculled (``cull_margin=None``: the
+reference solves every pixel); the quality and coherence tests run with the default
+background culling (``tests/test_ssp_cull.py`` compares the two).
+
 Seed paper: Lichtenberg et al., VCBM 2019, sections 3.6-3.7; issue 6.
 """
 
@@ -147,7 +151,7 @@ def test_kernel_matches_reference(schedule, scene, size):
         args = (g["position"], g["normal"], g["mask"], g["guide"])
         per = estimate_period(g["position"], g["normal"], g["mask"])
     U, V = ssp_reference(*args, per, schedule=schedule)
-    s = ScreenSpaceParameterization(size, per, schedule=schedule)
+    s = ScreenSpaceParameterization(size, per, schedule=schedule, cull_margin=None)
     s.run(*args)
     Uk, Vk = s.uv()
     assert Uk.shape == (size[1], size[0])
@@ -168,7 +172,7 @@ def test_kernel_matches_reference_screen_lift(scene, size):
         args = (g["position"], g["normal"], g["mask"], g["guide"])
         per = estimate_period(g["position"], g["normal"], g["mask"])
     U, V = ssp_reference(*args, per, lift="screen")
-    s = ScreenSpaceParameterization(size, per, lift="screen")
+    s = ScreenSpaceParameterization(size, per, lift="screen", cull_margin=None)
     s.run(*args)
     Uk, Vk = s.uv()
     assert np.percentile(circ(U - Uk), 99) < 1e-3
@@ -189,7 +193,8 @@ def test_kernel_matches_reference_coherent(coherent_iterations):
     if coherent_iterations is not None:   # fewer iterations do change the result
         U4, _ = ssp_reference(*args[1], per, previous=st, lp=2)
         assert np.percentile(circ(U - U4), 99) > 1e-3
-    s = ScreenSpaceParameterization(size, per, coherent_iterations=coherent_iterations)
+    s = ScreenSpaceParameterization(size, per, coherent_iterations=coherent_iterations,
+                                    cull_margin=None)
     s.run(*args[0], view_projection=cams[0].view_projection)
     s.run(*args[1], view_projection=cams[1].view_projection, previous=True, lp=2)
     Uk, Vk = s.uv()
@@ -316,7 +321,8 @@ def test_redblack_converges_faster_than_jacobi(scenes):
         cam, g, per = scenes[scene]
         for sched in ("redblack", "jacobi"):
             for it in (1, 4):
-                s = ScreenSpaceParameterization((N, N), per, schedule=sched, iterations=it)
+                s = ScreenSpaceParameterization((N, N), per, schedule=sched, iterations=it,
+                                                cull_margin=None)
                 s.run(g["position"], g["normal"], g["mask"], g["guide"])
                 res[scene, sched, it] = sum(ssp_energy(g["position"], g["normal"], g["mask"],
                                                        g["guide"], per, s.phases()))

@@ -228,6 +228,14 @@ class ScreenSpaceParameterization:
     lift : {"screen", "surface"}, default: "surface"
         How the 2D guide becomes the 3D tangent direction Z
         (:func:`vesselvtk.render.ssp_reference.lift_reference`).
+    cull_margin : int or None, default: 16
+        Background culling (issue 12): on the finest ``cull_levels`` levels only the spans
+        (16 pixels of a row, one work-item) within ``cull_margin`` level-0 pixels of the
+        foreground are solved (see :meth:`set_cull`); the pattern is drawn on the
+        foreground only. ``None`` or 0: every pixel is solved, as the numpy reference.
+    cull_levels : int, optional
+        How many of the finest levels are culled; default: those at least 128 pixels wide
+        (coarser levels are mostly active anyway).
     runtime : vesselvtk.cl.Runtime, optional
 
     Examples
@@ -248,7 +256,8 @@ class ScreenSpaceParameterization:
 
     def __init__(self, size, period=None, *, levels=None, iterations=4, schedule="redblack",
                  background_weight=0.01, eps=None, reproject_tol=None, converge_tol=2e-3,
-                 lift="surface", coherent_iterations=None, runtime=None):
+                 lift="surface", coherent_iterations=None, cull_margin=16, cull_levels=None,
+                 runtime=None):
         import pyopencl as cl
 
         from vesselvtk.cl import get_runtime
@@ -281,7 +290,7 @@ class ScreenSpaceParameterization:
         prg = self.rt.program("ssp.cl", ("-DVV_LIFT_SURFACE",) if lift == "surface" else ())
         self._k = {name: _Tagged(cl.Kernel(prg, name), name, self) for name in
                    ("load_inputs", "lift", "pull_geom", "edges", "optimize", "push",
-                    "reproject", "pull_phase", "init_top", "finish")}
+                    "reproject", "pull_phase", "init_top", "finish", "span_active")}
         self._prg = prg
         self._rb = {}   # (level, level-0 buffer index) -> red-black kernels with their arguments
         ctx, mf = self.rt.context, cl.mem_flags
@@ -304,6 +313,15 @@ class ScreenSpaceParameterization:
             self._S2.append(buf(lv, 4) if schedule == "jacobi" else None)
             self._R.append(buf(lv, 5))
         self._T = buf(0, 5)
+        # culling: one int a span (pitch / 16 x H) per level, the row pass's scratch
+        # (rows of na[lv] ints: the spans rounded up to 16, kernels/ssp.cl NA_OF)
+        self._na = [-(-(pw // 16) // 16) * 16 for pw in self.pitch]
+        self._act = [cl.Buffer(ctx, mf.READ_WRITE, 4 * na * hh)
+                     for na, (hh, _) in zip(self._na, self.shapes)]
+        self._fl = cl.Buffer(ctx, mf.READ_WRITE, 4 * (self._na[0] * self.shapes[0][0] + 32))
+        cl.enqueue_fill_buffer(q, self._fl, np.int32(65535), 0,
+                               4 * (self._na[0] * self.shapes[0][0] + 32))
+        self.set_cull(cull_margin, cull_levels)
         # level 0 double-buffered: [current, previous] swap each frame
         self._G0 = [self._G[0], buf(0, 10)]
         self._S0 = [self._S[0], buf(0, 4)]
@@ -336,6 +354,95 @@ class ScreenSpaceParameterization:
         self.eps = (1e-3 * self.period) ** 2 if self._eps_arg is None else float(self._eps_arg)
         self.reproject_tol = (0.5 * self.period if self._tol_arg is None
                               else float(self._tol_arg))
+
+    def set_cull(self, margin=16, levels=None):
+        """Background culling: solve only the spans near the foreground on the finest levels.
+
+        A span (16 consecutive pixels of a row, one work-item of every kernel) of a culled
+        level ``l`` is active when a foreground pixel (``m > 0`` at that level) lies within
+        ``r_l`` of one of its pixels (Chebyshev distance in level-``l`` pixels), with
+        ``r_0 = margin`` and ``r_{l+1} = ceil((r_l + 1) / 2) + 1``: the four A+ pixels a
+        push of an active pixel reads are then active one level up. The activity is computed
+        on the device from plane ``m`` of each frame (kernels ``load_inputs`` / ``pull_geom`` and ``span_active``).
+        Inactive spans skip ``edges``, ``push``, the optimisation, ``reproject``,
+        ``pull_phase`` and ``finish``; they hold ``psi = 0`` (U = V = 1/2, no NaN), ``Rw = 0``
+        and weight-0 edges, and an active pixel's edges into them have weight 0 too. The next
+        frame's ``reproject`` rejects a previous pixel with ``psi = 0``. The geometry passes
+        (``load_inputs``, ``lift``, ``pull_geom``) stay whole: the coarse levels' geometry,
+        solved everywhere, is pulled from all of level 0.
+
+        The margin is the solver's reach into the background it keeps: the optimisation
+        moves information 2 pixels a red-black iteration, at most 4 iterations a level, and
+        background pixels weigh ``background_weight`` (1 %) against the foreground's 1, so
+        what differs at the culling boundary reaches the foreground attenuated (see
+        ``tests/test_ssp_cull.py`` for the measured differences).
+
+        Parameters
+        ----------
+        margin : int or None, default: 16
+            ``r_0`` in level-0 pixels; ``None`` or 0: no culling.
+        levels : int, optional
+            Number of the finest levels culled; default: the levels at least 128 pixels wide
+            (but never the top).
+
+        Examples
+        --------
+        >>> from vesselvtk.render.ssp import ScreenSpaceParameterization
+        >>> s = ScreenSpaceParameterization((512, 512), 1.0)
+        >>> s.cull_radii
+        [16, 10, 7]
+        >>> s.set_cull(None); s.cull_radii
+        []
+        """
+        top = self.nlevels - 1
+        if margin is None or int(margin) <= 0 or top == 0:
+            self.cull_margin, n = None, 0
+        else:
+            self.cull_margin = int(margin)
+            if levels is None:
+                n = sum(1 for _, ww in self.shapes[:top] if ww >= 128)
+            else:
+                n = max(0, min(int(levels), top))
+        radii = []
+        for lv in range(n):
+            radii.append(self.cull_margin if lv == 0 else -(-(radii[-1] + 1) // 2) + 1)
+        self.cull_radii = radii
+        self._rb = {}
+        if radii:   # level 0's history: as if solved everywhere (the marks get written)
+            import pyopencl as cl
+            cl.enqueue_fill_buffer(self.queue, self._act[0], np.int32(6), 0,
+                                   4 * self._na[0] * self.shapes[0][0])
+
+    def _cull(self, lv):
+        """(ACT, CULL) kernel arguments of a level: CULL 0 (solve all), 1 (culled), 2 (culled,
+        level 0: inactive spans get psi = 0, the mark the next frame's reproject rejects)."""
+        return self._act[lv], np.int32(0 if lv >= len(self.cull_radii) else 2 if lv == 0 else 1)
+
+    def activity(self):
+        """Active spans of the last run, one (H, pitch / 16) bool array per level (all True
+        on the levels not culled): bit 0 of the ACT buffers of ``kernels/ssp.cl``."""
+        import pyopencl as cl
+
+        out = []
+        for lv, (hh, _) in enumerate(self.shapes):
+            ns = self.pitch[lv] // 16
+            if lv < len(self.cull_radii):
+                a = np.empty((hh, self._na[lv]), np.int32)
+                cl.enqueue_copy(self.queue, a, self._act[lv])
+                out.append((a[:, :ns] & 1) != 0)
+            else:
+                out.append(np.ones((hh, ns), bool))
+        self.queue.finish()
+        return out
+
+    def active_fraction(self):
+        """Fraction of the spans (work-items) solved per level in the last run; the spans
+        of the image (not the padding of a row) count."""
+        out = []
+        for lv, a in enumerate(self.activity()):
+            ns = -(-self.shapes[lv][1] // 16)
+            out.append(float(a[:, :ns].mean()))
+        return out
 
     def _scalars(self):
         f = np.float32
@@ -439,17 +546,31 @@ class ScreenSpaceParameterization:
         msk = self._upload("mask", mask, (h, w))
         gd = self._upload("guide", guide, (h, w, 2))
         a0, g0 = self._lv(0)
-        evs.append(k["load_inputs"](q, g0, None, pos, nrm, msk, gd, *a0, self._G[0], self._T))
+        nc = len(self.cull_radii)
+
+        def activity(lv):   # the culled level's ACT from the FL its geometry pass wrote
+            if lv < nc:
+                a, g = self._lv(lv)
+                evs.append(k["span_active"](q, (self._na[lv] // 16,), (1,), self._fl, a[1],
+                                            i32(g[0]), i32(self._na[lv]),
+                                            i32(self.cull_radii[lv]), self._act[lv],
+                                            i32(lv == 0)))
+
+        evs.append(k["load_inputs"](q, g0, None, pos, nrm, msk, gd, *a0, self._G[0], self._T,
+                                    self._fl, i32(nc > 0)))
+        activity(0)
         evs.append(k["lift"](q, g0, None, *a0, self._G[0], self._T))
         for lv in range(1, self.nlevels):
             af, _ = self._lv(lv - 1)
             ac, gc = self._lv(lv)
             evs.append(k["pull_geom"](q, gc, None, self._G[lv - 1], *af, self._G[lv],
-                                      ac[0], ac[2], ac[3]))
+                                      ac[0], ac[2], ac[3], self._fl, i32(lv < nc)))
+            activity(lv)
         top = self.nlevels - 1
         for lv in range(top if top > 0 else 1):
             a, g = self._lv(lv)
-            evs.append(k["edges"](q, g, None, self._G[lv], *a, self._EA[lv], NU, EPS, MBG))
+            evs.append(k["edges"](q, g, None, self._G[lv], *a, self._EA[lv], NU, EPS, MBG,
+                                  *self._cull(lv)))
         coherent = prev_vp is not None and top > 0
         if coherent:
             lp = max(0, min(int(lp), top - 1))
@@ -459,13 +580,13 @@ class ScreenSpaceParameterization:
                 vp16[0][f"s{c}"] = vp[c]
             evs.append(k["reproject"](q, g0, None, self._G[0], self._G0[prv], self._S0[prv],
                                       *a0, vp16[0], np.float32(self.reproject_tol ** 2),
-                                      self._R[0], NU, EPS, MBG))
+                                      self._R[0], NU, EPS, MBG, *self._cull(0)))
             for lv in range(1, lp + 1):
                 af, _ = self._lv(lv - 1)
                 ac, gc = self._lv(lv)
                 evs.append(k["pull_phase"](q, gc, None, self._G[lv - 1], self._R[lv - 1], *af,
                                            self._G[lv], self._R[lv], ac[0], ac[2], ac[3],
-                                           NU, EPS, MBG))
+                                           NU, EPS, MBG, *self._cull(lv)))
         at, gt = self._lv(top)
         evs.append(k["init_top"](q, gt, None, self._S[top], at[0], at[2], at[3]))
         Scur = list(self._S)
@@ -474,7 +595,8 @@ class ScreenSpaceParameterization:
             ac, _ = self._lv(lv + 1)
             use = coherent and lv == lp
             evs.append(k["push"](q, g, None, self._G[lv + 1], Scur[lv + 1], *ac, self._G[lv],
-                                 self._S[lv], *a, self._R[lv], i32(use), NU, EPS, MBG))
+                                 self._S[lv], *a, self._R[lv], i32(use), NU, EPS, MBG,
+                                 *self._cull(lv)))
             n_it = self.iterations
             if coherent and lv < lp:
                 n_it = level_iterations(self.coherent_iterations, lv, self.iterations)
@@ -484,7 +606,7 @@ class ScreenSpaceParameterization:
         if Scur[0] is not self._S[0]:
             evs.append(cl.enqueue_copy(q, self._S[0], Scur[0]))
         evs.append(k["finish"](q, g0, None, self._G[0], self._S[0], self._R[0], i32(coherent),
-                               a0[0], a0[2], a0[3], self._uvbuf))
+                               a0[0], a0[2], a0[3], self._uvbuf, *self._cull(0)))
         if static and prev_vp is not None:
             import pyopencl.array as cla
             nf = 4 * self.pstride[0] + 32
@@ -513,7 +635,7 @@ class ScreenSpaceParameterization:
             nb = -(-hh // band)
             args = (self._G[lv], self._EA[lv], self._S[lv], np.int32(ww), np.int32(hh),
                     np.int32(self.pitch[lv]), np.int32(self.pstride[lv]), np.int32(band),
-                    np.float32(self.background_weight))
+                    np.float32(self.background_weight), *self._cull(lv))
             main = cl.Kernel(self._prg, "optimize_rb")
             main.set_args(*args)
             edge = cl.Kernel(self._prg, "optimize_rb_edge")
@@ -541,7 +663,7 @@ class ScreenSpaceParameterization:
         opt = self._k["optimize"]
         for _ in range(iterations):
             evs.append(opt(q, g, None, self._G[lv], self._EA[lv], s, s2, *a, np.int32(-1),
-                           NU, EPS, MBG))
+                           NU, EPS, MBG, *self._cull(lv)))
             s, s2 = s2, s
         return s
 
@@ -615,7 +737,8 @@ _CACHE: dict = {}
 
 
 def parameterize(position, normal, mask, guide, period=None, *, iterations=4,
-                 schedule="redblack", levels=None, background_weight=0.01, lift="surface"):
+                 schedule="redblack", levels=None, background_weight=0.01, lift="surface",
+                 cull_margin=None):
     """Screen-space periodic parameterization (U, V) of a G-buffer, numpy in, numpy out.
 
     The OpenCL SSP of the seed paper (Lichtenberg et al., VCBM 2019, sections 3.6-3.7; after
@@ -634,6 +757,9 @@ def parameterize(position, normal, mask, guide, period=None, *, iterations=4,
         Grid period in world units; default :func:`estimate_period`.
     iterations, schedule, levels, background_weight, lift
         As :class:`ScreenSpaceParameterization`.
+    cull_margin : int, optional
+        As :class:`ScreenSpaceParameterization`, but off by default here: (U, V) of every
+        pixel is returned, the background's too.
 
     Returns
     -------
@@ -660,14 +786,15 @@ def parameterize(position, normal, mask, guide, period=None, *, iterations=4,
         position, normal = fill_background(position, normal, mask)
     if period is None:
         period = estimate_period(position, normal, mask)
-    key = ((w, h), int(iterations), schedule, levels, float(background_weight), lift)
+    key = ((w, h), int(iterations), schedule, levels, float(background_weight), lift,
+           cull_margin)
     ssp = _CACHE.get(key)
     if ssp is None:
         if len(_CACHE) > 4:
             _CACHE.clear()
         ssp = _CACHE[key] = ScreenSpaceParameterization(
             (w, h), period, levels=levels, iterations=iterations, schedule=schedule,
-            background_weight=background_weight, lift=lift)
+            background_weight=background_weight, lift=lift, cull_margin=cull_margin)
     ssp.set_period(period)
     ssp._have_prev = False
     ssp.run(position, normal, mask, guide)

@@ -21,6 +21,17 @@
  *                 then the signed weights sigma |<f_i, f_j>| / (|p_i - p_j|^2 + EPS) of those
  *                 edges (Ux Uy Vx Vy); 0 for an edge leaving the image
  *   R   5 planes  reprojected / pulled phases (4) and their weight Rw
+ *   ACT one int a span (16 pixels of a row; rows NA_OF(PW) ints apart) of a culled level: bit 0
+ *       set where
+ *       some pixel of the span lies within the level's margin of a foreground pixel (m > 0;
+ *       span_active); at level 0 bits 1 and 2 are bit 0 of the two previous frames. With
+ *       CULL != 0 the solver kernels compute active spans only. Inactive ones hold what
+ *       their readers need: Rw = 0 (reproject, pull_phase), U = V = 1/2 (finish) and at
+ *       level 0 (CULL = 2) psi = 0 (push), the "no phase" mark the next frame's reproject
+ *       rejects; edges between an active and an inactive span get weight 0 (edges), so the
+ *       active pixels form a closed domain whose solve reads no inactive phase, and the push
+ *       of an active pixel reads active coarse pixels only (the margins grow by level, see
+ *       ScreenSpaceParameterization.set_cull).
  * Edge (i, j = i + x or i + y): omega = nu <zbar, p_j - p_i>, zbar = normalize(f_i + sigma f_j).
  *   target at j from i:  t = psi_i e^{i omega}, conjugated when sigma < 0
  *   target at i from j:  t = psi_j' e^{-i omega}, psi_j' = conj(psi_j) when sigma < 0
@@ -137,6 +148,24 @@ typedef int i16u __attribute__((ext_vector_type(16), aligned(4)));
 #define NBX(cm, c) ((float16)((cm).s0, (c).s1, (cm).s1, (c).s2, (cm).s2, (c).s3, (cm).s3,     \
                     (c).s4, (cm).s4, (c).s5, (cm).s5, (c).s6, (cm).s6, (c).s7, (cm).s7, (c).s8))
 
+/* span activity: ACT of the span of x0 (a multiple of 16) in row y; 1 when not culling */
+#define NA_OF(PW) ((((PW) >> 4) + 15) & ~15)   /* ints a row of ACT and FL */
+#define SPAN_ACTIVE(x0, y) (!CULL || (ACT[((x0) >> 4) + NA_OF(PW) * (y)] & 1))
+/* culled level 0: the span was solved in one of the two previous frames (ACT bits 1, 2) */
+#define SPAN_WAS(x0, y) (ACT[((x0) >> 4) + NA_OF(PW) * (y)] & 6)
+/* any lane of an int16 (comparison results) */
+#define MIN16(v) ({ const int16 _v = (v); const int8 _a = _v.lo < _v.hi ? _v.lo : _v.hi; \
+    const int4 _b = _a.lo < _a.hi ? _a.lo : _a.hi; const int2 _c = _b.lo < _b.hi ? _b.lo : _b.hi; \
+    _c.s0 < _c.s1 ? _c.s0 : _c.s1; })
+#define MAX16(v) ({ const int16 _v = (v); const int8 _a = _v.lo > _v.hi ? _v.lo : _v.hi; \
+    const int4 _b = _a.lo > _a.hi ? _a.lo : _a.hi; const int2 _c = _b.lo > _b.hi ? _b.lo : _b.hi; \
+    _c.s0 > _c.s1 ? _c.s0 : _c.s1; })
+/* FL of a span whose foreground lanes are fg (int16 of comparisons), columns c: the first
+ * foreground column in the low 16 bits (65535: none), the last one in the high bits */
+#define FL_OF(fg, c) (MIN16((fg) ? (c) : (int16)(65535)) | (MAX16((fg) ? (c) : (int16)(0)) << 16))
+#define ANY16(v) ({ const int16 _v = (v); const int8 _a = _v.lo | _v.hi;                   \
+    const int4 _b = _a.lo | _a.hi; const int2 _c = _b.lo | _b.hi; (_c.s0 | _c.s1) != 0; })
+
 #define GATHER(out, plane, idx) {                                                           \
     union { float a[16]; float16 v; } _u; union { int a[16]; int16 v; } _j; _j.v = (idx);   \
     for (int _l = 0; _l < 16; ++_l) _u.a[_l] = (plane)[_j.a[_l]];                           \
@@ -156,14 +185,17 @@ typedef int i16u __attribute__((ext_vector_type(16), aligned(4)));
 
 /* AoS inputs (pitch W) into the level-0 planes: G p (0..2) and m (3); the normal and the
  * guide into the scratch planes T (n.x n.y n.z g.x g.y). Full vectors: contiguous loads and
- * shuffles; the last partial vector of a row: scalar gathers. */
+ * shuffles; the last partial vector of a row: scalar gathers. CULL: also the span's FL (the
+ * first and last foreground column, FL_OF) for span_active. */
 __kernel void load_inputs(__global const float* pos, __global const float* nrm,
                           __global const float* mask, __global const float* guide,
                           const int W, const int H, const int PW, const int PS,
-                          __global float* G, __global float* T)
+                          __global float* G, __global float* T, __global int* FL,
+                          const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
     const int i = x0 + PW * y;
+    const int16 cols = x0 + LANES;
     if (x0 + 16 <= W) {
         const int k = x0 + W * y;
         float16 vx, vy, vz;
@@ -171,6 +203,7 @@ __kernel void load_inputs(__global const float* pos, __global const float* nrm,
         ST(PL(G, 0, PS), i, vx); ST(PL(G, 1, PS), i, vy); ST(PL(G, 2, PS), i, vz);
         const float16 m = LD(mask, k);
         ST(PL(G, 3, PS), i, m > 0.5f ? F16(1.0f) : F16(0.0f));
+        if (CULL) FL[16 + (x0 >> 4) + NA_OF(PW) * y] = FL_OF(m > 0.5f, cols);
         DEINT3(vx, vy, vz, LD(nrm, 3 * k), LD(nrm, 3 * k + 16), LD(nrm, 3 * k + 32));
         ST(PL(T, 0, PS), i, vx); ST(PL(T, 1, PS), i, vy); ST(PL(T, 2, PS), i, vz);
         const float16 g0 = LD(guide, 2 * k), g1 = LD(guide, 2 * k + 16);
@@ -185,6 +218,7 @@ __kernel void load_inputs(__global const float* pos, __global const float* nrm,
     GATHER(v, pos, 3 * k + 1); ST(PL(G, 1, PS), i, valid ? v : 0.0f);
     GATHER(v, pos, 3 * k + 2); ST(PL(G, 2, PS), i, valid ? v : 0.0f);
     GATHER(v, mask, k); ST(PL(G, 3, PS), i, valid && v > 0.5f ? F16(1.0f) : F16(0.0f));
+    if (CULL) FL[16 + (x0 >> 4) + NA_OF(PW) * y] = FL_OF(valid && v > 0.5f, cols);
     GATHER(v, nrm, 3 * k); ST(PL(T, 0, PS), i, valid ? v : 0.0f);
     GATHER(v, nrm, 3 * k + 1); ST(PL(T, 1, PS), i, valid ? v : 0.0f);
     GATHER(v, nrm, 3 * k + 2); ST(PL(T, 2, PS), i, valid ? v : 0.0f);
@@ -265,7 +299,7 @@ __kernel void lift(const int W, const int H, const int PW, const int PS,
  * n = normalize(sum c n_j) with n_j = z_j x y_j; z = tangent(sum c sigma_j z_j) with
  * sigma_j = sign <z_j, z_first>; y = n x z (surface lift) or, as z, y = tangent(sum c
  * sigma'_j y_j) with sigma'_j = sign <y_j, y_first> (screen lift: y is not n x z there);
- * m = plain mean of m_j. */
+ * m = plain mean of m_j. CULL: also the coarse span's FL (as load_inputs). */
 #define CHILD4(k, v0, v1, v2, v3) {                                                        \
     __global const float* _p = PL(Gf, k, PSf);                                              \
     const float16 _a = LD(_p, r0), _b = LD(_p, r0 + 16), _c = LD(_p, r1), _d = LD(_p, r1 + 16); \
@@ -273,7 +307,7 @@ __kernel void lift(const int W, const int H, const int PW, const int PS,
 
 __kernel void pull_geom(__global const float* Gf, const int Wf, const int Hf, const int PWf,
                         const int PSf, __global float* Gc, const int Wc, const int PWc,
-                        const int PSc)
+                        const int PSc, __global int* FL, const int CULL)
 {
     const int X0 = 16 * get_global_id(0), Yc = get_global_id(1);
     const int o = X0 + PWc * Yc;
@@ -297,6 +331,7 @@ __kernel void pull_geom(__global const float* Gf, const int Wf, const int Hf, co
     }
     const float16 m = ((m0 + e1 * m1) + (e2 * m2 + e3 * m3)) / (1.0f + e1 + e2 + e3);
     ST(PL(Gc, 3, PSc), o, valid ? m : 0.0f);
+    if (CULL) FL[16 + (X0 >> 4) + NA_OF(PWc) * Yc] = FL_OF(valid && m > 0.0f, Xv);
     float16 zx0, zx1, zx2, zx3, zy0, zy1, zy2, zy3, zz0, zz1, zz2, zz3;
     float16 yx0, yx1, yx2, yx3, yy0, yy1, yy2, yy3, yz0, yz1, yz2, yz3;
     CHILD4(4, zx0, zx1, zx2, zx3); CHILD4(5, zy0, zy1, zy2, zy3); CHILD4(6, zz0, zz1, zz2, zz3);
@@ -343,17 +378,64 @@ __kernel void pull_geom(__global const float* Gf, const int Wf, const int Hf, co
     ST(PL(Gc, 9, PSc), o, valid ? yz : 0.0f);
 }
 
-/* Per-level edge data (constant during the iterations): rotations and signed weights. */
+/* Culling (one work-item 16 columns sx0 .. sx0 + 15 of spans of a level, as the lanes):
+ * ACT = 1 where a pixel with m > 0 lies within R pixels (Chebyshev; R: the level's margin in
+ * its own pixels) of a pixel of the span: a running count over the rows y - R .. y + R of the
+ * row test "a foreground column of the row within x0 - R .. x0 + 15 + R", which reads the FL
+ * (first and last foreground column) of the spans within R columns. FL and ACT rows are NA
+ * ints apart (the spans of a row rounded up to 16); FL has 16 ints of padding before and
+ * after. HIST (level 0): bits 1 and 2 of ACT keep bit 0 of the two previous frames (push
+ * and finish write an inactive span's marks only where one of them solved it). */
+#define ROW_HIT(y) ({ int16 _h = (int16)(0);                                                \
+    for (int _k = -K; _k <= K; ++_k) {                                                      \
+        const int16 _t = sx + _k;                                                           \
+        const int16 _f = *(__global const i16u*)(FL + 16 + sx0 + _k + NA * (y));            \
+        _h |= (_t >= 0) & (_t < NS) & ((_f & 0xffff) <= hi) & ((_f >> 16) >= lo); }         \
+    _h & 1; })
+__kernel void span_active(__global const int* FL, const int H, const int NS, const int NA,
+                          const int R, __global int* ACT, const int HIST)
+{
+    const int sx0 = 16 * get_global_id(0), K = (R + 15) >> 4;
+    const int16 sx = sx0 + LANES;
+    const int16 lo = 16 * sx - R, hi = 16 * sx + 15 + R;
+    int16 cnt = (int16)(0);
+    for (int y = 0; y < R && y < H; ++y) cnt += ROW_HIT(y);
+    for (int y = 0; y < H; ++y) {
+        if (y + R < H) cnt += ROW_HIT(y + R);
+        if (y - R - 1 >= 0) cnt -= ROW_HIT(y - R - 1);
+        __global int16* o = (__global int16*)(ACT + sx0 + NA * y);
+        const int16 a = (cnt > 0) & 1;
+        *o = HIST ? a | ((*o << 1) & 6) : a;
+    }
+}
+
+/* Per-level edge data (constant during the iterations): rotations and signed weights.
+ * Culling: an inactive span writes nothing; an active one gives weight 0 to its edges into
+ * inactive spans: its last lane's +x edge when the span to its right is inactive, its +y
+ * edges when the span above is, and it stores weight 0 on the +x edge of the last lane of an
+ * inactive span to its left and on the +y edges of an inactive span below (only this span
+ * writes there). The stale data of inactive spans is finite and only read times weight 0 (or
+ * by red-black lanes that keep their value). */
 __kernel void edges(__global const float* G, const int W, const int H, const int PW,
                     const int PS, __global float* EA, const float NU, const float EPS,
-                    const float MBG)
+                    const float MBG, __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
     const int i = x0 + PW * y;
+    if (!SPAN_ACTIVE(x0, y)) return;
+    if (CULL) {
+        if (x0 > 0 && !SPAN_ACTIVE(x0 - 16, y)) {
+            PL(EA, 8, PS)[i - 1] = 0.0f; PL(EA, 10, PS)[i - 1] = 0.0f;
+        }
+        if (y > 0 && !SPAN_ACTIVE(x0, y - 1)) {
+            ST(PL(EA, 9, PS), i - PW, F16(0.0f)); ST(PL(EA, 11, PS), i - PW, F16(0.0f));
+        }
+    }
     const int16 xv = x0 + LANES;
     const int16 valid = xv < W;
-    const int16 hx = xv + 1 < W;
-    const int hy = y + 1 < H;
+    const int Wx = x0 + 16 < PW && !SPAN_ACTIVE(x0 + 16, y) ? x0 + 16 : W;
+    const int16 hx = xv + 1 < (Wx < W ? Wx : W);
+    const int hy = y + 1 < H && SPAN_ACTIVE(x0, y + 1);
     const int jy = hy ? i + PW : i;
     __global const float* g0 = PL(G, 0, PS);
     const float16 px = LD(g0, i), py = LD(PL(G, 1, PS), i), pz = LD(PL(G, 2, PS), i);
@@ -408,10 +490,16 @@ __kernel void edges(__global const float* G, const int W, const int H, const int
 __kernel void optimize(__global const float* G, __global const float* EA,
                        __global const float* Sin, __global float* Sout, const int W,
                        const int H, const int PW, const int PS, const int parity,
-                       const float NU, const float EPS, const float MBG)
+                       const float NU, const float EPS, const float MBG,
+                       __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
     const int i = x0 + PW * y;
+    if (!SPAN_ACTIVE(x0, y)) {   /* culled: the phases unchanged (0 at level 0) */
+        #pragma unroll
+        for (int k = 0; k < 4; ++k) ST(PL(Sout, k, PS), i, LD(PL(Sin, k, PS), i));
+        return;
+    }
     const int16 xv = x0 + LANES;
     __global const float* gm = PL(G, 3, PS);
     __global const float* s0p = PL(Sin, 0, PS);
@@ -473,6 +561,8 @@ __kernel void optimize(__global const float* G, __global const float* EA,
  * interleaved back on the store (two aligned row stores). Needs PW % 32 == 0. */
 #define V(q, o) EVEN(LD(q, i + (o)), LD(q, i + (o) + 16))
 #define RB_WINDOW(x0, y, parity) {                                                          \
+    const int _aA = !CULL || (ACT[((x0) >> 4) + NA_OF(PW) * (y)] & 1);                      \
+    const int _aB = !CULL || (ACT[((x0) >> 4) + 1 + NA_OF(PW) * (y)] & 1);                  \
     const int p = ((y) + (parity)) & 1;                                                     \
     const int i = (x0) + PW * (y);                                                          \
     const int16 xv = (x0) + p + 2 * LANES;                                                  \
@@ -503,7 +593,7 @@ __kernel void optimize(__global const float* G, __global const float* EA,
     float16 n0, n1, n2, n3;                                                                 \
     NORMALIZE_INTO(n0, n1, ur, ui, o0, o1);                                                 \
     NORMALIZE_INTO(n2, n3, vr, vi, o2, o3);                                                 \
-    const int16 sel = xv < W;                                                               \
+    const int16 sel = (xv < W) & (LANES < 8 ? (int16)(-_aA) : (int16)(-_aB));               \
     RB_STORE(s0p, sel ? n0 : o0); RB_STORE(s1p, sel ? n1 : o1);                             \
     RB_STORE(s2p, sel ? n2 : o2); RB_STORE(s3p, sel ? n3 : o3); }
 #define RB_STORE(q, v) {                                                                    \
@@ -513,6 +603,10 @@ __kernel void optimize(__global const float* G, __global const float* EA,
                                      7, 23));                                               \
     ST(q, i + 16, __builtin_shufflevector(_a, _b, 8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, \
                                           14, 30, 15, 31)); }
+/* a window of 32 columns is computed when one of its two spans is active; the lanes of an
+ * inactive one keep their value (RB_WINDOW's sel) */
+#define RB_ACTIVE(x0, y) (!CULL || ((ACT[((x0) >> 4) + NA_OF(PW) * (y)]                       \
+                                     | ACT[((x0) >> 4) + 1 + NA_OF(PW) * (y)]) & 1))
 #define RB_POINTERS                                                                         \
     __global const float* gm = PL(G, 3, PS);                                                \
     __global const float* ea0 = PL(EA, 0, PS); __global const float* ea1 = PL(EA, 1, PS);   \
@@ -533,27 +627,32 @@ __kernel void optimize(__global const float* G, __global const float* EA,
  * half sweeps. Run with local size 1 (one band a work-group). */
 __kernel void optimize_rb(__global const float* G, __global const float* EA,
                           __global float* S, const int W, const int H, const int PW,
-                          const int PS, const int B, const float MBG)
+                          const int PS, const int B, const float MBG,
+                          __global const int* ACT, const int CULL)
 {
     const int y0 = B * get_global_id(0);
     const int y1 = y0 + B < H ? y0 + B : H;
     RB_POINTERS
     for (int r = y0; r < y1; ++r) {
-        for (int x0 = 0; x0 < PW; x0 += 32) RB_WINDOW(x0, r, 0);
+        for (int x0 = 0; x0 < PW; x0 += 32)
+            if (RB_ACTIVE(x0, r)) RB_WINDOW(x0, r, 0);
         const int q = r - 1;
         if (q > y0 && q < y1 - 1)
-            for (int x0 = 0; x0 < PW; x0 += 32) RB_WINDOW(x0, q, 1);
+            for (int x0 = 0; x0 < PW; x0 += 32)
+                if (RB_ACTIVE(x0, q)) RB_WINDOW(x0, q, 1);
     }
 }
 
 /* Black of the first and last row of every band (global size PW / 32, 2 * bands). */
 __kernel void optimize_rb_edge(__global const float* G, __global const float* EA,
                                __global float* S, const int W, const int H, const int PW,
-                               const int PS, const int B, const float MBG)
+                               const int PS, const int B, const float MBG,
+                               __global const int* ACT, const int CULL)
 {
     const int x0 = 32 * get_global_id(0), k = get_global_id(1);
     int y = B * (k >> 1) + ((k & 1) ? B - 1 : 0);
     y = y < H ? y : H - 1;
+    if (!RB_ACTIVE(x0, y)) return;
     RB_POINTERS
     RB_WINDOW(x0, y, 1);
 }
@@ -579,10 +678,18 @@ __kernel void push(__global const float* Gc, __global const float* Sc, const int
                    const int Hc, const int PWc, const int PSc,
                    __global const float* G, __global float* S, const int W, const int H,
                    const int PW, const int PS, __global const float* R, const int use_prior,
-                   const float NU, const float EPS, const float MBG)
+                   const float NU, const float EPS, const float MBG,
+                   __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
     const int i = x0 + PW * y;
+    if (!SPAN_ACTIVE(x0, y)) {   /* culled; level 0 (CULL = 2): psi = 0, "no phase" */
+        if (CULL > 1 && SPAN_WAS(x0, y)) {   /* (else the buffer holds 0 already) */
+            #pragma unroll
+            for (int k = 0; k < 4; ++k) ST(PL(S, k, PS), i, F16(0.0f));
+        }
+        return;
+    }
     const int16 xv = x0 + LANES;
     const int16 valid = xv < W;
     const int Py = y >> 1, ny = (y & 1) ? Py + 1 : Py - 1;
@@ -628,14 +735,17 @@ __kernel void push(__global const float* Gc, __global const float* Sc, const int
  * 4x4), read the previous pixel j (nearest), accept it if it is inside, of the same kind
  * (foreground / background) and |p_i - p_j|^2 < TOL2 (the depth test of pitfall P9, in world
  * units), and transport its phase to p_i with the same target rule (sign of <f_i, f_j> against
- * the previous frame's directions). R = transported phases, Rw = 1 accepted, 0 rejected. */
+ * the previous frame's directions). R = transported phases, Rw = 1 accepted, 0 rejected
+ * (also where the previous phase is psi = 0: a pixel the previous frame culled). */
 __kernel void reproject(__global const float* G, __global const float* Gp,
                         __global const float* Sp, const int W, const int H, const int PW,
                         const int PS, const float16 VP, const float TOL2, __global float* R,
-                        const float NU, const float EPS, const float MBG)
+                        const float NU, const float EPS, const float MBG,
+                        __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
     const int i = x0 + PW * y;
+    if (!SPAN_ACTIVE(x0, y)) { ST(PL(R, 4, PS), i, F16(0.0f)); return; }
     const int16 xv = x0 + LANES;
     const int16 valid = xv < W;
     const float16 px = LD(PL(G, 0, PS), i), py = LD(PL(G, 1, PS), i), pz = LD(PL(G, 2, PS), i);
@@ -687,7 +797,9 @@ __kernel void reproject(__global const float* G, __global const float* Gp,
     const float16 dx = px - q[0], dy = py - q[1], dz = pz - q[2];
     const float16 d2 = D3(dx, dy, dz, dx, dy, dz);
     const float16 m = LD(PL(G, 3, PS), i);
-    const int16 ok = valid && ok0 && (d2 < TOL2) && ((q[3] > 0.5f) == (m > 0.5f));
+    /* psi_j = 0: the previous frame did not solve j (culled), nothing to reproject */
+    const int16 ok = valid && ok0 && (d2 < TOL2) && ((q[3] > 0.5f) == (m > 0.5f))
+                     && (q[10] * q[10] + q[11] * q[11] > 0.25f);
     const float16 zx = LD(PL(G, 4, PS), i), zy = LD(PL(G, 5, PS), i), zz = LD(PL(G, 6, PS), i);
     const float16 yx = LD(PL(G, 7, PS), i), yy = LD(PL(G, 8, PS), i), yz = LD(PL(G, 9, PS), i);
     float16 ur = 0.0f, ui = 0.0f, vr = 0.0f, vi = 0.0f;
@@ -716,10 +828,15 @@ __kernel void pull_phase(__global const float* Gf, __global const float* Rf, con
                          const int Hf, const int PWf, const int PSf,
                          __global const float* Gc, __global float* Rc, const int Wc,
                          const int PWc, const int PSc,
-                         const float NU, const float EPS, const float MBG)
+                         const float NU, const float EPS, const float MBG,
+                         __global const int* ACT, const int CULL)
 {
     const int X0 = 16 * get_global_id(0), Yc = get_global_id(1);
     const int o = X0 + PWc * Yc;
+    if (CULL && !(ACT[(X0 >> 4) + NA_OF(PWc) * Yc] & 1)) {
+        ST(PL(Rc, 4, PSc), o, F16(0.0f));
+        return;
+    }
     const int16 Xv = X0 + LANES;
     const int16 valid = Xv < Wc;
     const int y0 = 2 * Yc, hy = y0 + 1 < Hf;
@@ -782,34 +899,38 @@ __kernel void init_top(__global float* S, const int W, const int PW, const int P
  * as (H, W, 2) interleaved with pitch W. */
 __kernel void finish(__global const float* G, __global float* S, __global const float* R,
                      const int use_prior, const int W, const int PW, const int PS,
-                     __global float* UV)
+                     __global float* UV, __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
     const int i = x0 + PW * y;
     const int16 xv = x0 + LANES;
-    float16 s0 = LD(PL(S, 0, PS), i), s1 = LD(PL(S, 1, PS), i);
-    float16 s2 = LD(PL(S, 2, PS), i), s3 = LD(PL(S, 3, PS), i);
-    if (use_prior) {
-        const int16 pr = LD(PL(G, 3, PS), i) < 0.5f && LD(PL(R, 4, PS), i) > 0.0f
-                         && xv < W;
-        s0 = pr ? LD(PL(R, 0, PS), i) : s0;
-        s1 = pr ? LD(PL(R, 1, PS), i) : s1;
-        s2 = pr ? LD(PL(R, 2, PS), i) : s2;
-        s3 = pr ? LD(PL(R, 3, PS), i) : s3;
-        ST(PL(S, 0, PS), i, s0); ST(PL(S, 1, PS), i, s1);
-        ST(PL(S, 2, PS), i, s2); ST(PL(S, 3, PS), i, s3);
+    float16 u = 0.5f, v = 0.5f;   /* culled span: psi = 0 stays, U = V = 1/2 */
+    if (!SPAN_ACTIVE(x0, y) && !(ACT[(x0 >> 4) + NA_OF(PW) * y] & 2))
+        return;   /* U = V = 1/2 there already: the previous frame did not solve it either */
+    if (SPAN_ACTIVE(x0, y)) {
+        float16 s0 = LD(PL(S, 0, PS), i), s1 = LD(PL(S, 1, PS), i);
+        float16 s2 = LD(PL(S, 2, PS), i), s3 = LD(PL(S, 3, PS), i);
+        if (use_prior) {
+            const int16 pr = LD(PL(G, 3, PS), i) < 0.5f && LD(PL(R, 4, PS), i) > 0.0f
+                             && xv < W;
+            s0 = pr ? LD(PL(R, 0, PS), i) : s0;
+            s1 = pr ? LD(PL(R, 1, PS), i) : s1;
+            s2 = pr ? LD(PL(R, 2, PS), i) : s2;
+            s3 = pr ? LD(PL(R, 3, PS), i) : s3;
+            ST(PL(S, 0, PS), i, s0); ST(PL(S, 1, PS), i, s1);
+            ST(PL(S, 2, PS), i, s2); ST(PL(S, 3, PS), i, s3);
+        }
+        ATAN2(u, s1, s0);
+        ATAN2(v, s3, s2);
+        u = u * INV_TWO_PI + 0.5f;
+        v = v * INV_TWO_PI + 0.5f;
+        u = u - __builtin_convertvector(__builtin_convertvector(u, int16), float16);
+        v = v - __builtin_convertvector(__builtin_convertvector(v, int16), float16);
+        u = u < 0.0f ? u + 1.0f : u;
+        v = v < 0.0f ? v + 1.0f : v;
+        u = u >= 1.0f ? F16(0.0f) : u;
+        v = v >= 1.0f ? F16(0.0f) : v;
     }
-    float16 u, v;
-    ATAN2(u, s1, s0);
-    ATAN2(v, s3, s2);
-    u = u * INV_TWO_PI + 0.5f;
-    v = v * INV_TWO_PI + 0.5f;
-    u = u - __builtin_convertvector(__builtin_convertvector(u, int16), float16);
-    v = v - __builtin_convertvector(__builtin_convertvector(v, int16), float16);
-    u = u < 0.0f ? u + 1.0f : u;
-    v = v < 0.0f ? v + 1.0f : v;
-    u = u >= 1.0f ? F16(0.0f) : u;
-    v = v >= 1.0f ? F16(0.0f) : v;
     __global float* out = UV + 2 * (x0 + W * y);
     if (x0 + 16 <= W) {   /* interleave (u, v) by two shuffles, two unaligned row stores */
         *(__global f16u*)out = __builtin_shufflevector(u, v, 0, 16, 1, 17, 2, 18, 3, 19, 4, 20,
