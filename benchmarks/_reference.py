@@ -24,3 +24,22 @@ def reference_ms(rt=None, n=1 << 12, reps=5):
     k = rt.kernel(rt.build(_REF_SRC), "ref")
     buf = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE, 64 * n)
     return float(np.median([profile_ms(k(rt.queue, (n,), None, buf)) for _ in range(reps)]))
+
+
+def timed_builds(build, repeat):
+    """Build once to warm up (kernel compiles), then ``repeat`` times: the last object, the
+    median wall time (ms, the build plus its ``.volume``) and the median of each of its
+    ``timings`` (ms)."""
+    import time
+
+    build().volume
+    walls, times = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        obj = build()
+        vol = obj.volume
+        walls.append(time.perf_counter() - t0)
+        times.append(obj.timings)
+        del vol
+    med = {k: float(np.median([t[k] for t in times])) for k in times[0]}
+    return obj, float(np.median(walls)) * 1e3, med

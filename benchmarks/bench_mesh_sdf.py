@@ -34,7 +34,7 @@ import pyvista as pv  # noqa: E402
 import vesselvtk as vv  # noqa: E402
 from vesselvtk.triangle_sdf import MeshSDF, mesh_sdf_reference, mesh_triangles  # noqa: E402
 from vesselvtk.samples import sample_path  # noqa: E402
-from _reference import reference_ms  # noqa: E402
+from _reference import reference_ms, timed_builds  # noqa: E402
 
 STAGES = ["upload", "bin_count", "scan", "bin_fill", "edt", "refine"]
 
@@ -48,15 +48,8 @@ def meshes():
 
 
 def bench_one(mesh, res, repeat):
-    MeshSDF(mesh, resolution=res).volume  # warm-up (kernel builds)
-    walls, times = [], []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        m = MeshSDF(mesh, resolution=res)
-        vol = m.volume
-        walls.append(time.perf_counter() - t0)
-        times.append(m.timings)
-    med = {k: float(np.median([t[k] for t in times])) for k in times[0]}
+    m, wall_ms, med = timed_builds(lambda: MeshSDF(mesh, resolution=res), repeat)
+    vol = m.volume
     img = pv.ImageData(dimensions=m.dims, spacing=tuple(m.spacing), origin=tuple(m.origin))
     # VTK signs by the mesh's own normals: give it the outward-oriented triangles (the
     # sample liver's file is inward-oriented; MeshSDF flips it itself)
@@ -77,7 +70,7 @@ def bench_one(mesh, res, repeat):
     return {
         "dims": m.dims, "triangles": m.n_triangles, "list_entries": m.n_list_entries,
         "stages_ms": {k: med[k] for k in STAGES}, "kernel_ms": med["total"],
-        "wall_ms": float(np.median(walls)) * 1e3, "vtk_ms": vtk_ms, "numpy_ms": numpy_ms,
+        "wall_ms": wall_ms, "vtk_ms": vtk_ms, "numpy_ms": numpy_ms,
         "band_max_diff_vs_vtk_mm": float(np.abs(d - d_vtk)[band].max()),
         "sign_disagreements_vs_vtk": int(np.sum((np.sign(d) != np.sign(d_vtk)) & (np.abs(d_vtk) > 1e-3))),
         "subset_max_band_err_vs_numpy_mm": float(np.abs(d[sel] - ref)[np.abs(ref) < m.band].max()),

@@ -47,21 +47,12 @@ def trees(quick):
     return out
 
 
-from _reference import reference_ms  # noqa: E402
+from _reference import reference_ms, timed_builds  # noqa: E402
 
 
 def bench_one(tree, res, repeat):
-    SkeletonSDF(tree, resolution=res).volume          # warm-up (kernel builds)
-    walls, times = [], []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        sdf = SkeletonSDF(tree, resolution=res)
-        vol = sdf.volume
-        walls.append(time.perf_counter() - t0)
-        times.append(sdf.timings)
-        del vol
-    med = {k: float(np.median([t[k] for t in times])) for k in [*STAGES, "total"]}
-    return sdf, med, float(np.median(walls)) * 1e3
+    sdf, wall_ms, med = timed_builds(lambda: SkeletonSDF(tree, resolution=res), repeat)
+    return sdf, med, wall_ms
 
 
 def baselines(tree, sdf, n_brute=1500, seed=0):

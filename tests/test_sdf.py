@@ -168,18 +168,24 @@ def test_volume_is_a_copy_and_saved(small_tree, tmp_path):
     assert np.allclose(back.origin, vol.origin)
 
 
+def _assert_exact_distance(sdf, tree, pts):
+    """``sdf.distance`` equals the float64 exact distance at ``pts``, and its segment is
+    the exact one or ties with it."""
+    d, seg = sdf.distance(pts, return_segment=True)
+    ref, rseg = exact_sdf(tree, pts)
+    assert np.abs(d - ref).max() <= TOL
+    mism = np.flatnonzero(seg != rseg)
+    if mism.size:
+        assert np.all(_second_gap(tree, pts[mism], rseg[mism]) <= TOL)
+
+
 def test_distance_queries(small_tree):
     sdf = SkeletonSDF(small_tree, resolution=40)
     rng = np.random.default_rng(4)
     lo, hi = np.asarray(small_tree.points).min(0), np.asarray(small_tree.points).max(0)
     pts = np.concatenate([rng.uniform(lo - 15, hi + 15, (3000, 3)),          # many outside
                           np.asarray(small_tree.points) + rng.normal(size=(60, 3))])
-    d, seg = sdf.distance(pts, return_segment=True)
-    ref, rseg = exact_sdf(small_tree, pts)
-    assert np.abs(d - ref).max() <= TOL
-    mism = np.flatnonzero(seg != rseg)
-    if mism.size:
-        assert np.all(_second_gap(small_tree, pts[mism], rseg[mism]) <= TOL)
+    _assert_exact_distance(sdf, small_tree, pts)
     assert sdf.distance(pts[:1]).shape == (1,)
 
 
@@ -353,12 +359,7 @@ def test_distance_queries_offset_and_far_points(small_tree):
     pts = np.concatenate([rng.uniform(lo - 5, hi + 5, (800, 3)),
                           rng.uniform(lo - 200, hi + 200, (200, 3)),      # device brute force
                           lo + rng.normal(size=(20, 3)) * 1e4])          # numpy float64
-    d, seg = sdf.distance(pts, return_segment=True)
-    ref, rseg = exact_sdf(moved, pts)
-    assert np.abs(d - ref).max() <= TOL
-    mism = np.flatnonzero(seg != rseg)
-    if mism.size:
-        assert np.all(_second_gap(moved, pts[mism], rseg[mism]) <= TOL)
+    _assert_exact_distance(sdf, moved, pts)
 
 
 def test_scan_variants_agree(small_tree, monkeypatch):

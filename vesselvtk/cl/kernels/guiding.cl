@@ -19,6 +19,15 @@
  */
 #include "vv_builtins.h"
 
+/* The major eigenvector direction (EX, EY) of the symmetric 2x2 tensor [[A, B], [B, C]]
+ * (theta = atan2(2B, A - C) / 2 without atan2; unnormalised, cos(theta) >= 0). */
+#define EIG_DIR(A, B, C, EX, EY) {                                                     \
+    const float _d = (A) - (C);                                                       \
+    const float _r = VV_SQRT1(_d * _d + 4.0f * (B) * (B));                            \
+    const float _s = (B) < 0.0f ? -1.0f : 1.0f;                                       \
+    EX = _d >= 0.0f ? _d + _r : 2.0f * (B) * _s;                                      \
+    EY = _d >= 0.0f ? 2.0f * (B) : (_r - _d) * _s; }
+
 #define BIG 1.0e15f
 
 /* linear eye depth of z-buffer value d: -z_eye = -(P23 - ndc P33) / (ndc P32 - P22) */
@@ -106,11 +115,8 @@ __kernel void guide_eigen(__global const float* tensor, const int W, const int H
     TRY(jl) TRY(jr) TRY(jb) TRY(jt)
 #undef TRY
     /* theta = atan2(2B, A - C) / 2 as a vector with cos(theta) >= 0, no atan2 */
-    const float d = A - C;
-    const float r = VV_SQRT1(d * d + 4.0f * B * B);
-    const float sb = B < 0.0f ? -1.0f : 1.0f;
-    float ex = d >= 0.0f ? d + r : 2.0f * B * sb;
-    float ey = d >= 0.0f ? 2.0f * B : (r - d) * sb;
+    float ex, ey;
+    EIG_DIR(A, B, C, ex, ey)
     const float l2 = ex * ex + ey * ey;
     const int good = ok && l2 > 1e-30f;
     const float inv = good ? 1.0f / VV_SQRT1(l2) : 0.0f;
@@ -567,11 +573,8 @@ __kernel void gp_push_eigen(__global const float* G, const int Sc, const int Wc,
                 float a2, b2, c2;
                 GP_PUSH0_AT(xn, yn, a2, b2, c2)
                 if (!ANISO(a2, b2, c2)) continue;
-                const float d1 = a2 - c2;
-                const float r1 = VV_SQRT1(d1 * d1 + 4.0f * b2 * b2);
-                const float s1 = b2 < 0.0f ? -1.0f : 1.0f;
-                float e0 = d1 >= 0.0f ? d1 + r1 : 2.0f * b2 * s1;
-                float e1 = d1 >= 0.0f ? 2.0f * b2 : (r1 - d1) * s1;
+                float e0, e1;
+                EIG_DIR(a2, b2, c2, e0, e1)
                 const float n2 = e0 * e0 + e1 * e1;
                 if (n2 > 1e-30f) {
                     const float iv = 1.0f / VV_SQRT1(n2);
