@@ -408,9 +408,9 @@ class ScreenSpaceParameterization:
             radii.append(self.cull_margin if lv == 0 else -(-(radii[-1] + 1) // 2) + 1)
         self.cull_radii = radii
         self._rb = {}
-        if radii:   # level 0's history: as if solved everywhere (the marks get written)
-            import pyopencl as cl
-            cl.enqueue_fill_buffer(self.queue, self._act[0], np.int32(6), 0,
+        if radii:   # level 0's history: as if the previous frames solved every span, so the
+            import pyopencl as cl   # next one writes the marks of the inactive ones
+            cl.enqueue_fill_buffer(self.queue, self._act[0], np.int32(7), 0,
                                    4 * self._na[0] * self.shapes[0][0])
 
     def _cull(self, lv):
