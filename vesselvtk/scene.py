@@ -904,22 +904,13 @@ class SceneTracer:
         >>> tr.read(["segment"])["segment"].shape                         # doctest: +SKIP
         (1536,)
         """
-        import pyopencl as cl
+        from .cl import read_buffers
 
         w, h = self.size
-        n = w * h
-        q = self.runtime.queue
         want = None if names is None else set(names) | ({"segment"} if "position" in names
                                                          else set())
-        out = {}
-        for name, dt, k in self.FIELDS:
-            if want is not None and name not in want:
-                continue
-            arr = np.empty((n, k) if k > 1 else n, dt)
-            cl.enqueue_copy(q, arr, self.buffers[name], wait_for=[self.last_event],
-                            is_blocking=False)
-            out[name] = arr
-        q.finish()
+        out = read_buffers(self.runtime.queue, self.buffers, self.FIELDS, w * h, want,
+                           [self.last_event])
         if "position" in out:
             pos = out["position"].astype(np.float64) + self.sdf.origin
             pos[out["segment"] == -1] = np.nan

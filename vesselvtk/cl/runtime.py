@@ -21,7 +21,8 @@ from importlib import resources
 import numpy as np
 
 __all__ = ["KernelBuildError", "DeviceMemoryError", "Runtime", "get_runtime", "kernel_source",
-           "list_devices", "profile_ms", "available_memory", "gib", "OutputPool"]
+           "list_devices", "profile_ms", "available_memory", "gib", "OutputPool",
+           "read_buffers"]
 
 ENV_DEVICE = "VESSELVTK_DEVICE"
 _NO_PLATFORM = ("no OpenCL platform found. Install the portable CPU driver with "
@@ -401,6 +402,35 @@ def get_runtime(device=None):
             rt = Runtime(item)
             _runtimes[key] = rt
     return rt
+
+
+def read_buffers(queue, buffers: dict, fields, n: int, names=None, wait_for=None) -> dict:
+    """Copy named device buffers back into new numpy arrays, all enqueued before one finish.
+
+    ``fields``: ``(name, dtype, components)`` triples; a buffer holds ``n`` elements of
+    ``components`` values (the arrays are ``(n,)`` or ``(n, components)``). ``names``: only
+    these (default all of ``fields``). ``wait_for``: events the copies wait for.
+
+    Examples
+    --------
+    >>> import numpy as np, pyopencl as cl
+    >>> from vesselvtk.cl import get_runtime, read_buffers
+    >>> rt = get_runtime()
+    >>> b = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+    ...               hostbuf=np.arange(6, dtype=np.float32))
+    >>> read_buffers(rt.queue, {"p": b}, [("p", np.float32, 3)], 2)["p"].tolist()
+    [[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]
+    """
+    cl = _cl()
+    out = {}
+    for name, dt, k in fields:
+        if names is not None and name not in names:
+            continue
+        arr = np.empty((n, k) if k > 1 else n, dt)
+        cl.enqueue_copy(queue, arr, buffers[name], wait_for=wait_for, is_blocking=False)
+        out[name] = arr
+    queue.finish()
+    return out
 
 
 class OutputPool:

@@ -434,20 +434,11 @@ class Tracer:
     def read(self, names=None) -> dict:
         """The G-buffer arrays as numpy arrays (``(h*w,)`` or ``(h*w, 3)``), after the last
         frame; ``position`` in world coordinates, NaN on background."""
-        import pyopencl as cl
+        from vesselvtk.cl import read_buffers
 
         w, h = self.size
-        n = w * h
-        q = self.runtime.queue
-        out = {}
-        for name, dt, k in _FIELDS:
-            if names is not None and name not in names:
-                continue
-            arr = np.empty((n, k) if k > 1 else n, dt)
-            cl.enqueue_copy(q, arr, self.buffers[name], wait_for=[self.last_event],
-                            is_blocking=False)
-            out[name] = arr
-        q.finish()
+        out = read_buffers(self.runtime.queue, self.buffers, _FIELDS, w * h, names,
+                           [self.last_event])
         if "segment" in out or "position" in out:
             seg = out["segment"] if "segment" in out else None
         if "position" in out:
