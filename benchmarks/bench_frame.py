@@ -2,13 +2,16 @@
 S5, shading and the whole frame of vesselvtk.render.frame.FramePipeline (1000-edge sample).
 
     python benchmarks/bench_frame.py [--sizes 512 1024] [--frames 10] [--no-sample]
-                                     [--baseline DIR]
+                                     [--edges 1000] [--baseline DIR]
 
 The whole frame runs twice: "default" is FramePipeline(sdf, size) as a user gets it (l_p and
 the period chosen per frame by the pipeline), "lp=3" the paper's Table 1 setting with the
 older default period (four periods around a median vessel), the setting a --baseline older
 checkout ran. "(rgba depth segment)" rows read back only what an interactive view needs
-(FramePipeline.VIEW_ARRAYS). The roofline table gives, for each S5 kernel of the default
+(FramePipeline.VIEW_ARRAYS). S5 culls the background by default (ScreenSpaceParameterization
+``cull_margin=16``): the default frame runs beside a twin pipeline with culling off on the same
+cameras, whose S5 is the "S5 unculled" row, and the active fraction of the spans per level is
+printed. ``--edges`` picks the sample tree's size (1000 or 6000 edges). The roofline table gives, for each S5 kernel of the default
 frame, the bytes it moves and the operations it executes (S5_MODEL, counted from
 kernels/ssp.cl) against the copy bandwidth and the f16 throughput of pocl-facts.md, both
 scaled by the reference kernel's achieved rate in the same run.
@@ -85,6 +88,7 @@ PEAK_FLOPS, COPY_BPS, HOST_BPS = 400e9, 24e9, 12e9
 # sine/cosine pair ~ 25, a reciprocal square root ~ 8). Per launch of one level; optimize is
 # one red-black iteration (both colours, main + edge launches).
 S5_MODEL = {
+    "span_active": (2, 1),                   # FL of 3 spans twice a row, per span (culled levels)
     "load_inputs": (4 * (9 + 9), 12),        # pos, nrm, mask, guide -> G p m, T n g
     "lift": (4 * (3 + 5 + 6), 110),          # G p (+ neighbours in cache), T -> z, y
     "pull_geom": (4 * (4 * 10 + 10), 190),   # per coarse pixel: 4 children x 10 planes -> 10
@@ -98,17 +102,22 @@ S5_MODEL = {
 }
 
 
-def s5_launch_pixels(ssp, lp, coherent_iterations):
-    """Pixels (padded rows) each S5 kernel touches in one coherent frame, summed over levels."""
+def s5_launch_pixels(ssp, lp, coherent_iterations, active=None):
+    """Pixels (padded rows) each S5 kernel touches in one coherent frame, summed over levels;
+    ``active`` (the fraction of spans solved per level) scales the culled kernels' pixels."""
     from vesselvtk.render.ssp_reference import coherent_iteration_counts, level_iterations
 
     top = ssp.nlevels - 1
     lp = max(0, min(int(lp), top - 1))
-    npx = [ssp.pitch[lv] * hh for lv, (hh, _) in enumerate(ssp.shapes)]
+    act = [1.0] * ssp.nlevels if active is None else list(active)
+    npx = [ssp.pitch[lv] * hh * act[lv] for lv, (hh, _) in enumerate(ssp.shapes)]
+    full = [ssp.pitch[lv] * hh for lv, (hh, _) in enumerate(ssp.shapes)]
+    culled = sum(full[lv] for lv in range(len(ssp.cull_radii)))
     counts = coherent_iteration_counts(coherent_iterations)
     opt = sum(npx[lv] * (level_iterations(counts, lv, ssp.iterations) if lv < lp
                          else ssp.iterations) for lv in range(max(top, 1)))
-    return {"load_inputs": npx[0], "lift": npx[0], "pull_geom": sum(npx[1:]),
+    return {"load_inputs": full[0], "lift": full[0], "pull_geom": sum(full[1:]),
+            "span_active": culled,
             "edges": sum(npx[:max(top, 1)]), "optimize": opt, "push": sum(npx[:top]),
             "reproject": npx[0], "pull_phase": sum(npx[1:lp + 1]), "init_top": npx[top],
             "finish": npx[0]}
@@ -122,34 +131,64 @@ def roofline(ms, nbytes, flops, bps=COPY_BPS):
     return t / ms if ms > 0 else float("nan")
 
 
-def bench_pipeline(size, frames, **fp_kw):
+_SDF = {}
+
+
+def sample_sdf(n_edges):
+    """The benchmark's sample tree and its 128^3 SDF (built once per tree size)."""
     import vesselvtk as vv
+
+    if n_edges not in _SDF:
+        _SDF[n_edges] = vv.SkeletonSDF(vv.samples.liver_tree(n_edges=n_edges), resolution=128)
+    return _SDF[n_edges]
+
+
+def bench_pipeline(size, frames, n_edges=1000, unculled_twin=False, **fp_kw):
+    """Whole-frame medians; with ``unculled_twin`` a second pipeline with S5's culling off
+    renders the same cameras interleaved (its S5 kernel times: "S5 unculled ...")."""
     from vesselvtk.render.frame import FramePipeline
     from vesselvtk.camera import orbit_camera
 
-    tree = vv.samples.liver_tree(n_edges=1000)
-    sdf = vv.SkeletonSDF(tree, resolution=128)
+    sdf = sample_sdf(n_edges)
     fp = FramePipeline(sdf, size=(size, size), **fp_kw)
-    times, refs, s5k = [], [], []
+    twin = None
+    if unculled_twin:
+        twin = FramePipeline(sdf, size=(size, size), **fp_kw)
+        twin.ssp.set_cull(None)
+    times, refs, s5k, s5u, s5u_k, active = [], [], [], [], [], []
     for f in range(frames + 1):
         refs.append(reference_ms())
-        fp.render(orbit_camera(sdf, (size, size), azimuth=f * 1.0))
+        cam = orbit_camera(sdf, (size, size), azimuth=f * 1.0)
+        fp.render(cam)
         t0 = time.perf_counter()
         fp.read(FramePipeline.VIEW_ARRAYS)
         view_rb = (time.perf_counter() - t0) * 1e3
+        if twin is not None:
+            twin.render(cam)
         if f > 0:
             tm = dict(fp.timings)
             tm["read-back (rgba depth segment)"] = view_rb
             tm["frame (rgba depth segment)"] = tm["frame wall (device)"] + view_rb
             times.append(tm)
             s5k.append(fp.ssp.kernel_ms(by_kernel=True))
+            active.append(fp.ssp.active_fraction())
+            if twin is not None:
+                s5u.append(twin.ssp.kernel_ms())
+                s5u_k.append(twin.ssp.kernel_ms(by_kernel=True))
     out = {k: float(np.median([t[k] for t in times])) for k in times[0]}
+    if twin is not None:
+        out["S5 unculled (same cameras)"] = float(np.median(s5u))
+        out["S5 culled / unculled"] = out["S5"] / out["S5 unculled (same cameras)"]
+        out["s5_unculled_by_kernel"] = {
+            name: float(np.median([k.get(name, 0.0) for k in s5u_k])) for name in s5u_k[0]}
+    out["active"] = [float(a) for a in np.median(np.array(active), axis=0)]
+    out["cull_margin"] = fp.ssp.cull_margin
     out["ref_ms"] = float(np.median(refs))
     cam = orbit_camera(sdf, (size, size))
     lp = fp.level_p(cam)
     out["lp"] = lp
     out["period_px"] = fp.period / cam.focal_footprint()
-    pix = s5_launch_pixels(fp.ssp, lp, fp.ssp.coherent_iterations)
+    pix = s5_launch_pixels(fp.ssp, lp, fp.ssp.coherent_iterations, out["active"])
     roof = {}
     for name in s5k[0]:
         ms = float(np.median([k.get(name, 0.0) for k in s5k]))
@@ -191,6 +230,8 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--no-sample", action="store_true", help="skip the whole-frame pipeline")
     ap.add_argument("--baseline", default=None, help="an older checkout to compare with")
+    ap.add_argument("--edges", type=int, default=1000, choices=(1000, 6000),
+                    help="the sample tree's edges (vesselvtk.samples.liver_tree)")
     a = ap.parse_args(argv)
     base, base_ref = (None, None)
     if a.baseline:
@@ -201,11 +242,11 @@ def main(argv=None):
                   "S5 jacobi": bench_s5(s, a.frames, "jacobi")}
         if not a.no_sample:
             # the library's defaults (l_p and the period as the pipeline chooses them)
-            res[s]["pipeline"] = bench_pipeline(s, a.frames)
+            res[s]["pipeline"] = bench_pipeline(s, a.frames, a.edges, unculled_twin=True)
             # the paper's Table 1 setting and the older default period, as the baseline ran
             import vesselvtk as vv
-            r = np.asarray(vv.samples.liver_tree(n_edges=1000).radii, float)
-            res[s]["pipeline lp3"] = bench_pipeline(s, a.frames, lp=3,
+            r = np.asarray(vv.samples.liver_tree(n_edges=a.edges).radii, float)
+            res[s]["pipeline lp3"] = bench_pipeline(s, a.frames, a.edges, lp=3,
                                                     period=2 * np.pi * np.median(r[r > 0]) / 4)
     rows = []
     for key in ("S5 redblack", "S5 jacobi"):
@@ -218,16 +259,20 @@ def main(argv=None):
         old_names = {"S3 trace": "S3 trace", "S4 background": "S4 background",
                      "S4 guiding": "S4 guiding", "S5": "S5 kernels",
                      "shade+pattern": "shade+pattern", "frame": "frame"}
-        skip = ("ref_ms", "roofline", "lp", "period_px")
+        skip = ("ref_ms", "roofline", "lp", "period_px", "active", "cull_margin",
+                "s5_unculled_by_kernel")
         for pipe, label in (("pipeline lp3", "lp=3"), ("pipeline", "default")):
             for k in res[a.sizes[0]][pipe]:
                 if k in skip:
+                    continue
+                if k == "S5 culled / unculled":   # a ratio: no "x ref"
                     continue
                 rows.append((f"frame {label} {k}",
                              {s: (res[s][pipe][k], res[s][pipe]["ref_ms"]) for s in a.sizes},
                              None if base is None or pipe != "pipeline lp3" else
                              {s: _old_stage(base[s], k, old_names) for s in a.sizes}))
     ref_line = {s: res[s]["S5 redblack"]["ref_ms"] for s in a.sizes}
+    print(f"sample tree: {a.edges} edges")
     print(f"reference kernel: {', '.join(f'{ref_line[s]:.3f} ms ({s}^2 run)' for s in a.sizes)}"
           + ("" if base is None else f"; around the baseline run {base_ref:.3f} ms"))
     head = f"{'stage (ms; x ref = ms / reference kernel ms)':46s}"
@@ -247,6 +292,25 @@ def main(argv=None):
                          else f" {'-':>9s} {'-':>6s}")
         print(line)
     if not a.no_sample:
+        print("\nS5 background culling (default frame; margin "
+              f"{res[a.sizes[0]]['pipeline']['cull_margin']} px): active spans per level, "
+              "culled / unculled S5 kernel time on the same cameras")
+        for s in a.sizes:
+            p = res[s]["pipeline"]
+            acts = " ".join(f"{100 * x:.0f}%" for x in p["active"][:5])
+            print(f"  {s}^2: active {acts} ...; S5 {p['S5']:.2f} ms culled, "
+                  f"{p['S5 unculled (same cameras)']:.2f} ms unculled, ratio "
+                  f"{p['S5 culled / unculled']:.2f}")
+        for s in a.sizes:
+            p = res[s]["pipeline"]
+            uk = p["s5_unculled_by_kernel"]
+            print(f"\nS5 per kernel, {s}^2 default frame (ms; reference kernel "
+                  f"{p['ref_ms']:.3f} ms): {'culled':>8s} {'unculled':>9s}")
+            for name in list(p["roofline"]) + [n for n in uk if n not in p["roofline"]]:
+                if name.startswith("read-back"):
+                    continue
+                c = p["roofline"].get(name, {}).get("ms", 0.0)
+                print(f"  {name:32s} {c:8.2f} {uk.get(name, 0.0):9.2f}")
         for s in a.sizes:
             p = res[s]["pipeline"]
             print(f"\nroofline, {s}^2 frame with the defaults (l_p {p['lp']}, period "
