@@ -707,13 +707,16 @@ class SkeletonSDF:
         """The nearest vessel edge and its exact signed wall distance at arbitrary points.
 
         The seed's closest-segment look-up (section 5, Fig. 11 left) made exact, on the
-        device (kernel ``closest_segment`` of ``kernels/scene.cl``), 16 points a work-item:
-        the volume's ``segment`` at each point's nearest voxel is the candidate, and its
-        exact distance ``U`` an upper bound; the edges, in clusters of 16 along a Morton
-        order with a bounding sphere each, are visited only where a cluster's and then an
-        edge's bounding sphere (the hull of its two spheres) comes within ``U`` of a lane,
-        and a visited edge is evaluated exactly for the 16 lanes. Points are grouped by
-        cell so that the lanes of a work-item lie close together. Equal to brute force up to
+        device (``kernels/closest.cl``). Once per SDF every cell of 4^3 voxels gets a
+        candidate list: the segments whose exact distance at the cell centre is at most the
+        nearest one's plus twice the cell's half diagonal, sorted by that distance (so the
+        nearest segment of every point of the cell is in it: the distance is 1-Lipschitz).
+        Per call the points are grouped by cell on the device (an atomic slot per point, a
+        scan of the padded counts, a scatter), a work-item takes 16 points of one cell as
+        float16 lanes and walks the cell's sorted list until no lane can improve; points
+        the list cannot certify (outside the grid's cells) fall back to a pruned search over
+        all edges (clusters of 16 along a Morton order with bounding spheres), points far
+        outside the grid to float64 :func:`vesselvtk.exact_sdf`. Equal to brute force up to
         exact ties (e.g. points nearest to a node sphere shared by two edges) and float32
         rounding (~2e-5 mm).
 
@@ -736,7 +739,7 @@ class SkeletonSDF:
         >>> ids.tolist(), d.round(3).tolist()
         ([1, 2], [2.0, 1.0])
         """
-        import pyopencl as cl
+        import threading
 
         p = np.asarray(points, np.float64)
         if p.ndim == 1:
@@ -746,80 +749,206 @@ class SkeletonSDF:
         m = len(p)
         if m == 0:
             return np.zeros(0, np.int64), np.zeros(0)
+        if m >= 2**31 - 2**24:
+            raise ValueError(f"closest_segment takes fewer than 2^31 - 2^24 points at once, "
+                             f"got {m:,}: split them")
+        lock = self.__dict__.setdefault("_closest_lock", threading.Lock())
+        with lock:
+            seg, dist, far = self._closest_run(np.ascontiguousarray(p))
+        if far:  # far from the grid float32 local coordinates lose precision: float64 there
+            lim = self._closest_state()["lim"]
+            idx = np.flatnonzero(np.max(np.abs(p - self.origin), axis=1) > lim)
+            if len(idx):
+                dist[idx], seg[idx] = exact_sdf(self.tree, p[idx])
+        return seg, dist
+
+    def _closest_state(self):
+        """The device state of :meth:`closest_segment`, built on first use: the segment
+        records in a Morton order of their midpoints, their bounding spheres, clusters of
+        16 with bounding spheres, and the cells' sorted candidate lists (kernels
+        ``closest_dmin``, ``closest_count``, the device scan, ``closest_fill``)."""
+        st = getattr(self, "_closest", None)
+        if st is not None:
+            return st
+        import pyopencl as cl
+        import pyopencl.array as cla
+
         rt = self.runtime
         ctx, q = rt.context, rt.queue
         mf = cl.mem_flags
-        cache = getattr(self, "_closest_cache", None)
-        if cache is None:
-            a, b, ra, rb, ids = tree_segments(self.tree)
-            mid = 0.5 * (a + b) - self.origin
-            rho = (0.5 * np.linalg.norm(b - a, axis=1) + np.maximum(ra, rb)) * (1 + 1e-5) + 1e-4
-            # clusters of 16 segments consecutive along a Morton order of their midpoints
-            qm = np.clip((mid - mid.min(0)) / max(float(np.ptp(mid, axis=0).max()), 1e-9)
-                        * 1023, 0, 1023).astype(np.int64)
-            code = np.zeros(len(ids), np.int64)
-            for bit in range(10):
-                for k in range(3):
-                    code |= ((qm[:, k] >> bit) & 1) << (3 * bit + k)
-            perm = np.argsort(code, kind="stable").astype(np.int32)
-            sph = np.zeros((len(ids), 4), np.float32)
-            sph[:, :3], sph[:, 3] = mid[perm], rho[perm]
-            nc = -(-len(ids) // 16)
-            clus = np.zeros((nc, 4), np.float32)
-            for c in range(nc):
-                cm, cr = mid[perm[16 * c:16 * c + 16]], rho[perm[16 * c:16 * c + 16]]
-                centre = 0.5 * (cm.min(0) + cm.max(0))
-                clus[c, :3] = centre
-                clus[c, 3] = np.max(np.linalg.norm(cm - centre, axis=1) + cr) * (1 + 1e-5) + 1e-4
-            index = np.full(len(self.tree.points), -1, np.int32)
-            index[ids] = np.arange(len(ids), dtype=np.int32)
-            prg = rt.program("scene.cl", tuple(getattr(self, "kernel_options", ())))
-            cache = self._closest_cache = (
-                cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=sph),
-                cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=perm),
-                cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=clus), nc,
-                cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=index),
-                rt.kernel(prg, "closest_segment"))
-        sph_buf, perm_buf, clus_buf, nclus, index_buf, kern = cache
-        loc = np.empty((3, m), np.float32)  # local coordinates, one row per axis
-        np.subtract(p.T, self.origin[:, None], out=loc, casting="unsafe")
-        # group the points by cell (x fastest) so that each 16-lane block is compact; the
-        # keys fit 16 bits on grids up to 65536 cells, where numpy's stable sort is a radix sort
+        fp64 = ("cl_khr_fp64" in rt.device.extensions
+                and getattr(self, "_closest_fp64", True))  # (tests turn it off)
+        opts = tuple(self.kernel_options) + (("-DVV_FP64",) if fp64 else ())
+        prg = rt.program("closest.cl", opts)
+        a, b, ra, rb, ids = tree_segments(self.tree)
+        n = len(ids)
+        diag = self.voxel_diagonal
+        extent = float(np.max(np.asarray(self.dims) * self.spacing))
+        eps = 1e-4 * diag + 4e-6 * extent             # float32 rounding of the distances
+        mid = 0.5 * (a + b) - self.origin
+        rho = (0.5 * np.linalg.norm(b - a, axis=1) + np.maximum(ra, rb)) * (1 + 1e-5) + 1e-4 + eps
+        # clusters of 16 segments consecutive along a Morton order of their midpoints
+        qm = np.clip((mid - mid.min(0)) / max(float(np.ptp(mid, axis=0).max()), 1e-9)
+                     * 1023, 0, 1023).astype(np.int64)
+        code = np.zeros(n, np.int64)
+        for bit in range(10):
+            for k in range(3):
+                code |= ((qm[:, k] >> bit) & 1) << (3 * bit + k)
+        perm = np.argsort(code, kind="stable")
+        rec = segment_records(a, b, ra, rb, ids, self.origin)[perm]
+        sph = np.zeros((n, 4), np.float32)
+        sph[:, :3], sph[:, 3] = mid[perm], rho[perm]
+        starts = np.arange(0, n, 16)
+        pm, pr = mid[perm], rho[perm]
+        centre = 0.5 * (np.minimum.reduceat(pm, starts, axis=0)
+                        + np.maximum.reduceat(pm, starts, axis=0))
+        owner = np.arange(n) // 16
+        reach = np.linalg.norm(pm - centre[owner], axis=1) + pr
+        clus = np.zeros((len(starts), 4), np.float32)
+        clus[:, :3] = centre
+        clus[:, 3] = np.maximum.reduceat(reach, starts) * (1 + 1e-5) + 1e-4 + eps
+        index = np.full(len(self.tree.points), -1, np.int32)
+        index[ids[perm]] = np.arange(n, dtype=np.int32)
+
+        def buf(arr):
+            return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=arr)
+
+        segs, sph_buf, clus_buf, index_buf = buf(rec), buf(sph), buf(clus), buf(index)
         ncx, ncy, ncz = self.cell_dims
-        key = np.zeros(m, np.int32)
-        for k, stride in ((2, ncx * ncy), (1, ncx), (0, 1)):
-            c = (loc[k] * np.float32(0.25 / self.spacing[k])).astype(np.int32)
-            np.clip(c, 0, self.cell_dims[k] - 1, out=c)
-            key += c * np.int32(stride)
-        if ncx * ncy * ncz <= 65536:
-            key = key.astype(np.uint16)
-        order = np.argsort(key, kind="stable")
+        ncells = ncx * ncy * ncz
+        h32 = [np.float32(v) for v in self.spacing]
+        rp = 2.0 * diag * (1 + 1e-5)                 # the cell box's half diagonal
+        pad = np.float32(2.0 * rp + 4.0 * eps)
+        common = (segs, sph_buf, clus_buf, np.int32(len(starts)), np.int32(n))
+        gsize = (-(-ncx // 4), -(-ncy // 4), ncz)
+        cell_l = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
+        counts = cla.empty(q, ncells + 1, np.uint32)
+        ev = [cl.enqueue_fill_buffer(q, counts.data, np.uint32(0), 0, 4 * (ncells + 1))]
+        ev.append(rt.kernel(prg, "closest_dmin")(
+            q, gsize, None, *common, self.cell_segment_buf, index_buf, np.int32(ncx),
+            np.int32(ncy), np.int32(ncz), *h32, pad, cell_l, wait_for=[self._done]))
+        ev.append(rt.kernel(prg, "closest_count")(
+            q, gsize, None, *common, np.int32(ncx), np.int32(ncy), np.int32(ncz), *h32,
+            cell_l, counts.data))
+        offsets = cla.empty(q, ncells + 1, np.uint32)
+        scan = rt.exclusive_scan(counts, offsets, ncells + 1)
+        ev.append((ev[-1], scan))
+        total = np.empty(1, np.uint32)
+        cl.enqueue_copy(q, total, offsets.data, src_offset=4 * ncells, wait_for=[scan])
+        n_entries = int(total[0])
+        entries = cl.Buffer(ctx, mf.READ_WRITE, 8 * max(n_entries, 1))
+        ev.append(rt.kernel(prg, "closest_fill")(
+            q, gsize, None, *common, np.int32(ncx), np.int32(ncy), np.int32(ncz), *h32,
+            cell_l, offsets.data, entries))
+        st = self._closest = dict(
+            program=prg, fp64=fp64, common=common, cell_l=cell_l, offsets=offsets,
+            entries=entries, n_entries=n_entries, eps=np.float32(eps),
+            lim=2.0 * extent + 10.0 * diag, build_events=ev, scratch=None, events={})
+        return st
+
+    def _closest_scratch(self, m):
+        """Device buffers of the grouping for up to ``m`` points, kept between calls."""
+        import pyopencl as cl
+        import pyopencl.array as cla
+
+        st = self._closest_state()
+        sc = st["scratch"]
+        ncells = int(np.prod(self.cell_dims))
+        if sc is not None and sc["m"] >= m:
+            return sc
+        rt = self.runtime
+        ctx, q = rt.context, rt.queue
+        m = max(m, 1024)
+        cap = 16 * (-(-m // 16)) + 16 * min(ncells, m)   # the padded total is smaller
+        mf = cl.mem_flags
+
+        def rw(nbytes):
+            return cl.Buffer(ctx, mf.READ_WRITE, nbytes)
+
         nb = -(-m // 16)
-        xyz = np.empty((3, nb * 16), np.float32)
-        for k in range(3):
-            np.take(loc[k], order, out=xyz[k, :m])
-        xyz[:, m:] = xyz[:, m - 1:m]
-        bufs = [cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=xyz[k]) for k in range(3)]
-        obuf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=order.astype(np.int32))
-        dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * m)
-        sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * m)
-        nx, ny, nz = self.dims
-        kern(q, (nb,), None, *bufs, np.int32(nb), self.segments_buf, sph_buf, perm_buf,
-             clus_buf, np.int32(nclus), np.int32(self.n_segments), index_buf, self.segment_buf,
-             np.int32(nx), np.int32(ny), np.int32(nz), *(np.float32(v) for v in self.spacing),
-             obuf, np.int32(m), dbuf, sbuf, wait_for=[self._done])
-        d32 = np.empty(m, np.float32)
-        s32 = np.empty(m, np.int32)
-        cl.enqueue_copy(q, d32, dbuf)
-        cl.enqueue_copy(q, s32, sbuf, is_blocking=True)
-        dist = d32.astype(np.float64)
-        seg = s32.astype(np.int64)
-        # far from the grid float32 local coordinates lose precision: float64 there
-        lim = max(4.0 * float(np.max(np.asarray(self.dims) * self.spacing)), 2000.0)
-        if loc.min() < -lim or loc.max() > lim:
-            far = np.max(np.abs(loc), axis=0) > lim
-            dist[far], seg[far] = exact_sdf(self.tree, p[far])
-        return seg, dist
+        sc = st["scratch"] = dict(
+            m=m, cap=cap, lx=rw(64 * nb), ly=rw(64 * nb), lz=rw(64 * nb), lc=rw(64 * nb),
+            slot=rw(64 * nb), sorted=rw(16 * cap), result=rw(8 * cap),
+            bcell=rw(4 * (cap // 16)), far=rw(4),
+            counts=cla.empty(q, ncells + 1, np.uint32),
+            padded=cla.empty(q, ncells + 1, np.uint32),
+            poff=cla.empty(q, ncells + 1, np.uint32))
+        return sc
+
+    def _closest_run(self, p):
+        """Enqueue the grouping and the query of the (M, 3) float64 points ``p``; returns
+        ``(ids, distance, far)`` (``far``: some point lies far outside the grid)."""
+        import pyopencl as cl
+
+        st = self._closest_state()
+        rt = self.runtime
+        ctx, q = rt.context, rt.queue
+        mf = cl.mem_flags
+        m = len(p)
+        sc = self._closest_scratch(m)
+        ncx, ncy, ncz = self.cell_dims
+        ncells = ncx * ncy * ncz
+        h32 = [np.float32(v) for v in self.spacing]
+        cells = (np.int32(ncx), np.int32(ncy), np.int32(ncz))
+        if st["fp64"]:  # the device subtracts the origin in float64
+            pin, org = p, [np.float64(v) for v in self.origin]
+        else:
+            pin, org = np.asarray(p - self.origin, np.float32), [np.float32(0)] * 3
+        pbuf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pin)
+        dt, it = (np.float64, np.int64) if st["fp64"] else (np.float32, np.int32)
+        if rt.is_cpu:  # the device writes the results in place (zero-copy)
+            dist, seg = _aligned_empty(m, dt), _aligned_empty(m, it)
+            dbuf = cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=dist)
+            sbuf = cl.Buffer(ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=seg)
+        else:
+            dist, seg = np.empty(m, dt), np.empty(m, it)
+            dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, dist.nbytes)
+            sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, seg.nbytes)
+        ev = {"fill": [cl.enqueue_fill_buffer(q, sc["counts"].data, np.uint32(0), 0,
+                                              4 * (ncells + 1)),
+                       cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
+        k = lambda name: rt.kernel(st["program"], name)  # noqa: E731
+        g16 = (-(-m // 16),)
+        ev["bin"] = [k("closest_bin")(q, g16, None, pbuf, np.int32(m), *org, *h32, *cells,
+                                      np.float32(st["lim"]), sc["counts"].data, sc["lx"],
+                                      sc["ly"], sc["lz"], sc["lc"], sc["slot"], sc["far"],
+                                      wait_for=[self._done])]
+        gc = (-(-(ncells + 1) // 64) * 64,)
+        ev["pad"] = [k("closest_pad")(q, gc, None, sc["counts"].data, np.int32(ncells),
+                                      sc["padded"].data)]
+        scan = rt.exclusive_scan(sc["padded"], sc["poff"], ncells + 1)
+        ev["scan"] = [(ev["pad"][0], scan)]
+        ev["scatter"] = [k("closest_scatter")(
+            q, (-(-m // 64) * 64,), None, sc["lx"], sc["ly"], sc["lz"], sc["lc"], sc["slot"],
+            np.int32(m), sc["poff"].data, sc["sorted"])]
+        ev["blocks"] = [k("closest_blocks")(q, gc, None, sc["poff"].data, np.int32(ncells),
+                                            sc["bcell"])]
+        ev["query"] = [k("closest_query")(
+            q, (sc["cap"] // 16,), None, sc["sorted"], sc["bcell"],
+            sc["counts"].data, sc["poff"].data, np.int32(ncells), np.int32(ncx), np.int32(ncy),
+            *h32, st["eps"], st["entries"], st["offsets"].data, st["cell_l"], *st["common"][:3],
+            np.int32(st["common"][3]), np.int32(st["common"][4]), sc["result"])]
+        ev["gather"] = [k("closest_gather")(
+            q, (-(-m // 64) * 64,), None, sc["lc"], sc["slot"], sc["poff"].data, sc["result"],
+            np.int32(m), dbuf, sbuf)]
+        st["events"] = ev
+        far = np.zeros(1, np.int32)
+        cl.enqueue_copy(q, far, sc["far"], wait_for=ev["gather"])
+        if rt.is_cpu:
+            for buf, arr in ((dbuf, dist), (sbuf, seg)):
+                mapped, _ = cl.enqueue_map_buffer(q, buf, cl.map_flags.READ, 0, (m,), arr.dtype,
+                                                  is_blocking=True)
+                if mapped.ctypes.data != arr.ctypes.data:  # an implementation that copies
+                    arr[...] = mapped
+                del mapped
+        else:
+            cl.enqueue_copy(q, dist, dbuf)
+            cl.enqueue_copy(q, seg, sbuf, is_blocking=True)
+        q.finish()
+        if not st["fp64"]:
+            dist, seg = dist.astype(np.float64), seg.astype(np.int64)
+        return seg, dist, bool(far[0])
+
 
 def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0) -> "pv.PolyData":
     """The zero level set of a SkeletonSDF volume as a mesh (VTK flying edges).

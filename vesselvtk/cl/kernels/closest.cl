@@ -1,0 +1,407 @@
+/* closest.cl -- the nearest vessel edge and its exact signed distance at arbitrary points
+ * (SkeletonSDF.closest_segment), on the SDF's grid of cells of 4^3 voxels.
+ *
+ * Candidate lists (built once per SDF, kernels closest_dmin, closest_count, closest_fill):
+ * for every cell c (centre c = ((4 cx + 1.5) hx, ...), box [4 cx - 0.5, 4 cx + 3.5] hx per
+ * axis, half diagonal RP = 2 |h|) the list holds exactly the segments e with
+ *     d_e(c) <= L_c = dmin(c) + 2 RP (+ rounding margins),
+ * SORTED by d_e(c) (int2 entries: segment index, float bits of d_e(c)). The distance is
+ * 1-Lipschitz, so a point p of the box (|p - c| <= RP) has its nearest segment in the list:
+ * d(p) <= dmin(c) + RP, and every unlisted e has d_e(p) >= d_e(c) - RP > dmin(c) + RP.
+ * More generally, for any p and any prefix of the list that ends before entry k, every
+ * segment not evaluated has d_e(p) >= d_k - |p - c| (or L_c - |p - c| after the last entry);
+ * a lane is certified exact once that bound exceeds its best distance B by EPS (the float32
+ * margin): B + |p - c| + EPS <= d_k. The lists are built with cluster pruning over all
+ * segments (below), dmin first (starting from the SDF's nearest-listed or far-field
+ * segment of the cell, an upper bound), then counted, scanned, filled by insertion.
+ *
+ * Query (closest_bin, closest_scatter, closest_query): the points are grouped by cell on the
+ * device (one atomic slot per point, an exclusive scan of the counts padded to multiples of
+ * 16, a scatter into coordinate arrays), so that a work-item takes 16 points of ONE cell as
+ * the lanes of a float16 and walks that cell's sorted list, stopping when no lane can improve
+ * or lacks certification. Lanes not certified at the end (points outside the grid's cells)
+ * fall back to the cluster pruning over all segments with their B as upper bound. Results
+ * go straight to the caller's order (double / long outputs where the device has fp64).
+ *
+ * Cluster pruning: the segments, in a Morton order of their midpoints (the records here are
+ * permuted into that order by the host), form clusters of 16 with a bounding sphere each
+ * (centre, radius: of the members' bounding spheres, the hull of a segment's two spheres);
+ * a cluster or a segment is visited only where its sphere comes within a lane's reach.
+ */
+#include "sphere_cone.h"
+
+#ifdef VV_FP64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double vv_in_t;
+typedef double vv_dist_t;
+typedef long vv_id_t;
+#else
+typedef float vv_in_t;
+typedef float vv_dist_t;
+typedef int vv_id_t;
+#endif
+
+#define CL_IDX(cx, cy, cz) ((cx) + ncx * ((cy) + ncy * (cz)))
+
+#define ANY16(M, OUT) do { const int8 a8_ = (M).lo | (M).hi; const int4 a4_ = a8_.lo | a8_.hi; \
+    const int2 a2_ = a4_.lo | a4_.hi; OUT = a2_.x | a2_.y; } while (0)
+#define ALL16(M, OUT) do { const int8 a8_ = (M).lo & (M).hi; const int4 a4_ = a8_.lo & a8_.hi; \
+    const int2 a2_ = a4_.lo & a4_.hi; OUT = a2_.x & a2_.y; } while (0)
+
+/* For the float16 points (PX, PY, PZ) with per-lane reach REACH (float16, may shrink in
+ * BODY; a negative reach visits nothing for that lane): every segment j (cluster order,
+ * record S) whose bounding sphere comes within REACH of some lane, with D its exact distance
+ * at the 16 lanes. */
+#define VISIT_NEAR(PX, PY, PZ, REACH, J, S, D, BODY) do {                               \
+    for (int c_ = 0; c_ < nclusters; ++c_) {                                            \
+        const float4 M_ = clusters[c_];                                                 \
+        const float16 cx_ = (PX) - M_.x, cy_ = (PY) - M_.y, cz_ = (PZ) - M_.z;          \
+        const float16 cr_ = (REACH) + M_.w;                                             \
+        const int16 cn_ = (cr_ >= 0.0f) & (cx_ * cx_ + cy_ * cy_ + cz_ * cz_ <= cr_ * cr_); \
+        int ca_; ANY16(cn_, ca_);                                                       \
+        if (!ca_) continue;                                                             \
+        const int k1_ = (c_ + 1) * 16 < nseg ? (c_ + 1) * 16 : nseg;                    \
+        for (int J = c_ * 16; J < k1_; ++J) {                                           \
+            const float4 m_ = spheres[J];                                               \
+            const float16 dx_ = (PX) - m_.x, dy_ = (PY) - m_.y, dz_ = (PZ) - m_.z;      \
+            const float16 r_ = (REACH) + m_.w;                                          \
+            const int16 n_ = (r_ >= 0.0f) & (dx_ * dx_ + dy_ * dy_ + dz_ * dz_ <= r_ * r_); \
+            int a_; ANY16(n_, a_);                                                      \
+            if (!a_) continue;                                                          \
+            const float16 S = segs[J];                                                  \
+            float16 D;                                                                  \
+            SC_DIST(float16, int16, VV_SQRT16, S, (PX), (PY), (PZ), D);                 \
+            BODY                                                                        \
+        }                                                                               \
+    }                                                                                   \
+} while (0)
+
+/* A work-item of the list build: the 16 cells (bx .. bx + 3, by .. by + 3, cz) as lanes,
+ * their centres (PX, PY, pz) and VALID (inside the cell grid). */
+#define CELL_LANES                                                                      \
+    const int bx = 4 * (int)get_global_id(0), by = 4 * (int)get_global_id(1);          \
+    const int cz = (int)get_global_id(2);                                               \
+    if (bx >= ncx || by >= ncy || cz >= ncz) return;                                    \
+    const int16 LXI = (int16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3);          \
+    const int16 LYI = (int16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3);          \
+    const int16 lcx = LXI + bx, lcy = LYI + by;                                         \
+    const int16 VALID = (lcx < ncx) & (lcy < ncy);                                      \
+    const float16 PX = (4.0f * VV_CVT_F16(lcx) + 1.5f) * hx;                            \
+    const float16 PY = (4.0f * VV_CVT_F16(lcy) + 1.5f) * hy;                            \
+    const float pz = (4.0f * cz + 1.5f) * hz;                                           \
+    int cid[16]; { int16 t_ = VALID ? lcx + ncx * (lcy + ncy * cz) : (int16)(-1);       \
+                   *(int16*)cid = t_; }
+
+/* List build, pass 1: L_c = dmin(c) + PAD per cell, dmin by cluster pruning from the upper
+ * bound of the SDF's segment of the cell (cellseg: the nearest listed segment of a listed
+ * cell, the far-field segment of an empty one; segindex maps edge ids to records). */
+__kernel void closest_dmin(__global const float16* segs, __global const float4* spheres,
+                           __global const float4* clusters, const int nclusters,
+                           const int nseg, __global const int* cellseg,
+                           __global const int* segindex,
+                           const int ncx, const int ncy, const int ncz,
+                           const float hx, const float hy, const float hz, const float PAD,
+                           __global float* cellL)
+{
+    CELL_LANES
+    float u[16];
+    {
+        float tx[16], ty[16];
+        *(float16*)tx = PX; *(float16*)ty = PY;
+        for (int l = 0; l < 16; ++l) {
+            const int e = cid[l] >= 0 ? cellseg[cid[l]] : -1;
+            const int k = e >= 0 ? segindex[e] : -1;
+            float d = VV_BIG;
+            if (k >= 0) {
+                const float16 S = segs[k];
+                SC_DIST(float, int, VV_SQRT1, S, tx[l], ty[l], pz, d);
+            }
+            u[l] = cid[l] >= 0 ? d : -VV_BIG;
+        }
+    }
+    float16 B = *(float16*)u;
+    VISIT_NEAR(PX, PY, pz, B, j, S, d, {
+        B = d < B ? d : B;
+    });
+    *(float16*)u = B + PAD;
+    for (int l = 0; l < 16; ++l)
+        if (cid[l] >= 0) cellL[cid[l]] = u[l];
+}
+
+/* List build, pass 2: the number of segments with d_e(c) <= L_c. */
+__kernel void closest_count(__global const float16* segs, __global const float4* spheres,
+                            __global const float4* clusters, const int nclusters,
+                            const int nseg, const int ncx, const int ncy, const int ncz,
+                            const float hx, const float hy, const float hz,
+                            __global const float* cellL, __global uint* counts)
+{
+    CELL_LANES
+    float u[16];
+    for (int l = 0; l < 16; ++l) u[l] = cid[l] >= 0 ? cellL[cid[l]] : -VV_BIG;
+    const float16 L = *(float16*)u;
+    int16 n = (int16)(0);
+    VISIT_NEAR(PX, PY, pz, L, j, S, d, {
+        n -= (d <= L);
+    });
+    int tn[16];
+    *(int16*)tn = n;
+    for (int l = 0; l < 16; ++l)
+        if (cid[l] >= 0) counts[cid[l]] = (uint)tn[l];
+}
+
+/* List build, pass 3: the lists, each sorted by (d_e(c), segment) by insertion. */
+__kernel void closest_fill(__global const float16* segs, __global const float4* spheres,
+                           __global const float4* clusters, const int nclusters,
+                           const int nseg, const int ncx, const int ncy, const int ncz,
+                           const float hx, const float hy, const float hz,
+                           __global const float* cellL, __global const uint* offsets,
+                           __global int2* entries)
+{
+    CELL_LANES
+    float u[16];
+    uint base[16], fill[16], cap[16];
+    for (int l = 0; l < 16; ++l) {
+        u[l] = cid[l] >= 0 ? cellL[cid[l]] : -VV_BIG;
+        base[l] = cid[l] >= 0 ? offsets[cid[l]] : 0u;
+        cap[l] = cid[l] >= 0 ? offsets[cid[l] + 1] - base[l] : 0u;  /* the count's */
+        fill[l] = 0u;
+    }
+    const float16 L = *(float16*)u;
+    VISIT_NEAR(PX, PY, pz, L, j, S, d, {
+        const int16 hit = d <= L;
+        int any; ANY16(hit, any);
+        if (any) {
+            float td[16]; int th[16];
+            *(float16*)td = d; *(int16*)th = hit;
+            for (int l = 0; l < 16; ++l) {
+                if (!th[l] || fill[l] >= cap[l]) continue;
+                const uint b0 = base[l];
+                uint k = fill[l]++;
+                const float dl = td[l];
+                while (k > 0) {
+                    const int2 prev = entries[b0 + k - 1];
+                    const float pd = as_float(prev.y);
+                    if (pd < dl || (pd == dl && prev.x < j)) break;
+                    entries[b0 + k] = prev;
+                    --k;
+                }
+                entries[b0 + k] = (int2)(j, as_int(dl));
+            }
+        }
+    });
+}
+
+/* The cell (nearest centre, clamped to the grid) of local point (X, Y, Z). */
+#define POINT_CELL(X, Y, Z, C) do {                                                     \
+    int cx_ = (int)VV_FLOOR1(((X) / hx + 0.5f) * 0.25f);                                \
+    int cy_ = (int)VV_FLOOR1(((Y) / hy + 0.5f) * 0.25f);                                \
+    int cz_ = (int)VV_FLOOR1(((Z) / hz + 0.5f) * 0.25f);                                \
+    cx_ = cx_ < 0 ? 0 : (cx_ >= ncx ? ncx - 1 : cx_);                                   \
+    cy_ = cy_ < 0 ? 0 : (cy_ >= ncy ? ncy - 1 : cy_);                                   \
+    cz_ = cz_ < 0 ? 0 : (cz_ >= ncz ? ncz - 1 : cz_);                                   \
+    C = CL_IDX(cx_, cy_, cz_);                                                          \
+} while (0)
+
+/* Grouping, pass 1: 16 points per work-item (three double16 loads of the (M, 3) input, a
+ * transpose; vv_in_t float where the device has no fp64 and the host made them local): the
+ * local float32 coordinates and the cell of each point (as four arrays, in input order), and
+ * its slot in the cell (atomic increment). far[0] = 1 when some point lies farther than
+ * lim from the origin on an axis (the host redoes those in float64). */
+#ifdef VV_FP64
+typedef double16 vv_in16_t;
+#define VV_TO_F16(V) VV_CVT_D2F16(V)
+#ifdef VV_POCL
+#define VV_CVT_D2F16(v) __builtin_convertvector((v), float16)
+#else
+#define VV_CVT_D2F16(v) convert_float16(v)
+#endif
+#else
+typedef float16 vv_in16_t;
+#define VV_TO_F16(V) (V)
+#endif
+
+__kernel void closest_bin(__global const vv_in16_t* pts, const int npts,
+                          const vv_in_t ox, const vv_in_t oy, const vv_in_t oz,
+                          const float hx, const float hy, const float hz,
+                          const int ncx, const int ncy, const int ncz, const float lim,
+                          __global uint* counts, __global float16* lx, __global float16* ly,
+                          __global float16* lz, __global int16* lc, __global uint16* slot,
+                          __global int* far)
+{
+    const int i = get_global_id(0);
+    if (16 * i >= npts) return;
+    vv_in16_t X, Y, Z;
+    if (16 * i + 16 <= npts) {
+        const vv_in16_t a = pts[3 * i], b = pts[3 * i + 1], c = pts[3 * i + 2];
+        X = (vv_in16_t)(a.s0, a.s3, a.s6, a.s9, a.sc, a.sf, b.s2, b.s5, b.s8, b.sb, b.se,
+                        c.s1, c.s4, c.s7, c.sa, c.sd);
+        Y = (vv_in16_t)(a.s1, a.s4, a.s7, a.sa, a.sd, b.s0, b.s3, b.s6, b.s9, b.sc, b.sf,
+                        c.s2, c.s5, c.s8, c.sb, c.se);
+        Z = (vv_in16_t)(a.s2, a.s5, a.s8, a.sb, a.se, b.s1, b.s4, b.s7, b.sa, b.sd, c.s0,
+                        c.s3, c.s6, c.s9, c.sc, c.sf);
+    } else {  /* the last, partial block: element loads (the buffer ends with the points) */
+        __global const vv_in_t* P = (__global const vv_in_t*)pts + 48 * (size_t)i;
+        const int nl = npts - 16 * i;
+        vv_in_t tx[16], ty[16], tz[16];
+        for (int l = 0; l < 16; ++l) {
+            const int k = l < nl ? l : 0;
+            tx[l] = P[3 * k]; ty[l] = P[3 * k + 1]; tz[l] = P[3 * k + 2];
+        }
+        X = *(vv_in16_t*)tx; Y = *(vv_in16_t*)ty; Z = *(vv_in16_t*)tz;
+    }
+    const float16 x = VV_TO_F16(X - ox), y = VV_TO_F16(Y - oy), z = VV_TO_F16(Z - oz);
+    /* the cell of the nearest centre: floor((p / h + 0.5) / 4), clamped (the float of a
+     * NaN or huge coordinate is clamped too) */
+    const float16 fx = (x / hx + 0.5f) * 0.25f, fy = (y / hy + 0.5f) * 0.25f;
+    const float16 fz = (z / hz + 0.5f) * 0.25f;
+    const float16 gx = fx < -1.0f ? -1.0f : (fx > 1.0e6f ? 1.0e6f : fx);
+    const float16 gy = fy < -1.0f ? -1.0f : (fy > 1.0e6f ? 1.0e6f : fy);
+    const float16 gz = fz < -1.0f ? -1.0f : (fz > 1.0e6f ? 1.0e6f : fz);
+    int16 cx = VV_CVT_I16(gx + 1.0f) - 1, cy = VV_CVT_I16(gy + 1.0f) - 1;
+    int16 cz = VV_CVT_I16(gz + 1.0f) - 1;
+    cx = cx < 0 ? 0 : (cx >= ncx ? ncx - 1 : cx);
+    cy = cy < 0 ? 0 : (cy >= ncy ? ncy - 1 : cy);
+    cz = cz < 0 ? 0 : (cz >= ncz ? ncz - 1 : cz);
+    const int16 cell = cx + ncx * (cy + ncy * cz);
+    const float16 ax = x < 0.0f ? -x : x, ay = y < 0.0f ? -y : y, az = z < 0.0f ? -z : z;
+    const int16 isfar = (ax > lim) | (ay > lim) | (az > lim);
+    int tc[16], tf[16]; uint ts[16];
+    *(int16*)tc = cell; *(int16*)tf = isfar;
+    const int nl = npts - 16 * i < 16 ? npts - 16 * i : 16;
+    int anyfar = 0;
+    for (int l = 0; l < nl; ++l) {
+        ts[l] = VV_ATOMIC_INC(&counts[tc[l]]);
+        anyfar |= tf[l];
+    }
+    if (anyfar) far[0] = 1;
+    lx[i] = x; ly[i] = y; lz[i] = z; lc[i] = cell; slot[i] = *(uint16*)ts;
+}
+
+/* Per cell its point count rounded up to a multiple of 16 (a block never spans two cells);
+ * entry ncells is 0, so the exclusive scan ends with the padded total. */
+__kernel void closest_pad(__global const uint* counts, const int ncells, __global uint* padded)
+{
+    const int c = get_global_id(0);
+    if (c > ncells) return;
+    padded[c] = c < ncells ? (counts[c] + 15u) & ~15u : 0u;
+}
+
+/* Grouping, pass 2: each point (local coordinates and its index) into its cell's blocks. */
+__kernel void closest_scatter(__global const float* lx, __global const float* ly,
+                              __global const float* lz, __global const int* lc,
+                              __global const uint* slot, const int npts,
+                              __global const uint* poff, __global float4* sorted)
+{
+    const int i = get_global_id(0);
+    if (i >= npts) return;
+    sorted[poff[lc[i]] + slot[i]] = (float4)(lx[i], ly[i], lz[i], as_float(i));
+}
+
+/* The cell of every block. */
+__kernel void closest_blocks(__global const uint* poff, const int ncells, __global int* bcell)
+{
+    const int c = get_global_id(0);
+    if (c >= ncells) return;
+    for (uint b = poff[c] >> 4; b < poff[c + 1] >> 4; ++b) bcell[b] = c;
+}
+
+/* The query: one block of 16 points of one cell per work-item (see the head comment). */
+__kernel void closest_query(__global const float16* sorted, __global const int* bcell, __global const uint* counts,
+                            __global const uint* poff, const int ncells,
+                            const int ncx, const int ncy,
+                            const float hx, const float hy, const float hz, const float EPS,
+                            __global const int2* entries, __global const uint* eoff,
+                            __global const float* cellL,
+                            __global const float16* segs, __global const float4* spheres,
+                            __global const float4* clusters, const int nclusters,
+                            const int nseg,
+#ifdef VV_SCATTER_OUT
+                            __global vv_dist_t* dist, __global vv_id_t* segout)
+#else
+                            __global float16* result)
+#endif
+{
+    const int b = get_global_id(0);
+    const uint start = 16u * (uint)b;
+    if (start >= poff[ncells]) return;
+    const int c = bcell[b];
+    const uint left = counts[c] - (start - poff[c]);
+    const int nv = left < 16u ? (int)left : 16;
+    const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    const int16 pad = lane >= nv;
+    const float16 q0 = sorted[4 * b], q1 = sorted[4 * b + 1], q2 = sorted[4 * b + 2];
+    const float16 q3 = sorted[4 * b + 3];
+    float16 px = (float16)(q0.s048c, q1.s048c, q2.s048c, q3.s048c);
+    float16 py = (float16)(q0.s159d, q1.s159d, q2.s159d, q3.s159d);
+    float16 pz = (float16)(q0.s26ae, q1.s26ae, q2.s26ae, q3.s26ae);
+    int its[16];
+    *(int16*)its = as_int16((float16)(q0.s37bf, q1.s37bf, q2.s37bf, q3.s37bf));
+    px = pad ? (float16)(px.s0) : px;
+    py = pad ? (float16)(py.s0) : py;
+    pz = pad ? (float16)(pz.s0) : pz;
+    const int ccz = c / (ncx * ncy), cr = c - ccz * ncx * ncy;
+    const int ccy = cr / ncx, ccx = cr - ccy * ncx;
+    const float16 dx = px - (4.0f * ccx + 1.5f) * hx, dy = py - (4.0f * ccy + 1.5f) * hy;
+    const float16 dz = pz - (4.0f * ccz + 1.5f) * hz;
+    /* |p - c| plus the rounding margin: EPS and 2e-6 of the lane's coordinates */
+    const float16 apx = px < 0.0f ? -px : px, apy = py < 0.0f ? -py : py;
+    const float16 apz = pz < 0.0f ? -pz : pz;
+    const float16 rE = VV_SQRT16(dx * dx + dy * dy + dz * dz) + EPS
+                       + 2e-6f * (apx + apy + apz);
+    float16 B = (float16)(VV_BIG);
+    int16 BS = (int16)(-1);
+    const uint ka = eoff[c], kb = eoff[c + 1];
+    float dstop = cellL[c];
+    for (uint k = ka; k < kb; ++k) {
+        const int2 E = entries[k];
+        const float dk = as_float(E.y);
+        const int16 act = B + rE >= dk;  /* lanes that may still improve or lack a proof */
+        int any; ANY16(act, any);
+        if (!any) { dstop = dk; break; }
+        const float16 S = segs[E.x];
+        float16 d;
+        SC_DIST(float16, int16, VV_SQRT16, S, px, py, pz, d);
+        const int16 m = d < B;
+        B = m ? d : B;
+        BS = m ? (int16)(as_int(S.sf)) : BS;
+    }
+    const int16 cert = B + rE <= dstop;
+    int all; ALL16(cert, all);
+    if (!all) {  /* outside the grid's cells: cluster pruning with B as the upper bound */
+        float16 R = cert ? (float16)(-VV_BIG) : B;
+        VISIT_NEAR(px, py, pz, R, j, S, d, {
+            const int16 m = d < R;
+            R = m ? d : R;
+            B = m ? d : B;
+            BS = m ? (int16)(as_int(S.sf)) : BS;
+        });
+    }
+#ifdef VV_SCATTER_OUT
+    float tb[16]; int ts[16];
+    *(float16*)tb = B; *(int16*)ts = BS;
+    for (int l = 0; l < nv; ++l) {
+        const int at = its[l];
+        dist[at] = (vv_dist_t)tb[l];
+        segout[at] = (vv_id_t)ts[l];
+    }
+#else
+    /* in block order (full 64-byte stores); closest_gather puts them in input order */
+    const float16 bs = as_float16(BS);
+    result[2 * b] = (float16)(B.s0, bs.s0, B.s1, bs.s1, B.s2, bs.s2, B.s3, bs.s3,
+                              B.s4, bs.s4, B.s5, bs.s5, B.s6, bs.s6, B.s7, bs.s7);
+    result[2 * b + 1] = (float16)(B.s8, bs.s8, B.s9, bs.s9, B.sa, bs.sa, B.sb, bs.sb,
+                                  B.sc, bs.sc, B.sd, bs.sd, B.se, bs.se, B.sf, bs.sf);
+#endif
+}
+
+/* The results of closest_query back in input order (a gather: one 8-byte read per point). */
+__kernel void closest_gather(__global const int* lc, __global const uint* slot,
+                             __global const uint* poff, __global const float2* result,
+                             const int npts, __global vv_dist_t* dist, __global vv_id_t* segout)
+{
+    const int i = get_global_id(0);
+    if (i >= npts) return;
+    const float2 r = result[poff[lc[i]] + slot[i]];
+    dist[i] = (vv_dist_t)r.x;
+    segout[i] = (vv_id_t)as_int(r.y);
+}
