@@ -12,7 +12,8 @@ For each sample tree (the shipped 1000- and 6000-edge liver trees) and each view
   the quad's textures (selection overlay, depth packing) and the OpenGL render of both views.
   Medians over the rotation; the stage columns are FramePipeline's event-profiled kernel
   times.
-* click: ``select(edge)`` of a random visible edge to both views redrawn (no re-trace).
+* click: ``select(edge)`` of a random visible edge to both views redrawn (no re-trace; select
+  renders the window once itself).
 * VTK tubes: the same tree as ``tube()`` surfaces (12 sides, radius from the tree) in the
   left renderer of a (1, 2) window of the same size with the 2D graph lines on the right,
   rotated the same way: the plain-VTK baseline.
@@ -74,8 +75,10 @@ def bench_linked(tree, size, frames, sdf):
     clicks = []
     for e in rng.choice(vis, size=min(frames, vis.size), replace=False):
         t0 = time.perf_counter()
-        lv.select(int(e))
-        _finish(lv.plotter)
+        lv.select(int(e))   # redraws both views itself (one Render of the window)
+        rw = lv.plotter.render_window
+        if hasattr(rw, "WaitForCompletion"):
+            rw.WaitForCompletion()
         clicks.append((time.perf_counter() - t0) * 1e3)
     frames_traced = lv.frames
     lv.close()

@@ -188,6 +188,18 @@ def _min_filter(values, mask, r):
                                   mode="constant", cval=np.inf)
 
 
+def _pack_depth(d, show):
+    """Depth in [0, 1] packed into 24 bits of RGB, ``show`` as alpha (the quad's shader
+    unpacks it into ``gl_FragDepth``)."""
+    q = np.rint(np.clip(d, 0.0, 1.0) * 16777215.0).astype(np.uint32)
+    packed = np.empty(d.shape + (4,), np.uint8)
+    packed[..., 0] = q >> 16
+    packed[..., 1] = (q >> 8) & 255
+    packed[..., 2] = q & 255
+    packed[..., 3] = np.where(show, 255, 0)
+    return packed
+
+
 def _texture(width, height):
     """A pyvista ImageData with a uchar4 point array and a nearest-neighbour vtkTexture."""
     import pyvista as pv
@@ -624,44 +636,48 @@ class LinkedViews:
         self._state = self._camera_state()
         self.frames += 1
         self.timings["trace"] = 1e3 * (time.perf_counter() - t0)
-        self._composite()
+        self._composite(frame=True)
 
-    def _composite(self):
-        """Selection overlay on the last traced frame, into the quad's two textures."""
+    def _composite(self, frame=False):
+        """Selection overlay on the last traced frame, into the quad's two textures.
+
+        ``frame=True`` (a new trace): the frame's own textures (colour, and the depth packed
+        into RGB with the shown mask as alpha) are made once and kept; a selection copies
+        them and redraws only the selection's bounding box (a click costs a box, not a
+        frame)."""
         t0 = time.perf_counter()
         seg, depth = self._seg, self._depth
-        rgb = self._rgba[..., :3].copy()
-        mask = seg >= 0
-        # silhouettes: drawn on missed rays, at the depth of the vessel they outline
-        ink = (~mask) & (self._rgba[..., 3] > 0)
-        show = mask | ink
-        d = np.where(show, np.minimum(depth, 1.0 - 1e-7), 1.0)
+        if frame or getattr(self, "_base_tex", None) is None:
+            mask = seg >= 0
+            # silhouettes: drawn on missed rays, at the depth of the vessel they outline
+            show = mask | (self._rgba[..., 3] > 0)
+            d = np.where(show, np.minimum(depth, 1.0 - 1e-7), 1.0)
+            col = self._rgba.copy()
+            col[..., 3] = 255
+            self._base_tex = (col, _pack_depth(d, show), d, show)
+        col, packed, d0, show0 = self._base_tex
+        sel = None
         if self._selected.size:
             lut = np.zeros(self.n_edges + 1, bool)
             lut[self._selected + 1] = True
             sel = lut[seg + 1]
             jj, ii = np.nonzero(sel)
-            if jj.size:  # the outline, on the selection's bounding box only
-                hi = np.asarray(HIGHLIGHT) * 255.0
-                rgb[sel] = np.clip(0.45 * rgb[sel] + 0.55 * (0.5 * hi + 127.5), 0, 255)
-                h, w = sel.shape
-                box = (slice(max(jj.min() - 3, 0), min(jj.max() + 4, h)),
-                       slice(max(ii.min() - 3, 0), min(ii.max() + 4, w)))
-                sb = sel[box]
-                ring = _dilate(sb, 2) & ~sb
-                near = _min_filter(depth[box], sb, 2)
-                rgb[box][ring] = hi
-                d[box] = np.where(ring, np.minimum(near, d[box]) - 1e-6, d[box])
-                show[box] |= ring
-        q = np.rint(np.clip(d, 0.0, 1.0) * 16777215.0).astype(np.uint32)
-        packed = np.empty(seg.shape + (4,), np.uint8)
-        packed[..., 0] = q >> 16
-        packed[..., 1] = (q >> 8) & 255
-        packed[..., 2] = q & 255
-        packed[..., 3] = np.where(show, 255, 0)
-        col = np.empty(seg.shape + (4,), np.uint8)
-        col[..., :3] = rgb
-        col[..., 3] = 255
+            if not jj.size:
+                sel = None
+        if sel is not None:  # the highlight and its outline, on the bounding box only
+            h, w = sel.shape
+            box = (slice(max(jj.min() - 3, 0), min(jj.max() + 4, h)),
+                   slice(max(ii.min() - 3, 0), min(ii.max() + 4, w)))
+            col, packed = col.copy(), packed.copy()
+            hi = np.asarray(HIGHLIGHT) * 255.0
+            sb = sel[box]
+            rgb = col[box][..., :3]
+            rgb[sb] = np.clip(0.45 * rgb[sb] + 0.55 * (0.5 * hi + 127.5), 0, 255)
+            ring = _dilate(sb, 2) & ~sb
+            near = _min_filter(depth[box], sb, 2)
+            rgb[ring] = hi
+            db = np.where(ring, np.minimum(near, d0[box]) - 1e-6, d0[box])
+            packed[box] = _pack_depth(db, show0[box] | ring)
         self._tex_color_img.point_data["v"] = col.reshape(-1, 4)
         self._tex_depth_img.point_data["v"] = packed.reshape(-1, 4)
         self._tex_color_img.Modified()
@@ -829,9 +845,19 @@ class LinkedViews:
         w, _ = self._view_size(self._ren2d)
         unit = max(w / 512.0, 0.75)
         part = None
-        if sel.any():
-            part = g.extract_cells(np.flatnonzero(sel))
-            part.points[:, 2] = -0.005
+        if sel.any():  # the selected lines as their own segments, just below the graph
+            import pyvista as pv
+
+            pts = np.asarray(g.points)[self._graph_lines[sel].reshape(-1)].copy()
+            pts[:, 2] = -0.005
+            k = int(sel.sum())
+            part = pv.PolyData(pts, lines=np.hstack([np.full((k, 1), 2),
+                                                     np.arange(2 * k).reshape(k, 2)]))
+        old = self._actors2d.get("selection")
+        if old is not None and part is not None:  # same look: a new input only
+            old.GetMapper().SetInputData(part)
+            old.GetProperty().SetLineWidth(unit * 5.0 + 6.0)
+            return
         self._replace_2d("selection", part, color=HIGHLIGHT, line_width=unit * 5.0 + 6.0)
 
     def _pattern_2d(self):
