@@ -766,7 +766,8 @@ class SkeletonSDF:
         """The device state of :meth:`closest_segment`, built on first use: the segment
         records in a Morton order of their midpoints, their bounding spheres, clusters of
         16 with bounding spheres, and the cells' sorted candidate lists (kernels
-        ``closest_dmin``, ``closest_count``, the device scan, ``closest_fill``)."""
+        ``closest_dmin``, ``closest_count``, the device scan, ``closest_fill``,
+        ``closest_sort``)."""
         st = getattr(self, "_closest", None)
         if st is not None:
             return st
@@ -840,6 +841,8 @@ class SkeletonSDF:
         ev.append(rt.kernel(prg, "closest_fill")(
             q, gsize, None, *common, np.int32(ncx), np.int32(ncy), np.int32(ncz), *h32,
             cell_l, offsets.data, entries))
+        ev.append(rt.kernel(prg, "closest_sort")(
+            q, (-(-ncells // 64) * 64,), None, offsets.data, np.int32(ncells), entries))
         st = self._closest = dict(
             program=prg, fp64=fp64, common=common, cell_l=cell_l, offsets=offsets,
             entries=entries, n_entries=n_entries, eps=np.float32(eps),
@@ -862,17 +865,25 @@ class SkeletonSDF:
         cap = 16 * (-(-m // 16)) + 16 * min(ncells, m)   # the padded total is smaller
         mf = cl.mem_flags
 
+        keep = []
+
         def rw(nbytes):
-            return cl.Buffer(ctx, mf.READ_WRITE, nbytes)
+            if not rt.is_cpu or nbytes < 1 << 21 or not getattr(self, "_closest_thp", True):
+                return cl.Buffer(ctx, mf.READ_WRITE, nbytes)
+            # on a CPU device: numpy memory (transparent huge pages: these buffers are
+            # read and written at random, 4 KiB pages would miss the TLB)
+            host = _aligned_empty(nbytes, np.uint8, align=1 << 21)
+            keep.append(host)
+            return cl.Buffer(ctx, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=host)
 
         nb = -(-m // 16)
         sc = st["scratch"] = dict(
-            m=m, cap=cap, lx=rw(64 * nb), ly=rw(64 * nb), lz=rw(64 * nb), lc=rw(64 * nb),
+            m=m, cap=cap, pts=rw(24 * m), lx=rw(64 * nb), ly=rw(64 * nb), lz=rw(64 * nb), lc=rw(64 * nb),
             slot=rw(64 * nb), sorted=rw(16 * cap), result=rw(8 * cap),
             bcell=rw(4 * (cap // 16)), far=rw(4),
             counts=cla.empty(q, ncells + 1, np.uint32),
             padded=cla.empty(q, ncells + 1, np.uint32),
-            poff=cla.empty(q, ncells + 1, np.uint32))
+            poff=cla.empty(q, ncells + 1, np.uint32), host=keep)
         return sc
 
     def _closest_run(self, p):
@@ -894,7 +905,8 @@ class SkeletonSDF:
             pin, org = p, [np.float64(v) for v in self.origin]
         else:
             pin, org = np.asarray(p - self.origin, np.float32), [np.float32(0)] * 3
-        pbuf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pin)
+        pbuf = sc["pts"]
+        copy = cl.enqueue_copy(q, pbuf, pin, is_blocking=False)
         dt, it = (np.float64, np.int64) if st["fp64"] else (np.float32, np.int32)
         if rt.is_cpu:  # the device writes the results in place (zero-copy)
             dist, seg = _aligned_empty(m, dt), _aligned_empty(m, it)
@@ -904,7 +916,7 @@ class SkeletonSDF:
             dist, seg = np.empty(m, dt), np.empty(m, it)
             dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, dist.nbytes)
             sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, seg.nbytes)
-        ev = {"fill": [cl.enqueue_fill_buffer(q, sc["counts"].data, np.uint32(0), 0,
+        ev = {"upload": [copy], "fill": [cl.enqueue_fill_buffer(q, sc["counts"].data, np.uint32(0), 0,
                                               4 * (ncells + 1)),
                        cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
         k = lambda name: rt.kernel(st["program"], name)  # noqa: E731
@@ -929,8 +941,7 @@ class SkeletonSDF:
             *h32, st["eps"], st["entries"], st["offsets"].data, st["cell_l"], *st["common"][:3],
             np.int32(st["common"][3]), np.int32(st["common"][4]), sc["result"])]
         ev["gather"] = [k("closest_gather")(
-            q, (-(-m // 64) * 64,), None, sc["lc"], sc["slot"], sc["poff"].data, sc["result"],
-            np.int32(m), dbuf, sbuf)]
+            q, (-(-m // 64) * 64,), None, sc["slot"], sc["result"], np.int32(m), dbuf, sbuf)]
         st["events"] = ev
         far = np.zeros(1, np.int32)
         cl.enqueue_copy(q, far, sc["far"], wait_for=ev["gather"])

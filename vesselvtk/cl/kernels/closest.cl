@@ -13,7 +13,7 @@
  * a lane is certified exact once that bound exceeds its best distance B by EPS (the float32
  * margin): B + |p - c| + EPS <= d_k. The lists are built with cluster pruning over all
  * segments (below), dmin first (starting from the SDF's nearest-listed or far-field
- * segment of the cell, an upper bound), then counted, scanned, filled by insertion.
+ * segment of the cell, an upper bound), then counted, scanned, filled and sorted.
  *
  * Query (closest_bin, closest_scatter, closest_query): the points are grouped by cell on the
  * device (one atomic slot per point, an exclusive scan of the counts padded to multiples of
@@ -149,7 +149,7 @@ __kernel void closest_count(__global const float16* segs, __global const float4*
         if (cid[l] >= 0) counts[cid[l]] = (uint)tn[l];
 }
 
-/* List build, pass 3: the lists, each sorted by (d_e(c), segment) by insertion. */
+/* List build, pass 3: the lists (unsorted). */
 __kernel void closest_fill(__global const float16* segs, __global const float4* spheres,
                            __global const float4* clusters, const int nclusters,
                            const int nseg, const int ncx, const int ncy, const int ncz,
@@ -175,20 +175,36 @@ __kernel void closest_fill(__global const float16* segs, __global const float4* 
             *(float16*)td = d; *(int16*)th = hit;
             for (int l = 0; l < 16; ++l) {
                 if (!th[l] || fill[l] >= cap[l]) continue;
-                const uint b0 = base[l];
-                uint k = fill[l]++;
-                const float dl = td[l];
-                while (k > 0) {
-                    const int2 prev = entries[b0 + k - 1];
-                    const float pd = as_float(prev.y);
-                    if (pd < dl || (pd == dl && prev.x < j)) break;
-                    entries[b0 + k] = prev;
-                    --k;
-                }
-                entries[b0 + k] = (int2)(j, as_int(dl));
+                entries[base[l] + fill[l]++] = (int2)(j, as_int(td[l]));
             }
         }
     });
+}
+
+/* List build, pass 4: each cell's list sorted by (d_e(c), segment), a total order: Shell
+ * sort in place (Ciura's gaps; the lists hold tens to a few thousand entries). */
+#define VV_BEFORE(P, Q) (as_float((P).y) < as_float((Q).y) ||                         \
+                         (as_float((P).y) == as_float((Q).y) && (P).x < (Q).x))
+__kernel void closest_sort(__global const uint* offsets, const int ncells,
+                           __global int2* entries)
+{
+    const int c = get_global_id(0);
+    if (c >= ncells) return;
+    const uint a = offsets[c], n = offsets[c + 1] - a;
+    __global int2* E = entries + a;
+    const uint gaps[9] = {1750u, 701u, 301u, 132u, 57u, 23u, 10u, 4u, 1u};
+    for (int g = 0; g < 9; ++g) {
+        const uint gap = gaps[g];
+        for (uint k = gap; k < n; ++k) {
+            const int2 e = E[k];
+            uint m = k;
+            while (m >= gap && VV_BEFORE(e, E[m - gap])) {
+                E[m] = E[m - gap];
+                m -= gap;
+            }
+            E[m] = e;
+        }
+    }
 }
 
 /* The cell (nearest centre, clamped to the grid) of local point (X, Y, Z). */
@@ -286,15 +302,18 @@ __kernel void closest_pad(__global const uint* counts, const int ncells, __globa
     padded[c] = c < ncells ? (counts[c] + 15u) & ~15u : 0u;
 }
 
-/* Grouping, pass 2: each point (local coordinates and its index) into its cell's blocks. */
+/* Grouping, pass 2: each point (local coordinates and its index) into its cell's blocks;
+ * slot becomes the point's position there (for closest_gather). */
 __kernel void closest_scatter(__global const float* lx, __global const float* ly,
                               __global const float* lz, __global const int* lc,
-                              __global const uint* slot, const int npts,
+                              __global uint* slot, const int npts,
                               __global const uint* poff, __global float4* sorted)
 {
     const int i = get_global_id(0);
     if (i >= npts) return;
-    sorted[poff[lc[i]] + slot[i]] = (float4)(lx[i], ly[i], lz[i], as_float(i));
+    const uint at = poff[lc[i]] + slot[i];
+    sorted[at] = (float4)(lx[i], ly[i], lz[i], as_float(i));
+    slot[i] = at;
 }
 
 /* The cell of every block. */
@@ -395,13 +414,12 @@ __kernel void closest_query(__global const float16* sorted, __global const int* 
 }
 
 /* The results of closest_query back in input order (a gather: one 8-byte read per point). */
-__kernel void closest_gather(__global const int* lc, __global const uint* slot,
-                             __global const uint* poff, __global const float2* result,
+__kernel void closest_gather(__global const uint* at, __global const float2* result,
                              const int npts, __global vv_dist_t* dist, __global vv_id_t* segout)
 {
     const int i = get_global_id(0);
     if (i >= npts) return;
-    const float2 r = result[poff[lc[i]] + slot[i]];
+    const float2 r = result[at[i]];
     dist[i] = (vv_dist_t)r.x;
     segout[i] = (vv_id_t)as_int(r.y);
 }
