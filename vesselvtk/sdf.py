@@ -74,6 +74,7 @@ if TYPE_CHECKING:  # annotations only
 __all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
 
 CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
+_CLOSEST_KEEP = 1 << 21  # closest_segment keeps its device buffers for calls up to this size
 
 
 class VolumeTooLargeError(DeviceMemoryError):
@@ -716,9 +717,13 @@ class SkeletonSDF:
         float16 lanes and walks the cell's sorted list until no lane can improve; points
         the list cannot certify (outside the grid's cells) fall back to a pruned search over
         all edges (clusters of 16 along a Morton order with bounding spheres), points far
-        outside the grid to float64 :func:`vesselvtk.exact_sdf`. Equal to brute force up to
-        exact ties (e.g. points nearest to a node sphere shared by two edges) and float32
-        rounding (~2e-5 mm).
+        outside the grid (beyond twice its extent) to float64 :func:`vesselvtk.exact_sdf`.
+        Equal to brute force up to exact ties (e.g. points nearest to a node sphere shared by
+        two edges) and float32 rounding (~2e-5 mm at 220 mm from the grid origin, relative
+        ~1e-7 beyond). The first call builds the lists (~40 ms for 1000 edges at 128^3); the
+        device buffers of a call (~110 bytes a point) are kept for the next one up to 2^21
+        points. 10^6 points on the 1000-edge liver sample at 128^3 take ~85 ms on two CPU
+        cores (PoCL; ``benchmarks/bench_transfer.py``).
 
         Parameters
         ----------
@@ -868,7 +873,7 @@ class SkeletonSDF:
         keep = []
 
         def rw(nbytes):
-            if not rt.is_cpu or nbytes < 1 << 21 or not getattr(self, "_closest_thp", True):
+            if not rt.is_cpu or nbytes < 1 << 21:
                 return cl.Buffer(ctx, mf.READ_WRITE, nbytes)
             # on a CPU device: numpy memory (transparent huge pages: these buffers are
             # read and written at random, 4 KiB pages would miss the TLB)
@@ -956,6 +961,8 @@ class SkeletonSDF:
             cl.enqueue_copy(q, dist, dbuf)
             cl.enqueue_copy(q, seg, sbuf, is_blocking=True)
         q.finish()
+        if sc["m"] > _CLOSEST_KEEP:  # keep the buffers of up to 2^21 points (~230 MB)
+            st["scratch"] = None
         if not st["fp64"]:
             dist, seg = dist.astype(np.float64), seg.astype(np.int64)
         return seg, dist, bool(far[0])
