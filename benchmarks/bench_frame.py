@@ -89,8 +89,8 @@ PEAK_FLOPS, COPY_BPS, HOST_BPS = 400e9, 24e9, 12e9
 # one red-black iteration (both colours, main + edge launches).
 S5_MODEL = {
     "span_active": (2, 1),                   # FL of 3 spans twice a row, per span (culled levels)
-    "load_inputs": (4 * (9 + 9), 12),        # pos, nrm, mask, guide -> G p m, T n g
-    "lift": (4 * (3 + 5 + 6), 110),          # G p (+ neighbours in cache), T -> z, y
+    "load_inputs": (4 * (4 + 4), 6),         # pos, mask -> G p m
+    "lift": (4 * (3 + 5 + 6), 110),          # G p (+ neighbours in cache), nrm, guide -> z, y
     "pull_geom": (4 * (4 * 10 + 10), 190),   # per coarse pixel: 4 children x 10 planes -> 10
     "edges": (4 * (9 + 12), 230),            # G p z y -> EA 12 planes; 4 omega + sincos
     "optimize": (4 * (1 + 12 + 4 + 4), 110),  # m, EA, S in, S out; 2 fields x 4 neighbours

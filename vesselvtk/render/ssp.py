@@ -312,7 +312,6 @@ class ScreenSpaceParameterization:
             self._S.append(buf(lv, 4))
             self._S2.append(buf(lv, 4) if schedule == "jacobi" else None)
             self._R.append(buf(lv, 5))
-        self._T = buf(0, 5)
         # culling: one int a span (pitch / 16 x H) per level, the row pass's scratch
         # (rows of na[lv] ints: the spans rounded up to 16, kernels/ssp.cl NA_OF)
         self._na = [-(-(pw // 16) // 16) * 16 for pw in self.pitch]
@@ -556,10 +555,10 @@ class ScreenSpaceParameterization:
                                             i32(self.cull_radii[lv]), self._act[lv],
                                             i32(lv == 0)))
 
-        evs.append(k["load_inputs"](q, g0, None, pos, nrm, msk, gd, *a0, self._G[0], self._T,
-                                    self._fl, i32(nc > 0)))
+        evs.append(k["load_inputs"](q, g0, None, pos, msk, *a0, self._G[0], self._fl,
+                                    i32(nc > 0)))
         activity(0)
-        evs.append(k["lift"](q, g0, None, *a0, self._G[0], self._T))
+        evs.append(k["lift"](q, g0, None, nrm, gd, *a0, self._G[0]))
         for lv in range(1, self.nlevels):
             af, _ = self._lv(lv - 1)
             ac, gc = self._lv(lv)

@@ -183,15 +183,13 @@ typedef int i16u __attribute__((ext_vector_type(16), aligned(4)));
                                                 0, 0, 0, 0, 0, 0);                         \
     (vz) = __builtin_shufflevector(_tz, c, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 16, 19, 22, 25, 28, 31); }
 
-/* AoS inputs (pitch W) into the level-0 planes: G p (0..2) and m (3); the normal and the
- * guide into the scratch planes T (n.x n.y n.z g.x g.y). Full vectors: contiguous loads and
- * shuffles; the last partial vector of a row: scalar gathers. CULL: also the span's FL (the
- * first and last foreground column, FL_OF) for span_active. */
-__kernel void load_inputs(__global const float* pos, __global const float* nrm,
-                          __global const float* mask, __global const float* guide,
+/* AoS inputs (pitch W) into the level-0 planes: G p (0..2) and m (3) (lift reads the normal
+ * and the guide itself). Full vectors: contiguous loads and shuffles; the last partial vector
+ * of a row: scalar gathers. CULL: also the span's FL (the first and last foreground column,
+ * FL_OF) for span_active. */
+__kernel void load_inputs(__global const float* pos, __global const float* mask,
                           const int W, const int H, const int PW, const int PS,
-                          __global float* G, __global float* T, __global int* FL,
-                          const int CULL)
+                          __global float* G, __global int* FL, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
     const int i = x0 + PW * y;
@@ -204,10 +202,6 @@ __kernel void load_inputs(__global const float* pos, __global const float* nrm,
         const float16 m = LD(mask, k);
         ST(PL(G, 3, PS), i, m > 0.5f ? F16(1.0f) : F16(0.0f));
         if (CULL) FL[16 + (x0 >> 4) + NA_OF(PW) * y] = FL_OF(m > 0.5f, cols);
-        DEINT3(vx, vy, vz, LD(nrm, 3 * k), LD(nrm, 3 * k + 16), LD(nrm, 3 * k + 32));
-        ST(PL(T, 0, PS), i, vx); ST(PL(T, 1, PS), i, vy); ST(PL(T, 2, PS), i, vz);
-        const float16 g0 = LD(guide, 2 * k), g1 = LD(guide, 2 * k + 16);
-        ST(PL(T, 3, PS), i, EVEN(g0, g1)); ST(PL(T, 4, PS), i, ODD(g0, g1));
         return;
     }
     const int16 xv = x0 + LANES;
@@ -219,18 +213,14 @@ __kernel void load_inputs(__global const float* pos, __global const float* nrm,
     GATHER(v, pos, 3 * k + 2); ST(PL(G, 2, PS), i, valid ? v : 0.0f);
     GATHER(v, mask, k); ST(PL(G, 3, PS), i, valid && v > 0.5f ? F16(1.0f) : F16(0.0f));
     if (CULL) FL[16 + (x0 >> 4) + NA_OF(PW) * y] = FL_OF(valid && v > 0.5f, cols);
-    GATHER(v, nrm, 3 * k); ST(PL(T, 0, PS), i, valid ? v : 0.0f);
-    GATHER(v, nrm, 3 * k + 1); ST(PL(T, 1, PS), i, valid ? v : 0.0f);
-    GATHER(v, nrm, 3 * k + 2); ST(PL(T, 2, PS), i, valid ? v : 0.0f);
-    GATHER(v, guide, 2 * k); ST(PL(T, 3, PS), i, valid ? v : 0.0f);
-    GATHER(v, guide, 2 * k + 1); ST(PL(T, 4, PS), i, valid ? v : 0.0f);
 }
 
-/* Level 0: Z, Y from the planes. The 2D guide (gx, gy) (x right, y up = rows) becomes the world
- * displacement d = gx dp/dx + gy dp/dy (one-sided difference of the smaller length on each
- * axis, so silhouettes do not leak), projected into the tangent plane. */
-__kernel void lift(const int W, const int H, const int PW, const int PS,
-                   __global float* G, __global const float* T)
+/* Level 0: Z, Y from the positions in G and the normal and guide inputs. The 2D guide
+ * (gx, gy) (x right, y up = rows) becomes the world displacement d = gx dp/dx + gy dp/dy
+ * (one-sided difference of the smaller length on each axis, so silhouettes do not leak),
+ * projected into the tangent plane. */
+__kernel void lift(__global const float* nrm, __global const float* guide,
+                   const int W, const int H, const int PW, const int PS, __global float* G)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
     const int i = x0 + PW * y;
@@ -240,7 +230,18 @@ __kernel void lift(const int W, const int H, const int PW, const int PS,
     __global const float* py = PL(G, 1, PS);
     __global const float* pz = PL(G, 2, PS);
     const float16 cx = LD(px, i), cy = LD(py, i), cz = LD(pz, i);
-    float16 nx = LD(PL(T, 0, PS), i), ny = LD(PL(T, 1, PS), i), nz = LD(PL(T, 2, PS), i);
+    /* the normal and the guide from the AoS inputs (pitch W), as load_inputs the positions */
+    float16 nx, ny, nz, gx, gy;
+    if (x0 + 16 <= W) {
+        const int k = x0 + W * y;
+        DEINT3(nx, ny, nz, LD(nrm, 3 * k), LD(nrm, 3 * k + 16), LD(nrm, 3 * k + 32));
+        const float16 g0 = LD(guide, 2 * k), g1 = LD(guide, 2 * k + 16);
+        gx = EVEN(g0, g1); gy = ODD(g0, g1);
+    } else {
+        const int16 k = (valid ? xv : (int16)(W - 1)) + W * y;
+        GATHER(nx, nrm, 3 * k); GATHER(ny, nrm, 3 * k + 1); GATHER(nz, nrm, 3 * k + 2);
+        GATHER(gx, guide, 2 * k); GATHER(gy, guide, 2 * k + 1);
+    }
     const float16 nl2 = D3(nx, ny, nz, nx, ny, nz);
     const float16 ninv = RSQRT16_2(nl2 > 1e-20f ? nl2 : F16(1.0f));
     nx = nl2 > 1e-20f ? nx * ninv : F16(0.0f);
@@ -266,7 +267,6 @@ __kernel void lift(const int W, const int H, const int PW, const int PS,
         const int16 uu = su <= sb;
         dyx = uu ? ux : bx; dyy = uu ? uy : by; dyz = uu ? uz : bz;
     }
-    const float16 gx = LD(PL(T, 3, PS), i), gy = LD(PL(T, 4, PS), i);
     float16 zx, zy, zz, yx, yy, yz;
 #ifdef VV_LIFT_SURFACE
     const float16 dx = gx * dxx + gy * dyx, dy = gx * dxy + gy * dyy, dz = gx * dxz + gy * dyz;
