@@ -134,7 +134,8 @@ def main(argv=None):
     print(head)
     for k, r in enumerate(res["rows"]):
         line = (f"{r['points']:24} {r['n']:8d} {r['wall_ms']:8.1f} {r['kernel_ms']:8.1f} "
-                f"{r['reference_ms']:7.2f} {r['numpy_ms']:9.0f} {r['numpy_ms'] / r['wall_ms']:7.0f}x "
+                f"{r['reference_ms']:7.2f} {r['numpy_ms']:9.0f} "
+                f"{r['numpy_ms'] / r['wall_ms']:7.0f}x "
                 f"{r['max_abs_diff']:8.1e} {r['id_differences_in_subset']:5d}")
         if base:
             b = base["rows"][k]

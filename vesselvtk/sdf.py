@@ -712,18 +712,19 @@ class SkeletonSDF:
         candidate list: the segments whose exact distance at the cell centre is at most the
         nearest one's plus twice the cell's half diagonal, sorted by that distance (so the
         nearest segment of every point of the cell is in it: the distance is 1-Lipschitz).
-        Per call the points are grouped by cell on the device (an atomic slot per point, a
-        scan of the padded counts, a scatter), a work-item takes 16 points of one cell as
-        float16 lanes and walks the cell's sorted list until no lane can improve; points
-        the list cannot certify (outside the grid's cells) fall back to a pruned search over
-        all edges (clusters of 16 along a Morton order with bounding spheres), points far
-        outside the grid (beyond twice its extent) to float64 :func:`vesselvtk.exact_sdf`.
-        Equal to brute force up to exact ties (e.g. points nearest to a node sphere shared by
-        two edges) and float32 rounding (~2e-5 mm at 220 mm from the grid origin, relative
-        ~1e-7 beyond). The first call builds the lists (~40 ms for 1000 edges at 128^3); the
-        device buffers of a call (~110 bytes a point) are kept for the next one up to 2^21
-        points. 10^6 points on the 1000-edge liver sample at 128^3 take ~85 ms on two CPU
-        cores (PoCL; ``benchmarks/bench_transfer.py``).
+        Per call the points are grouped by cell on the device (a counting sort without
+        atomics: per-chunk ranks, a scan of the padded counts, a scatter), a work-item takes
+        16 points of one cell as float16 lanes and walks the cell's sorted list until no
+        lane can improve; points the list cannot certify (outside the grid's cells) fall
+        back to a pruned search over all edges (clusters of 16 along a Morton order with
+        bounding spheres), points far outside the grid (beyond twice its extent) to float64
+        :func:`vesselvtk.exact_sdf`. Equal to brute force up to exact ties (e.g. points
+        nearest to a node sphere shared by two edges) and float32 rounding (~2e-5 mm at 220
+        mm from the grid origin, relative ~1e-7 beyond). The first call builds the lists
+        (~40 ms for 1000 edges at 128^3); the device buffers of a call (~110 bytes a point)
+        are kept for the next one up to 2^21 points. 10^6 points on the 1000-edge liver
+        sample at 128^3 take ~60 ms on two CPU cores (PoCL;
+        ``benchmarks/bench_transfer.py``).
 
         Parameters
         ----------
@@ -882,8 +883,13 @@ class SkeletonSDF:
             return cl.Buffer(ctx, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=host)
 
         nb = -(-m // 16)
+        # chunks of the ranking (a row of ncells counters each): up to 64, 16 MiB of rows
+        nchunks = 1 << min(4, int(np.log2(max(1, (1 << 22) // ncells))),
+                           int(np.log2(max(1, m // 4096))))
         sc = st["scratch"] = dict(
-            m=m, cap=cap, pts=rw(24 * m), lx=rw(64 * nb), ly=rw(64 * nb), lz=rw(64 * nb), lc=rw(64 * nb),
+            m=m, cap=cap, pts=rw(24 * m), lx=rw(64 * nb), ly=rw(64 * nb), lz=rw(64 * nb),
+            lc=rw(64 * nb),
+            nchunks=nchunks, cnt=rw(4 * nchunks * ncells),
             slot=rw(64 * nb), sorted=rw(16 * cap), result=rw(8 * cap),
             bcell=rw(4 * (cap // 16)), far=rw(4),
             counts=cla.empty(q, ncells + 1, np.uint32),
@@ -921,23 +927,29 @@ class SkeletonSDF:
             dist, seg = np.empty(m, dt), np.empty(m, it)
             dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, dist.nbytes)
             sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, seg.nbytes)
-        ev = {"upload": [copy], "fill": [cl.enqueue_fill_buffer(q, sc["counts"].data, np.uint32(0), 0,
-                                              4 * (ncells + 1)),
-                       cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
+        ev = {"upload": [copy], "fill": [cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
         k = lambda name: rt.kernel(st["program"], name)  # noqa: E731
         g16 = (-(-m // 16),)
-        ev["bin"] = [k("closest_bin")(q, g16, None, pbuf, np.int32(m), *org, *h32, *cells,
-                                      np.float32(st["lim"]), sc["counts"].data, sc["lx"],
-                                      sc["ly"], sc["lz"], sc["lc"], sc["slot"], sc["far"],
-                                      wait_for=[self._done])]
         gc = (-(-(ncells + 1) // 64) * 64,)
-        ev["pad"] = [k("closest_pad")(q, gc, None, sc["counts"].data, np.int32(ncells),
-                                      sc["padded"].data)]
+        chunk = -(-m // sc["nchunks"])
+        nch = -(-m // chunk)
+        ev["fill"].append(cl.enqueue_fill_buffer(q, sc["cnt"], np.uint32(0), 0,
+                                                 4 * nch * ncells))
+        ev["bin"] = [k("closest_locate")(
+            q, g16, None, pbuf, np.int32(m), *org, *h32, *cells, np.float32(st["lim"]),
+            sc["lx"], sc["ly"], sc["lz"], sc["lc"], sc["far"], wait_for=[self._done])]
+        ev["rank"] = [k("closest_rank")(q, (nch,), (1,), sc["lc"], np.int32(m),
+                                        np.int32(chunk), np.int32(ncells), sc["cnt"],
+                                        sc["slot"])]
+        ev["pad"] = [k("closest_prefix")(q, gc, None, sc["cnt"], np.int32(nch),
+                                         np.int32(ncells), sc["counts"].data,
+                                         sc["padded"].data)]
         scan = rt.exclusive_scan(sc["padded"], sc["poff"], ncells + 1)
         ev["scan"] = [(ev["pad"][0], scan)]
-        ev["scatter"] = [k("closest_scatter")(
-            q, (-(-m // 64) * 64,), None, sc["lx"], sc["ly"], sc["lz"], sc["lc"], sc["slot"],
-            np.int32(m), sc["poff"].data, sc["sorted"])]
+        ev["scatter"] = [k("closest_place")(
+            q, (-(-m // 64) * 64,), None, sc["lx"], sc["ly"], sc["lz"], sc["lc"],
+            sc["slot"], np.int32(m), np.int32(chunk), np.int32(ncells), sc["cnt"],
+            sc["poff"].data, sc["sorted"])]
         ev["blocks"] = [k("closest_blocks")(q, gc, None, sc["poff"].data, np.int32(ncells),
                                             sc["bcell"])]
         ev["query"] = [k("closest_query")(

@@ -15,13 +15,19 @@
  * segments (below), dmin first (starting from the SDF's nearest-listed or far-field
  * segment of the cell, an upper bound), then counted, scanned, filled and sorted.
  *
- * Query (closest_bin, closest_scatter, closest_query): the points are grouped by cell on the
- * device (one atomic slot per point, an exclusive scan of the counts padded to multiples of
- * 16, a scatter into coordinate arrays), so that a work-item takes 16 points of ONE cell as
- * the lanes of a float16 and walks that cell's sorted list, stopping when no lane can improve
- * or lacks certification. Lanes not certified at the end (points outside the grid's cells)
- * fall back to the cluster pruning over all segments with their B as upper bound. Results
- * go straight to the caller's order (double / long outputs where the device has fp64).
+ * Query (closest_locate, closest_rank, closest_prefix, the device scan, closest_place,
+ * closest_blocks, closest_query, closest_gather): the points are grouped by cell on the
+ * device, a counting sort without atomics (atomic increments from two cores on the shared
+ * counters cost 4x the rest of the grouping here): each of K chunks of consecutive points
+ * ranks its points per cell in its own row of counters, the rows become per-cell prefixes,
+ * an exclusive scan of the cells' totals padded to multiples of 16 gives the cells' blocks,
+ * and each point goes to poff[cell] + prefix[chunk][cell] + rank (deterministic: input order
+ * within a cell). A work-item then takes 16 points of ONE cell as the lanes of a float16 and
+ * walks that cell's sorted list, stopping when no lane can improve or lacks certification.
+ * Lanes not certified at the end (points outside the grid's cells) fall back to the cluster
+ * pruning over all segments with their B as upper bound. The results, written in block
+ * order, are gathered back into the caller's order (double / long outputs where the device
+ * has fp64).
  *
  * Cluster pruning: the segments, in a Morton order of their midpoints (the records here are
  * permuted into that order by the host), form clusters of 16 with a bounding sphere each
@@ -220,9 +226,9 @@ __kernel void closest_sort(__global const uint* offsets, const int ncells,
 
 /* Grouping, pass 1: 16 points per work-item (three double16 loads of the (M, 3) input, a
  * transpose; vv_in_t float where the device has no fp64 and the host made them local): the
- * local float32 coordinates and the cell of each point (as four arrays, in input order), and
- * its slot in the cell (atomic increment). far[0] = 1 when some point lies farther than
- * lim from the origin on an axis (the host redoes those in float64). */
+ * local float32 coordinates and the cell of each point (as four arrays, in input order).
+ * far[0] = 1 when some point lies farther than lim from the origin on an axis (the host
+ * redoes those in float64). */
 #ifdef VV_FP64
 typedef double16 vv_in16_t;
 #define VV_TO_F16(V) VV_CVT_D2F16(V)
@@ -236,13 +242,12 @@ typedef float16 vv_in16_t;
 #define VV_TO_F16(V) (V)
 #endif
 
-__kernel void closest_bin(__global const vv_in16_t* pts, const int npts,
+__kernel void closest_locate(__global const vv_in16_t* pts, const int npts,
                           const vv_in_t ox, const vv_in_t oy, const vv_in_t oz,
                           const float hx, const float hy, const float hz,
                           const int ncx, const int ncy, const int ncz, const float lim,
-                          __global uint* counts, __global float16* lx, __global float16* ly,
-                          __global float16* lz, __global int16* lc, __global uint16* slot,
-                          __global int* far)
+                          __global float16* lx, __global float16* ly, __global float16* lz,
+                          __global int16* lc, __global int* far)
 {
     const int i = get_global_id(0);
     if (16 * i >= npts) return;
@@ -281,37 +286,58 @@ __kernel void closest_bin(__global const vv_in16_t* pts, const int npts,
     const int16 cell = cx + ncx * (cy + ncy * cz);
     const float16 ax = x < 0.0f ? -x : x, ay = y < 0.0f ? -y : y, az = z < 0.0f ? -z : z;
     const int16 isfar = (ax > lim) | (ay > lim) | (az > lim);
-    int tc[16], tf[16]; uint ts[16];
-    *(int16*)tc = cell; *(int16*)tf = isfar;
     const int nl = npts - 16 * i < 16 ? npts - 16 * i : 16;
-    int anyfar = 0;
-    for (int l = 0; l < nl; ++l) {
-        ts[l] = VV_ATOMIC_INC(&counts[tc[l]]);
-        anyfar |= tf[l];
-    }
+    const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    int anyfar; ANY16(isfar & (lane < nl), anyfar);
     if (anyfar) far[0] = 1;
-    lx[i] = x; ly[i] = y; lz[i] = z; lc[i] = cell; slot[i] = *(uint16*)ts;
+    lx[i] = x; ly[i] = y; lz[i] = z; lc[i] = cell;
 }
 
-/* Per cell its point count rounded up to a multiple of 16 (a block never spans two cells);
- * entry ncells is 0, so the exclusive scan ends with the padded total. */
-__kernel void closest_pad(__global const uint* counts, const int ncells, __global uint* padded)
+/* Grouping, pass 2 (no atomics): the points in K chunks of `chunk` consecutive points, one
+ * work-item per chunk counting into its own row of cnt (K x ncells, zeroed): slot = the
+ * point's rank among the chunk's points of its cell, in input order. */
+__kernel void closest_rank(__global const int* lc, const int npts, const int chunk,
+                           const int ncells, __global uint* cnt, __global uint* slot)
+{
+    const int k = get_global_id(0);
+    const int a = k * chunk;
+    if (a >= npts) return;
+    const int b = npts - a < chunk ? npts : a + chunk;
+    __global uint* row = cnt + (size_t)k * ncells;
+    for (int i = a; i < b; ++i) slot[i] = row[lc[i]]++;
+}
+
+/* Per cell: the chunks' counts become their exclusive prefix (the chunk's first place in
+ * the cell), counts[c] the cell's total, padded[c] that rounded up to a multiple of 16 (a
+ * block never spans two cells); entry ncells is 0, so the scan ends with the padded total. */
+__kernel void closest_prefix(__global uint* cnt, const int nchunks, const int ncells,
+                             __global uint* counts, __global uint* padded)
 {
     const int c = get_global_id(0);
     if (c > ncells) return;
-    padded[c] = c < ncells ? (counts[c] + 15u) & ~15u : 0u;
+    uint acc = 0u;
+    if (c < ncells)
+        for (int k = 0; k < nchunks; ++k) {
+            const uint v = cnt[(size_t)k * ncells + c];
+            cnt[(size_t)k * ncells + c] = acc;
+            acc += v;
+        }
+    counts[c] = acc;
+    padded[c] = (acc + 15u) & ~15u;
 }
 
-/* Grouping, pass 2: each point (local coordinates and its index) into its cell's blocks;
+/* Grouping, pass 3: each point (local coordinates and its index) into its cell's blocks;
  * slot becomes the point's position there (for closest_gather). */
-__kernel void closest_scatter(__global const float* lx, __global const float* ly,
-                              __global const float* lz, __global const int* lc,
-                              __global uint* slot, const int npts,
-                              __global const uint* poff, __global float4* sorted)
+__kernel void closest_place(__global const float* lx, __global const float* ly,
+                            __global const float* lz, __global const int* lc,
+                            __global uint* slot, const int npts, const int chunk,
+                            const int ncells, __global const uint* cnt,
+                            __global const uint* poff, __global float4* sorted)
 {
     const int i = get_global_id(0);
     if (i >= npts) return;
-    const uint at = poff[lc[i]] + slot[i];
+    const int c = lc[i];
+    const uint at = poff[c] + cnt[(size_t)(i / chunk) * ncells + c] + slot[i];
     sorted[at] = (float4)(lx[i], ly[i], lz[i], as_float(i));
     slot[i] = at;
 }
@@ -325,9 +351,9 @@ __kernel void closest_blocks(__global const uint* poff, const int ncells, __glob
 }
 
 /* The query: one block of 16 points of one cell per work-item (see the head comment). */
-__kernel void closest_query(__global const float16* sorted, __global const int* bcell, __global const uint* counts,
-                            __global const uint* poff, const int ncells,
-                            const int ncx, const int ncy,
+__kernel void closest_query(__global const float16* sorted, __global const int* bcell,
+                            __global const uint* counts, __global const uint* poff,
+                            const int ncells, const int ncx, const int ncy,
                             const float hx, const float hy, const float hz, const float EPS,
                             __global const int2* entries, __global const uint* eoff,
                             __global const float* cellL,
