@@ -69,6 +69,29 @@ def test_culled_matches_unculled_on_foreground(sequence, schedule):
     assert np.median(du) < 1e-5 and np.median(dv) < 1e-5
 
 
+@pytest.mark.parametrize("size,culled", [((300, 203), 1), ((1030, 300), 3)])
+def test_odd_sizes(size, culled):
+    """Rows of partial spans (W not a multiple of 16 or 32); one or three levels culled (those
+    of at least 128^2 pixels)."""
+    s = None
+    for f in range(3):
+        cam = scene_camera(size, azimuth=2.0 * f, distance=24.0)
+        g = synthetic_gbuffer(cam, "cross", radius=0.5)
+        if s is None:
+            per = estimate_period(g["position"], g["normal"], g["mask"])
+            s = {m: ScreenSpaceParameterization(size, per, cull_margin=m) for m in (None, 16)}
+        uv = {}
+        for m, ss in s.items():
+            ss.run(*_args(g), view_projection=cam.view_projection, previous=f > 0, lp=2)
+            uv[m] = ss.uv()
+        assert np.isfinite(uv[16][0]).all() and np.isfinite(uv[16][1]).all()
+        fg = g["mask"]
+        assert circ(uv[16][0] - uv[None][0])[fg].max() < 5e-3
+        assert circ(uv[16][1] - uv[None][1])[fg].max() < 5e-3
+    assert len(s[16].cull_radii) == culled
+    assert s[16].active_fraction()[0] < 0.3
+
+
 def test_inactive_spans_hold_defined_values(sequence):
     """Inactive level-0 spans: psi = 0 (also right after they were active), U = V = 1/2, no
     NaN anywhere; active ones unit phases."""
@@ -124,7 +147,7 @@ def test_reproject_rejects_culled_pixels(sequence):
 def test_activity_of_one_pixel_is_exact():
     """One foreground pixel: the active spans are exactly those within the margins (16 px at
     level 0, 10 at level 1, Chebyshev), and culling is on by default."""
-    w, h = 256, 160
+    w, h = 320, 208
     yy, xx = np.mgrid[0:h, 0:w].astype(float) * 0.1
     pos = np.stack([xx, yy, np.zeros_like(xx)], -1)
     nrm = np.zeros_like(pos)
@@ -143,9 +166,9 @@ def test_activity_of_one_pixel_is_exact():
     want1 = np.zeros_like(act[1])
     want1[38 - 10: 38 + 11, (50 - 10) // 16: (50 + 10) // 16 + 1] = True
     assert (act[1] == want1).all()
-    assert act[2].all()   # level 2 (64 px wide) is not culled
+    assert act[2].all()   # level 2 (80 x 52 px) is not culled
     fr = s.active_fraction()
-    assert fr[0] == pytest.approx(want0[:, :16].mean())
+    assert fr[0] == pytest.approx(want0[:, :w // 16].mean())
     U, V = s.uv()
     assert np.isfinite(U).all() and np.isfinite(V).all()
     # a regular grid of the period where solved (the plane's U advances 0.125 period a pixel)

@@ -234,8 +234,8 @@ class ScreenSpaceParameterization:
         foreground are solved (see :meth:`set_cull`); the pattern is drawn on the
         foreground only. ``None`` or 0: every pixel is solved, as the numpy reference.
     cull_levels : int, optional
-        How many of the finest levels are culled; default: those at least 128 pixels wide
-        (coarser levels are mostly active anyway).
+        How many of the finest levels are culled; default: those of at least 128^2 pixels
+        (coarser levels are mostly active anyway and cheap).
     runtime : vesselvtk.cl.Runtime, optional
 
     Examples
@@ -381,8 +381,8 @@ class ScreenSpaceParameterization:
         margin : int or None, default: 16
             ``r_0`` in level-0 pixels; ``None`` or 0: no culling.
         levels : int, optional
-            Number of the finest levels culled; default: the levels at least 128 pixels wide
-            (but never the top).
+            Number of the finest levels culled; default: the levels of at least 128^2
+            pixels (never the top).
 
         Examples
         --------
@@ -399,7 +399,7 @@ class ScreenSpaceParameterization:
         else:
             self.cull_margin = int(margin)
             if levels is None:
-                n = sum(1 for _, ww in self.shapes[:top] if ww >= 128)
+                n = sum(1 for hh, ww in self.shapes[:top] if hh * ww >= 128 * 128)
             else:
                 n = max(0, min(int(levels), top))
         radii = []
