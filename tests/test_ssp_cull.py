@@ -252,3 +252,26 @@ def test_liver_default_frame_is_culled():
     assert fps[1].ssp.active_fraction()[0] == 1.0
     assert du.max() < 5e-3 and dv.max() < 5e-3
     assert np.median(du) < 1e-5 and np.median(dv) < 1e-5
+
+
+def test_switching_culling_mid_sequence(sequence):
+    """Culling turned off and on again between coherent frames: no NaN, the marks of the
+    inactive spans are rewritten, and the foreground matches an always-unculled solve."""
+    frames, per = sequence
+    s = ScreenSpaceParameterization((N, N), per)
+    ref = ScreenSpaceParameterization((N, N), per, cull_margin=None)
+    for f, (cam, g) in enumerate(frames):
+        if f == 2:
+            s.set_cull(None)
+        if f == 3:
+            s.set_cull(16)
+        for ss in (s, ref):
+            ss.run(*_args(g), view_projection=cam.view_projection, previous=f > 0, lp=2)
+        U, V = s.uv()
+        Ur, Vr = ref.uv()
+        assert np.isfinite(U).all() and np.isfinite(V).all()
+        act = _pixels(s.activity()[0], N)
+        assert (s.phases()[~act] == 0).all() and (U[~act] == 0.5).all()
+        fg = g["mask"]
+        assert circ(U - Ur)[fg].max() < 5e-3 and circ(V - Vr)[fg].max() < 5e-3
+    assert s.cull_radii == [16, 10]
