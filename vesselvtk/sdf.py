@@ -887,7 +887,7 @@ class SkeletonSDF:
         nchunks = 1 << min(4, int(np.log2(max(1, (1 << 22) // ncells))),
                            int(np.log2(max(1, m // 4096))))
         sc = st["scratch"] = dict(
-            m=m, cap=cap, pts=rw(24 * m), lx=rw(64 * nb), ly=rw(64 * nb), lz=rw(64 * nb),
+            m=m, cap=cap, pts=None if rt.is_cpu else rw(24 * m), lx=rw(64 * nb), ly=rw(64 * nb), lz=rw(64 * nb),
             lc=rw(64 * nb),
             nchunks=nchunks, cnt=rw(4 * nchunks * ncells),
             slot=rw(64 * nb), sorted=rw(16 * cap), result=rw(8 * cap),
@@ -916,8 +916,14 @@ class SkeletonSDF:
             pin, org = p, [np.float64(v) for v in self.origin]
         else:
             pin, org = np.asarray(p - self.origin, np.float32), [np.float32(0)] * 3
-        pbuf = sc["pts"]
-        copy = cl.enqueue_copy(q, pbuf, pin, is_blocking=False)
+        if rt.is_cpu:  # the device reads the caller's array in place (zero-copy)
+            if not (pin.flags.aligned and pin.flags.writeable):
+                pin = pin.copy()
+            pbuf = cl.Buffer(ctx, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=pin)
+            copy = None
+        else:
+            pbuf = sc["pts"]
+            copy = cl.enqueue_copy(q, pbuf, pin, is_blocking=False)
         dt, it = (np.float64, np.int64) if st["fp64"] else (np.float32, np.int32)
         if rt.is_cpu:  # the device writes the results in place (zero-copy)
             dist, seg = _aligned_empty(m, dt), _aligned_empty(m, it)
@@ -927,7 +933,7 @@ class SkeletonSDF:
             dist, seg = np.empty(m, dt), np.empty(m, it)
             dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, dist.nbytes)
             sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, seg.nbytes)
-        ev = {"upload": [copy], "fill": [cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
+        ev = {"upload": [copy] if copy is not None else [], "fill": [cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
         k = lambda name: rt.kernel(st["program"], name)  # noqa: E731
         g16 = (-(-m // 16),)
         gc = (-(-(ncells + 1) // 64) * 64,)

@@ -224,7 +224,7 @@ __kernel void closest_sort(__global const uint* offsets, const int ncells,
     C = CL_IDX(cx_, cy_, cz_);                                                          \
 } while (0)
 
-/* Grouping, pass 1: 16 points per work-item (three double16 loads of the (M, 3) input, a
+/* Grouping, pass 1: 16 points per work-item (three 16-element loads of the (M, 3) input, a
  * transpose; vv_in_t float where the device has no fp64 and the host made them local): the
  * local float32 coordinates and the cell of each point (as four arrays, in input order).
  * far[0] = 1 when some point lies farther than lim from the origin on an axis (the host
@@ -241,35 +241,43 @@ typedef double16 vv_in16_t;
 typedef float16 vv_in16_t;
 #define VV_TO_F16(V) (V)
 #endif
+#ifdef VV_POCL
+typedef vv_in_t vv_in16u_t __attribute__((ext_vector_type(16), aligned(sizeof(vv_in_t))));
+#define VV_LOAD16U(P) ((vv_in16_t)(*(__global const vv_in16u_t*)(P)))
+#else
+#define VV_LOAD16U(P) vload16(0, (P))
+#endif
 
-__kernel void closest_locate(__global const vv_in16_t* pts, const int npts,
-                          const vv_in_t ox, const vv_in_t oy, const vv_in_t oz,
-                          const float hx, const float hy, const float hz,
-                          const int ncx, const int ncy, const int ncz, const float lim,
-                          __global float16* lx, __global float16* ly, __global float16* lz,
-                          __global int16* lc, __global int* far)
+__kernel void closest_locate(__global const vv_in_t* pts, const int npts,
+                             const vv_in_t ox, const vv_in_t oy, const vv_in_t oz,
+                             const float hx, const float hy, const float hz,
+                             const int ncx, const int ncy, const int ncz, const float lim,
+                             __global float16* lx, __global float16* ly, __global float16* lz,
+                             __global int16* lc, __global int* far)
 {
     const int i = get_global_id(0);
     if (16 * i >= npts) return;
-    vv_in16_t X, Y, Z;
+    /* the input may be the caller's array in place, aligned to its element only: unaligned
+     * vector loads (PoCL: a vector type of element alignment; else vload16) */
+    __global const vv_in_t* P = pts + 48 * (size_t)i;
+    vv_in16_t a, b, c;
     if (16 * i + 16 <= npts) {
-        const vv_in16_t a = pts[3 * i], b = pts[3 * i + 1], c = pts[3 * i + 2];
-        X = (vv_in16_t)(a.s0, a.s3, a.s6, a.s9, a.sc, a.sf, b.s2, b.s5, b.s8, b.sb, b.se,
-                        c.s1, c.s4, c.s7, c.sa, c.sd);
-        Y = (vv_in16_t)(a.s1, a.s4, a.s7, a.sa, a.sd, b.s0, b.s3, b.s6, b.s9, b.sc, b.sf,
-                        c.s2, c.s5, c.s8, c.sb, c.se);
-        Z = (vv_in16_t)(a.s2, a.s5, a.s8, a.sb, a.se, b.s1, b.s4, b.s7, b.sa, b.sd, c.s0,
-                        c.s3, c.s6, c.s9, c.sc, c.sf);
-    } else {  /* the last, partial block: element loads (the buffer ends with the points) */
-        __global const vv_in_t* P = (__global const vv_in_t*)pts + 48 * (size_t)i;
+        a = VV_LOAD16U(P); b = VV_LOAD16U(P + 16); c = VV_LOAD16U(P + 32);
+    } else {  /* the last, partial block: copies of its first point */
         const int nl = npts - 16 * i;
-        vv_in_t tx[16], ty[16], tz[16];
+        vv_in_t t[48];
         for (int l = 0; l < 16; ++l) {
             const int k = l < nl ? l : 0;
-            tx[l] = P[3 * k]; ty[l] = P[3 * k + 1]; tz[l] = P[3 * k + 2];
+            t[3 * l] = P[3 * k]; t[3 * l + 1] = P[3 * k + 1]; t[3 * l + 2] = P[3 * k + 2];
         }
-        X = *(vv_in16_t*)tx; Y = *(vv_in16_t*)ty; Z = *(vv_in16_t*)tz;
+        a = *(vv_in16_t*)t; b = *(vv_in16_t*)(t + 16); c = *(vv_in16_t*)(t + 32);
     }
+    const vv_in16_t X = (vv_in16_t)(a.s0, a.s3, a.s6, a.s9, a.sc, a.sf, b.s2, b.s5, b.s8, b.sb,
+                                    b.se, c.s1, c.s4, c.s7, c.sa, c.sd);
+    const vv_in16_t Y = (vv_in16_t)(a.s1, a.s4, a.s7, a.sa, a.sd, b.s0, b.s3, b.s6, b.s9, b.sc,
+                                    b.sf, c.s2, c.s5, c.s8, c.sb, c.se);
+    const vv_in16_t Z = (vv_in16_t)(a.s2, a.s5, a.s8, a.sb, a.se, b.s1, b.s4, b.s7, b.sa, b.sd,
+                                    c.s0, c.s3, c.s6, c.s9, c.sc, c.sf);
     const float16 x = VV_TO_F16(X - ox), y = VV_TO_F16(Y - oy), z = VV_TO_F16(Z - oz);
     /* the cell of the nearest centre: floor((p / h + 0.5) / 4), clamped (the float of a
      * NaN or huge coordinate is clamped too) */
