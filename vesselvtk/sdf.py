@@ -887,8 +887,8 @@ class SkeletonSDF:
         nchunks = 1 << min(4, int(np.log2(max(1, (1 << 22) // ncells))),
                            int(np.log2(max(1, m // 4096))))
         sc = st["scratch"] = dict(
-            m=m, cap=cap, pts=None if rt.is_cpu else rw(24 * m), lx=rw(64 * nb), ly=rw(64 * nb), lz=rw(64 * nb),
-            lc=rw(64 * nb),
+            m=m, cap=cap, pts=None if rt.is_cpu else rw(24 * m), lx=rw(64 * nb),
+            ly=rw(64 * nb), lz=rw(64 * nb), lc=rw(64 * nb),
             nchunks=nchunks, cnt=rw(4 * nchunks * ncells),
             slot=rw(64 * nb), sorted=rw(16 * cap), result=rw(8 * cap),
             bcell=rw(4 * (cap // 16)), far=rw(4),
@@ -933,7 +933,8 @@ class SkeletonSDF:
             dist, seg = np.empty(m, dt), np.empty(m, it)
             dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, dist.nbytes)
             sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, seg.nbytes)
-        ev = {"upload": [copy] if copy is not None else [], "fill": [cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
+        ev = {"upload": [copy] if copy is not None else [],
+              "fill": [cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
         k = lambda name: rt.kernel(st["program"], name)  # noqa: E731
         g16 = (-(-m // 16),)
         gc = (-(-(ncells + 1) // 64) * 64,)
