@@ -187,10 +187,12 @@ __kernel void closest_fill(__global const float16* segs, __global const float4* 
     });
 }
 
-/* List build, pass 4: each cell's list sorted by (d_e(c), segment), a total order: Shell
- * sort in place (Ciura's gaps; the lists hold tens to a few thousand entries). */
-#define VV_BEFORE(P, Q) (as_float((P).y) < as_float((Q).y) ||                         \
-                         (as_float((P).y) == as_float((Q).y) && (P).x < (Q).x))
+/* List build, pass 4: each cell's list sorted by (d_e(c), segment), a total order, as
+ * 64-bit keys (the float's bits made monotonic, then the index): lists of up to 128 entries
+ * by insertion in private memory, longer ones by a Shell sort in place (Ciura's gaps). */
+#define VV_KEY(E) ((((ulong)(((E).y & 0x80000000) ? ~(uint)(E).y                      \
+                                                 : ((uint)(E).y | 0x80000000u))) << 32)  \
+                   | (ulong)(uint)(E).x)
 __kernel void closest_sort(__global const uint* offsets, const int ncells,
                            __global int2* entries)
 {
@@ -198,13 +200,29 @@ __kernel void closest_sort(__global const uint* offsets, const int ncells,
     if (c >= ncells) return;
     const uint a = offsets[c], n = offsets[c + 1] - a;
     __global int2* E = entries + a;
+    if (n <= 128u) {
+        ulong key[128];
+        for (uint k = 0; k < n; ++k) {
+            const ulong v = VV_KEY(E[k]);
+            uint m = k;
+            while (m > 0 && key[m - 1] > v) { key[m] = key[m - 1]; --m; }
+            key[m] = v;
+        }
+        for (uint k = 0; k < n; ++k) {
+            const uint hi = (uint)(key[k] >> 32);
+            const uint bits = (hi & 0x80000000u) ? (hi & 0x7fffffffu) : ~hi;
+            E[k] = (int2)((int)(uint)key[k], (int)bits);
+        }
+        return;
+    }
     const uint gaps[9] = {1750u, 701u, 301u, 132u, 57u, 23u, 10u, 4u, 1u};
     for (int g = 0; g < 9; ++g) {
         const uint gap = gaps[g];
         for (uint k = gap; k < n; ++k) {
             const int2 e = E[k];
+            const ulong v = VV_KEY(e);
             uint m = k;
-            while (m >= gap && VV_BEFORE(e, E[m - gap])) {
+            while (m >= gap && VV_KEY(E[m - gap]) > v) {
                 E[m] = E[m - gap];
                 m -= gap;
             }
