@@ -362,19 +362,25 @@ class ScreenSpaceParameterization:
         ``r_l`` of one of its pixels (Chebyshev distance in level-``l`` pixels), with
         ``r_0 = margin`` and ``r_{l+1} = ceil((r_l + 1) / 2) + 1``: the four A+ pixels a
         push of an active pixel reads are then active one level up. The activity is computed
-        on the device from plane ``m`` of each frame (kernels ``load_inputs`` / ``pull_geom`` and ``span_active``).
-        Inactive spans skip ``edges``, ``push``, the optimisation, ``reproject``,
-        ``pull_phase`` and ``finish``; they hold ``psi = 0`` (U = V = 1/2, no NaN), ``Rw = 0``
-        and weight-0 edges, and an active pixel's edges into them have weight 0 too. The next
-        frame's ``reproject`` rejects a previous pixel with ``psi = 0``. The geometry passes
-        (``load_inputs``, ``lift``, ``pull_geom``) stay whole: the coarse levels' geometry,
-        solved everywhere, is pulled from all of level 0.
+        on the device each frame: ``load_inputs`` / ``pull_geom`` note each span's first and
+        last foreground column, ``span_active`` dilates them (``kernels/ssp.cl``).
 
-        The margin is the solver's reach into the background it keeps: the optimisation
-        moves information 2 pixels a red-black iteration, at most 4 iterations a level, and
-        background pixels weigh ``background_weight`` (1 %) against the foreground's 1, so
-        what differs at the culling boundary reaches the foreground attenuated (see
-        ``tests/test_ssp_cull.py`` for the measured differences).
+        Inactive spans skip ``edges``, ``push``, the optimisation, ``reproject``,
+        ``pull_phase`` and ``finish``. They hold defined values: ``psi = 0`` at level 0
+        (:meth:`phases`; U = V = 1/2 in :meth:`uv`), ``Rw = 0``; an active pixel's edges into
+        them get weight 0, so the active region is solved as a closed domain. ``psi = 0``
+        also marks a pixel the frame did not solve: the next frame's ``reproject`` rejects it
+        (its phase comes from the push, as a disocclusion's). The geometry passes
+        (``load_inputs``, ``lift``, ``pull_geom``) stay whole: the coarse levels, solved
+        everywhere, pull their geometry from all of level 0.
+
+        The margin is how much of the background the solve keeps around the foreground: the
+        optimisation moves information 2 pixels a red-black iteration (at most 4 a level)
+        and the push 1 coarse pixel a level, and background pixels weigh
+        ``background_weight`` (1 %) against the foreground's 1, so what changes at the
+        culling boundary reaches the foreground strongly attenuated. Measured (culled minus
+        unculled (U, V) on the foreground, periods): margin 16 max 8e-4, median < 1e-6;
+        margin 8 max 5e-3 to 1.5e-2 (``tests/test_ssp_cull.py``).
 
         Parameters
         ----------
@@ -669,7 +675,8 @@ class ScreenSpaceParameterization:
     # -- outputs -------------------------------------------------------------------------------
     @property
     def uv_buffer(self):
-        """The (H, W, 2) float32 device buffer of (U, V) of the last run."""
+        """The (H, W, 2) float32 device buffer of (U, V) of the last run (1/2 on culled
+        spans, see :meth:`set_cull`)."""
         return self._uvbuf
 
     @property
@@ -680,7 +687,8 @@ class ScreenSpaceParameterization:
         return self._S0[self._cur]
 
     def uv(self):
-        """(U, V) of the last run as two (H, W) float32 arrays in periods, [0, 1).
+        """(U, V) of the last run as two (H, W) float32 arrays in periods, [0, 1); 1/2 on
+        culled spans (:meth:`set_cull`).
 
         Examples
         --------
@@ -696,7 +704,8 @@ class ScreenSpaceParameterization:
         return out[..., 0], out[..., 1]
 
     def phases(self):
-        """Level-0 phases of the last run as an (H, W, 2) complex64 array (U, V)."""
+        """Level-0 phases of the last run as an (H, W, 2) complex64 array (U, V); 0 on
+        culled spans (:meth:`set_cull`)."""
         import pyopencl as cl
 
         w, h = self.size
