@@ -1,6 +1,6 @@
 """Benchmark of the closest-segment look-up (SkeletonSDF.closest_segment, vv.transfer).
 
-    python benchmarks/bench_transfer.py [--points 1000000] [--repeat 5] [--baseline DIR]
+    python benchmarks/bench_transfer.py [--points 1000000] [--repeat 7] [--baseline DIR]
 
 Tree: the 1000-edge liver sample at 128^3. Points: ``--points`` around the sample tumours
 (their vertices jittered by 2 mm: the transfer of Fig. 11 left) and as many uniform in the
@@ -14,8 +14,8 @@ and the number of id differences (ties) in that subset. The issue's target: 10^6
 in <= 150 ms wall on two cores.
 
 ``--baseline DIR`` runs the same measurements on an older checkout (e.g. ``git worktree add
-/tmp/base HEAD``; in a subprocess, the same run) and prints its figures beside these. Writes
-benchmarks/results/bench_transfer.json.
+/tmp/base HEAD``) in a subprocess, its calls interleaved one by one with these, and prints
+its figures beside these. Writes benchmarks/results/bench_transfer.json.
 """
 
 from __future__ import annotations
@@ -60,73 +60,120 @@ def _kernel_timer(sdf):
     return lambda: profile_ms(*last)
 
 
-def measure(n, repeat, numpy_subset=20000):
-    tree = vv.read_tree(sample_path("liver_portal.swc"))
-    sdf = vv.SkeletonSDF(tree, resolution=128)
-    sdf.finish()
-    rng = np.random.default_rng(0)
-    tum = np.asarray(pv.read(sample_path("tumours.vtp")).points, np.float64)
-    sets = {
-        "tumour surfaces +- 2 mm": tum[rng.integers(0, len(tum), n)]
-        + rng.normal(scale=2.0, size=(n, 3)),
-        "uniform in the grid": rng.uniform(np.array(sdf.bounds[::2]), np.array(sdf.bounds[1::2]),
-                                           (n, 3)),
-    }
-    t0 = time.perf_counter()
-    sdf.closest_segment(sets["uniform in the grid"][:1000])  # warm-up: kernel builds, lists
-    first_ms = (time.perf_counter() - t0) * 1e3
-    build_ms = (profile_ms(*sdf._closest["build_events"]) if hasattr(sdf, "_closest_state")
-                else 0.0)
-    timer = _kernel_timer(sdf)
+class Bench:
+    """The liver SDF, the point sets and the timed call of one implementation (this
+    checkout or, in a ``--serve`` subprocess, the baseline's)."""
+
+    def __init__(self, n):
+        self.tree = vv.read_tree(sample_path("liver_portal.swc"))
+        self.sdf = sdf = vv.SkeletonSDF(self.tree, resolution=128)
+        sdf.finish()
+        rng = np.random.default_rng(0)
+        tum = np.asarray(pv.read(sample_path("tumours.vtp")).points, np.float64)
+        self.sets = {
+            "tumour surfaces +- 2 mm": tum[rng.integers(0, len(tum), n)]
+            + rng.normal(scale=2.0, size=(n, 3)),
+            "uniform in the grid": rng.uniform(np.array(sdf.bounds[::2]),
+                                               np.array(sdf.bounds[1::2]), (n, 3)),
+        }
+        t0 = time.perf_counter()
+        sdf.closest_segment(self.sets["uniform in the grid"][:1000])  # kernel builds, lists
+        self.first_ms = (time.perf_counter() - t0) * 1e3
+        self.build_ms = (profile_ms(*sdf._closest["build_events"])
+                         if hasattr(sdf, "_closest_state") else 0.0)
+        self.timer = _kernel_timer(sdf)
+        for p in self.sets.values():
+            sdf.closest_segment(p)  # first touch of this size's buffers
+
+    def run(self, name):
+        """One timed call: (wall ms, kernel ms, ids, distances)."""
+        t0 = time.perf_counter()
+        ids, d = self.sdf.closest_segment(self.sets[name])
+        wall = (time.perf_counter() - t0) * 1e3
+        return wall, self.timer(), ids, d
+
+
+def serve(n):
+    """The baseline's side of an interleaved comparison: one line per request (a set name)
+    on stdin, one JSON line (wall, kernel, reference ms) on stdout."""
+    b = Bench(n)
+    print(json.dumps(dict(first_ms=b.first_ms, build_ms=b.build_ms)), flush=True)
+    for line in sys.stdin:
+        wall, kern, _, _ = b.run(line.strip())
+        print(json.dumps(dict(wall=wall, kernel=kern, ref=reference_ms(b.sdf.runtime))),
+              flush=True)
+
+
+def measure(n, repeat, baseline=None, numpy_subset=20000):
+    """Median wall / kernel / reference ms per set; with ``baseline`` (a checkout) its
+    figures too, its calls interleaved with these (the VM's load drifts within seconds)."""
+    b = Bench(n)
+    proc = base = None
+    if baseline:
+        env = dict(os.environ, VV_BENCH_ROOT=str(Path(baseline).resolve()))
+        proc = subprocess.Popen([sys.executable, __file__, "--serve", "--points", str(n)],
+                                env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                text=True)
+        line = proc.stdout.readline()
+        if not line:
+            print("baseline failed to start")
+            proc = None
+        else:
+            base = dict(json.loads(line), rows=[])
+    rng = np.random.default_rng(1)
     rows = []
-    for name, p in sets.items():
-        sdf.closest_segment(p)  # first touch of this size's buffers
-        refs = [reference_ms(sdf.runtime)]
-        walls, kerns = [], []
+    for name, p in b.sets.items():
+        walls, kerns, refs, bw, bk, br = [], [], [], [], [], []
         for _ in range(repeat):
-            t0 = time.perf_counter()
-            ids, d = sdf.closest_segment(p)
-            walls.append((time.perf_counter() - t0) * 1e3)
-            kerns.append(timer())
-        refs.append(reference_ms(sdf.runtime))
+            wall, kern, ids, d = b.run(name)
+            walls.append(wall)
+            kerns.append(kern)
+            refs.append(reference_ms(b.sdf.runtime))
+            if proc is not None:
+                proc.stdin.write(name + "\n")
+                proc.stdin.flush()
+                r = json.loads(proc.stdout.readline())
+                bw.append(r["wall"])
+                bk.append(r["kernel"])
+                br.append(r["ref"])
         sub = rng.choice(len(p), min(numpy_subset, len(p)), replace=False)
         t0 = time.perf_counter()
-        de, se = vv.exact_sdf(tree, p[sub])
+        de, se = vv.exact_sdf(b.tree, p[sub])
         np_ms = (time.perf_counter() - t0) * 1e3 * len(p) / len(sub)
         rows.append(dict(points=name, n=len(p), wall_ms=float(np.median(walls)),
                          kernel_ms=float(np.median(kerns)), reference_ms=float(np.median(refs)),
-                         walls=walls, numpy_ms=np_ms,
+                         walls=walls, kernels=kerns, refs=refs, numpy_ms=np_ms,
                          max_abs_diff=float(np.abs(d[sub] - de).max()),
                          id_differences_in_subset=int(np.sum(ids[sub] != se)),
                          subset=len(sub)))
-    return dict(device=sdf.runtime.description, sdf=repr(sdf), first_call_ms=first_ms,
-                list_build_ms=build_ms, rows=rows)
+        if base is not None:
+            base["rows"].append(dict(points=name, wall_ms=float(np.median(bw)),
+                                     kernel_ms=float(np.median(bk)),
+                                     reference_ms=float(np.median(br)), walls=bw, kernels=bk,
+                                     refs=br))
+    if proc is not None:
+        proc.stdin.close()
+        proc.wait()
+    res = dict(device=b.sdf.runtime.description, sdf=repr(b.sdf), first_call_ms=b.first_ms,
+               list_build_ms=b.build_ms, rows=rows)
+    return res, base
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=10**6)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--baseline", default=None, help="an older checkout to compare with")
-    ap.add_argument("--json-only", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    res = measure(args.points, args.repeat)
-    if args.json_only:
-        print(json.dumps(res))
+    if args.serve:
+        serve(args.points)
         return
-    base = None
-    if args.baseline:
-        env = dict(os.environ, VV_BENCH_ROOT=str(Path(args.baseline).resolve()))
-        out = subprocess.run([sys.executable, __file__, "--json-only", "--points",
-                              str(args.points), "--repeat", str(args.repeat)],
-                             env=env, capture_output=True, text=True)
-        if out.returncode:
-            print(f"baseline failed: {out.stderr[-800:]}")
-        else:
-            base = json.loads(out.stdout.strip().splitlines()[-1])
+    res, base = measure(args.points, args.repeat, args.baseline)
     print(f"device: {res['device']}\n{res['sdf']}")
     print(f"first call (kernel builds + list build, 1000 points): {res['first_call_ms']:.0f} ms;"
-          f" list build kernels {res['list_build_ms']:.1f} ms")
+          f" list build kernels {res['list_build_ms']:.1f} ms"
+          + (f"; baseline first call {base['first_ms']:.0f} ms" if base else ""))
     head = (f"{'points':24} {'n':>8} {'wall ms':>8} {'kern ms':>8} {'ref ms':>7} "
             f"{'numpy ms':>9} {'x numpy':>8} {'max |dd|':>8} {'ties':>5}")
     if base:
@@ -142,8 +189,8 @@ def main(argv=None):
             line += (f" | {b['wall_ms']:9.1f} {b['kernel_ms']:7.1f} {b['reference_ms']:8.2f} "
                      f"{b['wall_ms'] / r['wall_ms']:5.2f}x {b['kernel_ms'] / r['kernel_ms']:4.2f}x")
         print(line)
-    print("(medians; wall x / k x: baseline time over this one; ref ms: the reference kernel "
-          "beside each, its ratio between the runs shows the machine's drift)")
+    print("(medians over --repeat calls, the baseline's calls interleaved with these; wall x /"
+          " k x: baseline over this; ref ms: the reference kernel after each call)")
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     (out / "bench_transfer.json").write_text(json.dumps({"result": res, "baseline": base},
