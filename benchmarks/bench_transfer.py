@@ -5,8 +5,9 @@
 Tree: the 1000-edge liver sample at 128^3. Points: ``--points`` around the sample tumours
 (their vertices jittered by 2 mm: the transfer of Fig. 11 left) and as many uniform in the
 grid box. Per set: the median wall time of ``closest_segment`` over ``--repeat`` calls on
-one SDF (after a warm-up call that compiles the kernels and builds the per-cell lists; that
-first call and the list build are printed apart), its kernel time (event profiling: the
+one SDF (after a warm-up call that compiles the kernels and one call per set that builds
+the lists of its cells; the first call and the list build kernels are printed apart), its
+kernel time (event profiling: the
 sum of its launches), the reference kernel of ``benchmarks/_reference.py`` timed beside it
 (the VM's speed drifts 2-3x; ratios to it compare runs), and the brute-force float64 numpy
 oracle (``exact_sdf`` on 20 000 points, scaled to all), with the largest distance difference
@@ -79,11 +80,11 @@ class Bench:
         t0 = time.perf_counter()
         sdf.closest_segment(self.sets["uniform in the grid"][:1000])  # kernel builds, lists
         self.first_ms = (time.perf_counter() - t0) * 1e3
-        self.build_ms = (profile_ms(*sdf._closest["build_events"])
-                         if hasattr(sdf, "_closest_state") else 0.0)
         self.timer = _kernel_timer(sdf)
         for p in self.sets.values():
-            sdf.closest_segment(p)  # first touch of this size's buffers
+            sdf.closest_segment(p)  # first touch of this size's buffers, the cells' lists
+        self.build_ms = (profile_ms(*sdf._closest["build_events"])
+                         if hasattr(sdf, "_closest_state") else 0.0)
 
     def run(self, name):
         """One timed call: (wall ms, kernel ms, ids, distances)."""
@@ -171,8 +172,9 @@ def main(argv=None):
         return
     res, base = measure(args.points, args.repeat, args.baseline)
     print(f"device: {res['device']}\n{res['sdf']}")
-    print(f"first call (kernel builds + list build, 1000 points): {res['first_call_ms']:.0f} ms;"
-          f" list build kernels {res['list_build_ms']:.1f} ms"
+    print(f"first call (kernel builds + lists of its cells, 1000 points): "
+          f"{res['first_call_ms']:.0f} ms; list build kernels of all cells "
+          f"{res['list_build_ms']:.1f} ms"
           + (f"; baseline first call {base['first_ms']:.0f} ms" if base else ""))
     head = (f"{'points':24} {'n':>8} {'wall ms':>8} {'kern ms':>8} {'ref ms':>7} "
             f"{'numpy ms':>9} {'x numpy':>8} {'max |dd|':>8} {'ties':>5}")

@@ -160,3 +160,22 @@ def test_without_fp64():
     sdf._closest_fp64 = False
     check(sdf, sample_points(sdf, np.random.default_rng(8), 400))
     assert sdf._closest["fp64"] is False
+
+
+def test_lists_built_on_demand():
+    """The lists are built for the cells holding points; a later call in other cells
+    rebuilds them for the union, earlier cells keep answering correctly."""
+    tree = random_tree(12, n=25)
+    sdf = vv.SkeletonSDF(tree, resolution=40)
+    lo, hi = np.array(sdf.bounds[::2]), np.array(sdf.bounds[1::2])
+    rng = np.random.default_rng(12)
+    mid = 0.5 * (lo + hi)
+    left = rng.uniform(lo, np.array([mid[0], hi[1], hi[2]]), (3000, 3))
+    check(sdf, left)
+    n_left = sdf._closest["n_entries"]
+    check(sdf, left[:100])                        # no new cells: no rebuild
+    assert sdf._closest["n_entries"] == n_left
+    right = rng.uniform(np.array([mid[0], lo[1], lo[2]]), hi, (3000, 3))
+    check(sdf, right)
+    assert sdf._closest["n_entries"] > n_left
+    check(sdf, np.concatenate([left, right]))

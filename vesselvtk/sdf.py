@@ -708,23 +708,24 @@ class SkeletonSDF:
         """The nearest vessel edge and its exact signed wall distance at arbitrary points.
 
         The seed's closest-segment look-up (section 5, Fig. 11 left) made exact, on the
-        device (``kernels/closest.cl``). Once per SDF every cell of 4^3 voxels gets a
-        candidate list: the segments whose exact distance at the cell centre is at most the
-        nearest one's plus twice the cell's half diagonal, sorted by that distance (so the
-        nearest segment of every point of the cell is in it: the distance is 1-Lipschitz).
-        Per call the points are grouped by cell on the device (a counting sort without
-        atomics: per-chunk ranks, a scan of the padded counts, a scatter), a work-item takes
-        16 points of one cell as float16 lanes and walks the cell's sorted list until no
-        lane can improve; points the list cannot certify (outside the grid's cells) fall
-        back to a pruned search over all edges (clusters of 16 along a Morton order with
-        bounding spheres), points far outside the grid (beyond twice its extent) to float64
+        device (``kernels/closest.cl``). Every cell of 4^3 voxels that holds query points
+        gets a candidate list (built on the first call that brings points there, kept on the
+        SDF): the segments whose exact distance at the cell centre is at most the nearest
+        one's plus twice the cell's half diagonal, sorted by that distance (so the nearest
+        segment of every point of the cell is in it: the distance is 1-Lipschitz). Per call
+        the points are grouped by cell on the device (a counting sort without atomics:
+        per-chunk ranks, a scan of the padded counts, a scatter), a work-item takes 16
+        points of one cell as float16 lanes and walks the cell's sorted list until no lane
+        can improve; points the list cannot certify (outside the grid's cells) fall back to
+        a pruned search over all edges (clusters of 16 along a Morton order with bounding
+        spheres), points far outside the grid (beyond twice its extent) to float64
         :func:`vesselvtk.exact_sdf`. Equal to brute force up to exact ties (e.g. points
         nearest to a node sphere shared by two edges) and float32 rounding (~2e-5 mm at 220
-        mm from the grid origin, relative ~1e-7 beyond). The first call builds the lists
-        (~40 ms for 1000 edges at 128^3); the device buffers of a call (~110 bytes a point)
-        are kept for the next one up to 2^21 points. 10^6 points on the 1000-edge liver
-        sample at 128^3 take ~60 ms on two CPU cores (PoCL;
-        ``benchmarks/bench_transfer.py``).
+        mm from the grid origin, relative ~1e-7 beyond). The lists of all cells take ~40 ms
+        to build for 1000 edges at 128^3, a small point set builds only its own cells; the
+        device buffers of a call (~110 bytes a point) are kept for the next one up to 2^21
+        points. 10^6 points on the 1000-edge liver sample at 128^3 take ~60 ms on two CPU
+        cores (PoCL; ``benchmarks/bench_transfer.py``).
 
         Parameters
         ----------
@@ -769,11 +770,10 @@ class SkeletonSDF:
         return seg, dist
 
     def _closest_state(self):
-        """The device state of :meth:`closest_segment`, built on first use: the segment
+        """The device state of :meth:`closest_segment`, made on first use: the segment
         records in a Morton order of their midpoints, their bounding spheres, clusters of
-        16 with bounding spheres, and the cells' sorted candidate lists (kernels
-        ``closest_dmin``, ``closest_count``, the device scan, ``closest_fill``,
-        ``closest_sort``)."""
+        16 with bounding spheres; the cells' sorted candidate lists follow per call for the
+        cells holding points (:meth:`_closest_lists`)."""
         st = getattr(self, "_closest", None)
         if st is not None:
             return st
@@ -827,16 +827,40 @@ class SkeletonSDF:
         rp = 2.0 * diag * (1 + 1e-5)                 # the cell box's half diagonal
         pad = np.float32(2.0 * rp + 4.0 * eps)
         common = (segs, sph_buf, clus_buf, np.int32(len(starts)), np.int32(n))
+        built = cl.Buffer(ctx, mf.READ_WRITE, ncells)
+        cl.enqueue_fill_buffer(q, built, np.uint8(0), 0, ncells)
+        st = self._closest = dict(
+            program=prg, fp64=fp64, common=common, index=index_buf, pad=pad,
+            built=built, want=cl.Buffer(ctx, mf.READ_WRITE, ncells),
+            missing=cl.Buffer(ctx, mf.READ_WRITE, 4), cell_l=None, offsets=None,
+            entries=None, n_entries=0, eps=np.float32(eps), lim=2.0 * extent + 10.0 * diag,
+            build_events=[], scratch=None, events={})
+        return st
+
+    def _closest_lists(self, st):
+        """(Re)build the sorted candidate lists of the cells flagged in ``st["want"]`` (the
+        cells holding points of this or an earlier call; the others get empty lists)."""
+        import pyopencl as cl
+        import pyopencl.array as cla
+
+        rt = self.runtime
+        ctx, q = rt.context, rt.queue
+        mf = cl.mem_flags
+        prg, common = st["program"], st["common"]
+        ncx, ncy, ncz = self.cell_dims
+        ncells = ncx * ncy * ncz
+        h32 = [np.float32(v) for v in self.spacing]
+        cells = (np.int32(ncx), np.int32(ncy), np.int32(ncz))
         gsize = (-(-ncx // 4), -(-ncy // 4), ncz)
+        want = st["want"]
         cell_l = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
         counts = cla.empty(q, ncells + 1, np.uint32)
         ev = [cl.enqueue_fill_buffer(q, counts.data, np.uint32(0), 0, 4 * (ncells + 1))]
         ev.append(rt.kernel(prg, "closest_dmin")(
-            q, gsize, None, *common, self.cell_segment_buf, index_buf, np.int32(ncx),
-            np.int32(ncy), np.int32(ncz), *h32, pad, cell_l, wait_for=[self._done]))
+            q, gsize, None, *common, want, self.cell_segment_buf, st["index"], *cells, *h32,
+            st["pad"], cell_l, wait_for=[self._done]))
         ev.append(rt.kernel(prg, "closest_count")(
-            q, gsize, None, *common, np.int32(ncx), np.int32(ncy), np.int32(ncz), *h32,
-            cell_l, counts.data))
+            q, gsize, None, *common, want, *cells, *h32, cell_l, counts.data))
         offsets = cla.empty(q, ncells + 1, np.uint32)
         scan = rt.exclusive_scan(counts, offsets, ncells + 1)
         ev.append((ev[-1], scan))
@@ -845,15 +869,12 @@ class SkeletonSDF:
         n_entries = int(total[0])
         entries = cl.Buffer(ctx, mf.READ_WRITE, 8 * max(n_entries, 1))
         ev.append(rt.kernel(prg, "closest_fill")(
-            q, gsize, None, *common, np.int32(ncx), np.int32(ncy), np.int32(ncz), *h32,
-            cell_l, offsets.data, entries))
+            q, gsize, None, *common, want, *cells, *h32, cell_l, offsets.data, entries))
         ev.append(rt.kernel(prg, "closest_sort")(
             q, (-(-ncells // 64) * 64,), None, offsets.data, np.int32(ncells), entries))
-        st = self._closest = dict(
-            program=prg, fp64=fp64, common=common, cell_l=cell_l, offsets=offsets,
-            entries=entries, n_entries=n_entries, eps=np.float32(eps),
-            lim=2.0 * extent + 10.0 * diag, build_events=ev, scratch=None, events={})
-        return st
+        ev.append(cl.enqueue_copy(q, st["built"], want))
+        st.update(cell_l=cell_l, offsets=offsets, entries=entries, n_entries=n_entries)
+        st["build_events"].extend(ev)
 
     def _closest_scratch(self, m):
         """Device buffers of the grouping for up to ``m`` points, kept between calls."""
@@ -959,6 +980,14 @@ class SkeletonSDF:
             sc["poff"].data, sc["sorted"])]
         ev["blocks"] = [k("closest_blocks")(q, gc, None, sc["poff"].data, np.int32(ncells),
                                             sc["bcell"])]
+        # every cell holding points needs its list: (re)build them where some lack one
+        ev["fill"].append(cl.enqueue_fill_buffer(q, st["missing"], np.int32(0), 0, 4))
+        ev["missing"] = [k("closest_missing")(q, gc, None, sc["counts"].data, st["built"],
+                                              np.int32(ncells), st["want"], st["missing"])]
+        missing = np.zeros(1, np.int32)
+        cl.enqueue_copy(q, missing, st["missing"], wait_for=ev["missing"])
+        if missing[0]:
+            self._closest_lists(st)
         ev["query"] = [k("closest_query")(
             q, (sc["cap"] // 16,), None, sc["sorted"], sc["bcell"],
             sc["counts"].data, sc["poff"].data, np.int32(ncells), np.int32(ncx), np.int32(ncy),

@@ -1,9 +1,11 @@
 /* closest.cl -- the nearest vessel edge and its exact signed distance at arbitrary points
  * (SkeletonSDF.closest_segment), on the SDF's grid of cells of 4^3 voxels.
  *
- * Candidate lists (built once per SDF, kernels closest_dmin, closest_count, closest_fill):
- * for every cell c (centre c = ((4 cx + 1.5) hx, ...), box [4 cx - 0.5, 4 cx + 3.5] hx per
- * axis, half diagonal RP = 2 |h|) the list holds exactly the segments e with
+ * Candidate lists (kernels closest_dmin, closest_count, closest_fill, closest_sort; built on
+ * demand for the cells that hold query points, rebuilt for the union when a later call
+ * brings new cells: closest_missing): for every such cell c (centre c = ((4 cx + 1.5) hx,
+ * ...), box [4 cx - 0.5, 4 cx + 3.5] hx per axis, half diagonal RP = 2 |h|) the list holds
+ * exactly the segments e with
  *     d_e(c) <= L_c = dmin(c) + 2 RP (+ rounding margins),
  * SORTED by d_e(c) (int2 entries: segment index, float bits of d_e(c)). The distance is
  * 1-Lipschitz, so a point p of the box (|p - c| <= RP) has its nearest segment in the list:
@@ -83,7 +85,7 @@ typedef int vv_id_t;
 } while (0)
 
 /* A work-item of the list build: the 16 cells (bx .. bx + 3, by .. by + 3, cz) as lanes,
- * their centres (PX, PY, pz) and VALID (inside the cell grid). */
+ * their centres (PX, PY, pz) and cid (the cell, or -1 outside the grid or not wanted). */
 #define CELL_LANES                                                                      \
     const int bx = 4 * (int)get_global_id(0), by = 4 * (int)get_global_id(1);          \
     const int cz = (int)get_global_id(2);                                               \
@@ -96,14 +98,16 @@ typedef int vv_id_t;
     const float16 PY = (4.0f * VV_CVT_F16(lcy) + 1.5f) * hy;                            \
     const float pz = (4.0f * cz + 1.5f) * hz;                                           \
     int cid[16]; { int16 t_ = VALID ? lcx + ncx * (lcy + ncy * cz) : (int16)(-1);       \
-                   *(int16*)cid = t_; }
+                   *(int16*)cid = t_; }                                                 \
+    for (int l_ = 0; l_ < 16; ++l_) cid[l_] = cid[l_] >= 0 && want[cid[l_]] ? cid[l_] : -1;
 
 /* List build, pass 1: L_c = dmin(c) + PAD per cell, dmin by cluster pruning from the upper
  * bound of the SDF's segment of the cell (cellseg: the nearest listed segment of a listed
  * cell, the far-field segment of an empty one; segindex maps edge ids to records). */
 __kernel void closest_dmin(__global const float16* segs, __global const float4* spheres,
                            __global const float4* clusters, const int nclusters,
-                           const int nseg, __global const int* cellseg,
+                           const int nseg, __global const uchar* want,
+                           __global const int* cellseg,
                            __global const int* segindex,
                            const int ncx, const int ncy, const int ncz,
                            const float hx, const float hy, const float hz, const float PAD,
@@ -137,7 +141,8 @@ __kernel void closest_dmin(__global const float16* segs, __global const float4* 
 /* List build, pass 2: the number of segments with d_e(c) <= L_c. */
 __kernel void closest_count(__global const float16* segs, __global const float4* spheres,
                             __global const float4* clusters, const int nclusters,
-                            const int nseg, const int ncx, const int ncy, const int ncz,
+                            const int nseg, __global const uchar* want,
+                            const int ncx, const int ncy, const int ncz,
                             const float hx, const float hy, const float hz,
                             __global const float* cellL, __global uint* counts)
 {
@@ -158,7 +163,8 @@ __kernel void closest_count(__global const float16* segs, __global const float4*
 /* List build, pass 3: the lists (unsorted). */
 __kernel void closest_fill(__global const float16* segs, __global const float4* spheres,
                            __global const float4* clusters, const int nclusters,
-                           const int nseg, const int ncx, const int ncy, const int ncz,
+                           const int nseg, __global const uchar* want,
+                           const int ncx, const int ncy, const int ncz,
                            const float hx, const float hy, const float hz,
                            __global const float* cellL, __global const uint* offsets,
                            __global int2* entries)
@@ -366,6 +372,17 @@ __kernel void closest_place(__global const float* lx, __global const float* ly,
     const uint at = poff[c] + cnt[(size_t)(i / chunk) * ncells + c] + slot[i];
     sorted[at] = (float4)(lx[i], ly[i], lz[i], as_float(i));
     slot[i] = at;
+}
+
+/* Cells holding points without a list: want = built | occupied, missing[0] = 1 if any. */
+__kernel void closest_missing(__global const uint* counts, __global const uchar* built,
+                              const int ncells, __global uchar* want, __global int* missing)
+{
+    const int c = get_global_id(0);
+    if (c >= ncells) return;
+    const int occupied = counts[c] > 0u;
+    want[c] = built[c] | (uchar)occupied;
+    if (occupied && !built[c]) missing[0] = 1;
 }
 
 /* The cell of every block. */
