@@ -78,13 +78,18 @@ def test_frame_trace_equals_scene_trace(scene, into_cut):
         assert hit.sum() > 500
         d_fp = np.asarray(img.point_data["depth"])
         d_ref = np.asarray(g.point_data["depth"])
-        assert np.abs(d_fp[hit] - d_ref[hit]).max() < 1e-4   # traced depth kept by S4
+        ddep = np.abs(d_fp[hit] - d_ref[hit])          # traced depth kept by S4
+        assert np.percentile(ddep, 99) < 1e-4 and ddep.max() < 1e-3
         assert np.array_equal(np.asarray(img.point_data["mask"]) > 0, s_fp != -1)
         p_fp = np.asarray(img.point_data["position"], np.float64)[hit]
         p_ref = np.asarray(g.point_data["position"], np.float64)[hit]
-        assert np.percentile(np.linalg.norm(p_fp - p_ref, axis=1), 99) < 1e-2
+        # both hits lie on the surface: |F| within the hit threshold (the vessels come from
+        # the vessel tracer, Newton-refined: far closer); the positions differ by the
+        # reference's stopping distance eps along grazing rays
+        assert np.abs(scene.distance(p_fp)).max() <= 1.01 * scene.hit_eps
+        assert np.percentile(np.linalg.norm(p_fp - p_ref, axis=1), 99) < 10 * scene.hit_eps
         # the device depth is the z-buffer value of the position (VTK convention)
-        assert np.abs(cam.project(p_ref)[2] - d_fp[hit]).max() < 1e-4
+        assert np.abs(cam.project(p_fp)[2] - d_fp[hit]).max() < 1e-4
         assert np.all(np.isfinite(np.asarray(img.point_data["rgba"], float)))
 
 
@@ -102,8 +107,6 @@ def test_scene_tracer_gbuffer_and_bad_input(scene, into_cut):
         SceneTracer(scene, (8, 8), eps=-1.0)
     with pytest.raises(TypeError, match="needs a vesselvtk.Scene"):
         SceneTracer(scene.sdf, (8, 8))
-    with pytest.raises(TypeError, match="options of the SkeletonSDF's Tracer"):
-        FramePipeline(scene, (16, 16), kernel="cast")
     with pytest.raises(TypeError, match="SkeletonSDF or a vesselvtk.Scene"):
         FramePipeline("liver.swc", (16, 16))
     with pytest.raises(ValueError, match="outline"):
@@ -204,3 +207,30 @@ def _turned(cam, degrees):
     c = cam.to_vtk()
     c.Azimuth(degrees)
     return c
+
+
+def test_composite_tracer_is_the_nearer_of_vessels_and_solids(scene, into_cut):
+    """CompositeTracer (FramePipeline's S3 of a Scene): the solids-only march has no vessel
+    labels; the combination takes the vessel tracer's hit where it is the nearer and the
+    solids' elsewhere, and equals the full march's labels."""
+    from vesselvtk.render.trace import CompositeTracer, Tracer
+
+    solids = SceneTracer(scene, SIZE, solids_only=True)
+    solids.run(into_cut)
+    ls = solids.read(["segment", "t"])
+    assert set(np.unique(ls["segment"])) <= {-1, -2, -3, -4}
+    comp = CompositeTracer(scene, SIZE)
+    comp.run(into_cut)
+    out = comp.read(["segment", "t"])
+    ves = Tracer(scene.sdf, SIZE)
+    ves.run(into_cut)
+    lv = ves.read(["segment", "t"])
+    v_hit = lv["segment"] >= 0
+    t_v = np.where(v_hit, lv["t"], np.inf)
+    t_s = np.where(ls["segment"] != -1, ls["t"], np.inf)
+    expect = np.where(t_s < t_v, ls["segment"], np.where(v_hit, lv["segment"], -1))
+    assert np.mean(out["segment"] == expect) >= 0.999
+    full = SceneTracer(scene, SIZE)
+    full.run(into_cut)
+    assert np.mean(full.read(["segment"])["segment"] == out["segment"]) >= 0.995
+    assert len(comp.events) >= 3 and comp.kernel_ms > 0

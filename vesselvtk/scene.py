@@ -805,6 +805,9 @@ class SceneTracer:
     eps : float, optional
         Hit threshold (world units); default :attr:`Scene.hit_eps`, as :meth:`Scene.trace`.
     max_steps : int, default 1024
+    solids_only : bool, default False
+        Trace only the organ (carved) and the parts, not the vessels (the vessels then
+        come from the fast vessel tracer: :class:`vesselvtk.render.trace.CompositeTracer`).
 
     Examples
     --------
@@ -827,7 +830,8 @@ class SceneTracer:
               ("dmin_t", np.float32, 1), ("contour_dmin", np.float32, 1),
               ("contour_t", np.float32, 1), ("steps", np.int32, 1))
 
-    def __init__(self, scene, size=(512, 512), *, eps=None, max_steps=1024):
+    def __init__(self, scene, size=(512, 512), *, eps=None, max_steps=1024,
+                 solids_only=False):
         import pyopencl as cl
 
         if not isinstance(scene, Scene):
@@ -852,7 +856,10 @@ class SceneTracer:
         n = w * h
         rt.check_memory(f"a traced scene of {w} x {h} pixels", 56 * n, 16 * n,
                         hint="use a smaller size")
-        self.program = rt.program("scene.cl", tuple(getattr(sdf, "kernel_options", ())))
+        opts = tuple(getattr(sdf, "kernel_options", ()))
+        self.solids_only = bool(solids_only)
+        self.program = rt.program("scene.cl", opts + (("-DVV_SOLIDS_ONLY",) if solids_only
+                                                      else ()))
         self._kernel = rt.kernel(self.program, "trace_scene_frame")
         mf = cl.mem_flags
         self.buffers = {name: cl.Buffer(rt.context, mf.READ_WRITE | mf.ALLOC_HOST_PTR,

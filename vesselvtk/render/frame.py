@@ -7,7 +7,8 @@ reprojection (S5, :mod:`vesselvtk.render.ssp`), then shading with a stipple / ha
 pattern (:mod:`vesselvtk.render.patterns`, after Son et al. 2011). It takes a
 :class:`~vesselvtk.SkeletonSDF` or a composite :class:`~vesselvtk.Scene` (vessels, an organ
 carved open, solid parts; seed section 5, Fig. 11), whose S3 is
-:class:`vesselvtk.scene.SceneTracer`.
+:class:`vesselvtk.render.trace.CompositeTracer` (the vessels by the vessel tracer, the solids
+by :class:`vesselvtk.scene.SceneTracer`, the nearer hit per pixel).
 
 :func:`synthetic_gbuffer` makes analytic G-buffers (cylinder, two crossing cylinders, torus)
 for tests, benchmarks and the gallery, independent of the tracer and of the guiding pass (the
@@ -171,8 +172,10 @@ class FramePipeline:
     box (points +- radii), fixed for the pipeline, rather than the visible foreground's.
 
     A :class:`vesselvtk.Scene` (vessels, an organ carved by a shape, solid parts; seed
-    section 5, Fig. 11) is traced by :class:`vesselvtk.scene.SceneTracer` in S3 instead, into
-    buffers of the same names: the vessels stay exact (edge ids, thin vessels kept) and every
+    section 5, Fig. 11) is traced by :class:`vesselvtk.render.trace.CompositeTracer` in S3
+    instead (the vessels by :class:`~vesselvtk.render.trace.Tracer`, the organ and parts by
+    :class:`vesselvtk.scene.SceneTracer`, the nearer hit per pixel), into buffers of the
+    same names: the vessels stay exact (edge ids, thin vessels kept) and every
     other hit carries its label (``segment`` -2 organ, -3 cut face, -4 - i part i, -1
     background). What the later passes make of the labels:
 
@@ -239,9 +242,9 @@ class FramePipeline:
     outline : float, default: 0.15
         Brightness factor of a Scene's outlines (1: none).
     **trace_kw
-        Options of :class:`vesselvtk.render.trace.Tracer` for a SkeletonSDF; for a Scene
-        only those of :class:`vesselvtk.scene.SceneTracer` (``eps`` in world units,
-        ``max_steps``).
+        Options of :class:`vesselvtk.render.trace.Tracer`; for a Scene ``eps`` (world
+        units) and ``max_steps`` are those of the solids' march
+        (:class:`vesselvtk.render.trace.CompositeTracer`).
     readback : bool, default: True
         ``render`` returns the images; ``False`` keeps them on the device (:meth:`read`).
 
@@ -288,8 +291,8 @@ class FramePipeline:
         from vesselvtk.render.guiding import GuidingField
         from vesselvtk.render.pyramid import PullPush
         from vesselvtk.render.ssp import ScreenSpaceParameterization
-        from vesselvtk.render.trace import Tracer
-        from vesselvtk.scene import Scene, SceneTracer
+        from vesselvtk.render.trace import CompositeTracer, Tracer
+        from vesselvtk.scene import Scene
 
         if pattern is not None and pattern not in self.STYLES:
             raise ValueError(f"pattern must be one of {tuple(self.STYLES)} or None, "
@@ -297,11 +300,6 @@ class FramePipeline:
         self.scene = sdf if isinstance(sdf, Scene) else None
         if self.scene is not None:
             sdf = self.scene.sdf
-            bad = sorted(set(trace_kw) - {"eps", "max_steps"})
-            if bad:
-                raise TypeError(f"FramePipeline of a Scene: {bad} are options of the "
-                                f"SkeletonSDF's Tracer; a Scene's tracer takes eps (world "
-                                f"units) and max_steps")
         elif not hasattr(sdf, "segments_buf"):
             raise TypeError(f"FramePipeline needs a vesselvtk.SkeletonSDF or a vesselvtk.Scene, "
                             f"got {type(sdf).__name__}")
@@ -309,11 +307,11 @@ class FramePipeline:
         # every pass's buffers (G-buffer, pyramids, guide, phases) and the read-back
         self.size = check_image_size(size, sdf.runtime, "a frame", bytes_per_pixel=800)
         w, h = self.size
-        if self.scene is not None:
-            self.tracer = SceneTracer(self.scene, self.size, **trace_kw)
+        # dmin is only read for the silhouettes: bin the segments with that band only
+        trace_kw.setdefault("cull_band", max(2.0, float(silhouette) + 1.0))
+        if self.scene is not None:   # the vessels by Tracer, the solids by SceneTracer
+            self.tracer = CompositeTracer(self.scene, self.size, **trace_kw)
         else:
-            # dmin is only read for the silhouettes: bin the segments with that band only
-            trace_kw.setdefault("cull_band", max(2.0, float(silhouette) + 1.0))
             self.tracer = Tracer(sdf, self.size, **trace_kw)
         self.rt = self.tracer.runtime
         self.queue = self.rt.queue
@@ -464,7 +462,8 @@ class FramePipeline:
         tb = self.tracer.buffers
         b = self.buffers
         ev = {}
-        ev["S3 trace"] = [self.tracer.run(cam)]
+        self.tracer.run(cam)
+        ev["S3 trace"] = list(self.tracer.events)
         # S4 background depth, positions, normals
         e = [self._kprep(q, (w * h,), None, tb["depth"], tb["segment"], b["full_depth"],
                          b["weight"], b["mask"])]

@@ -41,7 +41,7 @@ if TYPE_CHECKING:  # annotations only
     import pyvista as pv
 
 
-__all__ = ["Tracer", "trace", "check_image_size"]
+__all__ = ["Tracer", "CompositeTracer", "trace", "check_image_size"]
 # camera_coefficients lives in vesselvtk.camera (the scene tracer needs it); importable here too
 
 _FIELDS = (("depth", np.float32, 1), ("t", np.float32, 1), ("position", np.float32, 3),
@@ -495,10 +495,116 @@ class Tracer:
         return img
 
     @property
+    def events(self) -> tuple:
+        """The OpenCL events of the last frame (culling, binning, the trace)."""
+        return tuple(self._events)
+
+    @property
     def kernel_ms(self):
         """Kernel time of the last frame in ms (event profiling)."""
         from ..cl import profile_ms
         return profile_ms(*self._events)
+
+
+class CompositeTracer:
+    """S3 of a :class:`~vesselvtk.Scene` at the vessel tracer's speed: the vessels by
+    :class:`Tracer` (exact, thin vessels kept, 16-lane tiles), the organ (carved) and the
+    parts by :class:`vesselvtk.scene.SceneTracer` with ``solids_only`` (trilinear volumes
+    only), and per pixel the nearer hit (``combine_nearer`` in ``kernels/gbuffer.cl``): the
+    first hit of ``F = min(vessels, max(organ, -carve), parts)`` is the nearer of its
+    parts' first hits. The result lies in the vessel tracer's buffers, with the labels of
+    :meth:`vesselvtk.Scene.trace` (edge ids, -2 organ, -3 cut face, -4 - k part k, -1
+    background): the interface of :class:`Tracer` that
+    :class:`~vesselvtk.render.frame.FramePipeline` reads.
+
+    Parameters
+    ----------
+    scene : vesselvtk.Scene
+    size : (w, h)
+    eps, max_steps
+        Of the solids' march (:class:`~vesselvtk.scene.SceneTracer`).
+    **tracer_kw
+        Options of the vessels' :class:`Tracer`.
+
+    Examples
+    --------
+    >>> import pyvista as pv
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.render.trace import CompositeTracer
+    >>> tree = vv.VesselTree([[-8, 0, 0], [8, 0, 0]], [1.5, 1.0], [-1, 0])
+    >>> scene = vv.Scene(tree, organ=pv.Icosphere(radius=6.0, nsub=3),
+    ...                  carve=vv.carve.box((0, 10, -10, 10, -10, 10)), resolution=48)
+    >>> cam = vv.camera.Camera(position=(30, -20, 10), focal_point=(0, 0, 0),
+    ...                        view_up=(0, 0, 1), clipping_range=(1, 100), size=(48, 32))
+    >>> tr = CompositeTracer(scene, (48, 32)); ev = tr.run(cam)
+    >>> sorted(set(tr.read(["segment"])["segment"].tolist()))
+    [-3, -2, -1, 1]
+    """
+
+    def __init__(self, scene, size=(512, 512), *, eps=None, max_steps=1024, **tracer_kw):
+        from vesselvtk.scene import SceneTracer
+
+        self.scene, self.sdf = scene, scene.sdf
+        self.vessels = Tracer(scene.sdf, size, **tracer_kw)
+        self.size = self.vessels.size
+        self.runtime = self.vessels.runtime
+        solid = scene.organ is not None or bool(scene.parts)
+        self.solids = (SceneTracer(scene, self.size, eps=eps, max_steps=max_steps,
+                                   solids_only=True) if solid else None)
+        self.buffers = self.vessels.buffers
+        self.camera_buffer = self.vessels.camera_buffer
+        rt = self.runtime
+        self._combine = rt.kernel(rt.program("gbuffer.cl"), "combine_nearer")
+        self.camera = None
+        self.last_event = None
+        self._events: tuple = ()
+
+    def run(self, camera, wait_for=None):
+        """Enqueue one frame for ``camera``: both traces and their combination; returns the
+        last event without waiting."""
+        ev = self.vessels.run(camera, wait_for=wait_for)
+        self.camera = self.vessels.camera
+        evs = list(self.vessels.events)
+        if self.solids is not None:
+            es = self.solids.run(self.camera, wait_for=wait_for)
+            w, h = self.size
+            b, s = self.buffers, self.solids.buffers
+            names = ("depth", "t", "position", "normal", "segment", "dmin", "dmin_t",
+                     "contour_dmin", "contour_t")
+            ev = self._combine(self.runtime.queue, (w * h,), None, np.int32(w * h),
+                               *(b[k] for k in names), *(s[k] for k in names),
+                               wait_for=[ev, es])
+            evs += [es, ev]
+        self.last_event = ev
+        self._events = tuple(evs)
+        return ev
+
+    @property
+    def events(self) -> tuple:
+        """The OpenCL events of the last frame."""
+        return self._events
+
+    @property
+    def kernel_ms(self):
+        """Kernel time of the last frame in ms (event profiling)."""
+        from ..cl import profile_ms
+        return profile_ms(*self._events)
+
+    def read(self, names=None) -> dict:
+        """The last frame's buffers as numpy arrays; ``position`` in world coordinates
+        (float64), NaN on background (as :meth:`vesselvtk.scene.SceneTracer.read`)."""
+        from vesselvtk.cl import read_buffers
+
+        w, h = self.size
+        want = None if names is None else set(names) | ({"segment"} if "position" in names
+                                                         else set())
+        out = read_buffers(self.runtime.queue, self.buffers, _FIELDS, w * h, want,
+                           [self.last_event])
+        if "position" in out:
+            pos = out["position"].astype(np.float64) + self.sdf.origin
+            pos[out["segment"] == -1] = np.nan
+            out["position"] = pos
+        return out
 
 
 _TRACERS: dict = {}

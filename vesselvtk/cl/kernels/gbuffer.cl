@@ -70,3 +70,42 @@ __kernel void gbuffer_finish(const int w, const int h, __global const float* cam
     CLOSEST(cdmin_in, ct_in, cdmin, ct, cp)
 #undef CLOSEST
 }
+
+/* CompositeTracer (vesselvtk.render.trace): the first hit of a union of fields is the
+ * nearer of the parts' first hits. The vessel Tracer's buffers (depth t pos nrm seg dmin
+ * dmin_t cdmin ct) take the solids' hit (SceneTracer with VV_SOLIDS_ONLY, labels <= -2)
+ * where it is nearer; the closest approach (and the inner-contour minimum) is the smaller
+ * of the two that lie before the ray's hit (1e38 = none, as the tracers write it). */
+__kernel void combine_nearer(const int n, __global float* depth, __global float* t,
+                             __global float* pos, __global float* nrm, __global int* seg,
+                             __global float* dmin, __global float* dmin_t,
+                             __global float* cdmin, __global float* ct,
+                             __global const float* s_depth, __global const float* s_t,
+                             __global const float* s_pos, __global const float* s_nrm,
+                             __global const int* s_seg, __global const float* s_dmin,
+                             __global const float* s_dmin_t, __global const float* s_cdmin,
+                             __global const float* s_ct)
+{
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    const float big = 1.0e38f;
+    const int vs = seg[i], ss = s_seg[i];
+    const float tv = vs >= 0 ? t[i] : big, ts = ss != -1 ? s_t[i] : big;
+    const int solid = ss != -1 && ts < tv;
+    if (solid) {
+        depth[i] = s_depth[i]; t[i] = ts; seg[i] = ss;
+        for (int c = 0; c < 3; ++c) {
+            pos[3 * i + c] = s_pos[3 * i + c];
+            nrm[3 * i + c] = s_nrm[3 * i + c];
+        }
+    }
+    const float th = solid ? ts : tv;   /* the ray's hit (big: none) */
+#define NEARER_BEFORE(D, DT, SD, SDT) {                                                  \
+    float d = big, dt = big;                                                          \
+    if (D[i] < big && DT[i] < th) { d = D[i]; dt = DT[i]; }                           \
+    if (SD[i] < big && SDT[i] < th && SD[i] < d) { d = SD[i]; dt = SDT[i]; }          \
+    D[i] = d; DT[i] = dt; }
+    NEARER_BEFORE(dmin, dmin_t, s_dmin, s_dmin_t)
+    NEARER_BEFORE(cdmin, ct, s_cdmin, s_ct)
+#undef NEARER_BEFORE
+}

@@ -43,8 +43,13 @@
     OUT = c0_ + fz_ * (c1_ - c0_);                                                    \
 } while (0)
 
-/* the composed field F at local point p and its label */
-#define FIELD(PX, PY, PZ, F, LAB) do {                                                \
+/* the vessels' distance at local point p (a lower bound, exact near them) and its edge;
+ * -DVV_SOLIDS_ONLY leaves them out (render.trace.CompositeTracer traces the vessels with
+ * the fast Tracer and the solids here, and takes the nearer hit: the first hit of a union) */
+#ifdef VV_SOLIDS_ONLY
+#define VESSEL_FIELD(PX, PY, PZ, F, LAB) do { F = VV_BIG; LAB = -1; } while (0)
+#else
+#define VESSEL_FIELD(PX, PY, PZ, F, LAB) do {                                         \
     float fl_ = (PX) / hx; fl_ = (fl_ - 1.5f) * 0.25f + 0.5f;                        \
     int cx_ = (int)VV_FLOOR1(fl_);                                                    \
     fl_ = ((PY) / hy - 1.5f) * 0.25f + 0.5f; int cy_ = (int)VV_FLOOR1(fl_);           \
@@ -68,6 +73,12 @@
     const float cap_ = T - r_;                                                        \
     if (best_ > cap_) best_ = best_ < lb_ ? best_ : lb_;                              \
     F = best_; LAB = bs_;                                                             \
+} while (0)
+#endif
+
+/* the composed field F at local point p and its label */
+#define FIELD(PX, PY, PZ, F, LAB) do {                                                \
+    VESSEL_FIELD(PX, PY, PZ, F, LAB);                                                 \
     if (has_organ) {                                                                  \
         float o_; TRILIN(vols, (PX), (PY), (PZ), o_);                                 \
         int ol_ = -2;                                                                 \
@@ -185,14 +196,7 @@ __kernel void trace_scene_frame(SCENE_FIELD_ARGS, const int w, const int h,
     const int part0 = (has_organ ? 1 : 0) + (has_carve ? 1 : 0);
     const float X = 2.0f * ((float)x + 0.5f) / (float)w - 1.0f;
     const float Y = 2.0f * ((float)y + 0.5f) / (float)h - 1.0f;
-    const float ox = cam[0] + X * cam[3] + Y * cam[6];
-    const float oy = cam[1] + X * cam[4] + Y * cam[7];
-    const float oz = cam[2] + X * cam[5] + Y * cam[8];
-    float rdx = cam[9] + X * cam[12] + Y * cam[15];
-    float rdy = cam[10] + X * cam[13] + Y * cam[16];
-    float rdz = cam[11] + X * cam[14] + Y * cam[17];
-    const float rin = 1.0f / VV_SQRT1(rdx * rdx + rdy * rdy + rdz * rdz);
-    const float dx = rdx * rin, dy = rdy * rin, dz = rdz * rin;
+    VV_CAMERA_RAY(float, VV_SQRT1, cam, X, Y, ox, oy, oz, dx, dy, dz)
     float t0 = 0.0f, t1 = VV_BIG;
     SCENE_SLAB(ox, dx, (nx - 1) * hx, t0, t1);
     SCENE_SLAB(oy, dy, (ny - 1) * hy, t0, t1);
