@@ -890,6 +890,8 @@ class SkeletonSDF:
         ctx, q = rt.context, rt.queue
         m = max(m, 1024)
         cap = 16 * (-(-m // 16)) + 16 * min(ncells, m)   # the padded total is smaller
+        rt.check_memory(f"closest_segment of {m:,} points", 60 * m + 28 * cap + 64 * ncells,
+                        16 * cap, hint="pass the points in parts")
         mf = cl.mem_flags
 
         keep = []
