@@ -179,3 +179,12 @@ def test_lists_built_on_demand():
     check(sdf, right)
     assert sdf._closest["n_entries"] > n_left
     check(sdf, np.concatenate([left, right]))
+
+
+@pytest.mark.parametrize("m", [1, 2, 15, 16, 17, 33, 1023, 4097])
+def test_partial_blocks(m):
+    """Point counts around multiples of 16 (the last block comes from a padded tail)."""
+    tree = random_tree(13, n=15)
+    sdf = vv.SkeletonSDF(tree, resolution=32)
+    pts = sample_points(sdf, np.random.default_rng(m), 1000)
+    check(sdf, pts[np.random.default_rng(0).integers(0, len(pts), m)])

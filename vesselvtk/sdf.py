@@ -939,7 +939,15 @@ class SkeletonSDF:
             pin, org = p, [np.float64(v) for v in self.origin]
         else:
             pin, org = np.asarray(p - self.origin, np.float32), [np.float32(0)] * 3
-        if rt.is_cpu:  # the device reads the caller's array in place (zero-copy)
+        # the last m % 16 points as one block of 16 (copies of its first point after them)
+        nfull, rest = divmod(m, 16)
+        tail = np.empty((16, 3), pin.dtype)
+        tail[:] = pin[16 * nfull] if rest else pin[-1]
+        tail[:rest] = pin[16 * nfull:]
+        tbuf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=tail)
+        if nfull == 0:
+            pbuf, copy = tbuf, None
+        elif rt.is_cpu:  # the device reads the caller's array in place (zero-copy)
             if not (pin.flags.aligned and pin.flags.writeable):
                 pin = pin.copy()
             pbuf = cl.Buffer(ctx, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=pin)
@@ -966,7 +974,8 @@ class SkeletonSDF:
         ev["fill"].append(cl.enqueue_fill_buffer(q, sc["cnt"], np.uint32(0), 0,
                                                  4 * nch * ncells))
         ev["bin"] = [k("closest_locate")(
-            q, g16, None, pbuf, np.int32(m), *org, *h32, *cells, np.float32(st["lim"]),
+            q, g16, None, pbuf, tbuf, np.int32(nfull), np.int32(m), *org, *h32, *cells,
+            np.float32(st["lim"]),
             sc["lx"], sc["ly"], sc["lz"], sc["lc"], sc["far"], wait_for=[self._done])]
         ev["rank"] = [k("closest_rank")(q, (nch,), (1,), sc["lc"], np.int32(m),
                                         np.int32(chunk), np.int32(ncells), sc["cnt"],

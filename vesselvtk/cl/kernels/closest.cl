@@ -272,7 +272,8 @@ typedef vv_in_t vv_in16u_t __attribute__((ext_vector_type(16), aligned(sizeof(vv
 #define VV_LOAD16U(P) vload16(0, (P))
 #endif
 
-__kernel void closest_locate(__global const vv_in_t* pts, const int npts,
+__kernel void closest_locate(__global const vv_in_t* pts, __global const vv_in_t* tail,
+                             const int nfull, const int npts,
                              const vv_in_t ox, const vv_in_t oy, const vv_in_t oz,
                              const float hx, const float hy, const float hz,
                              const int ncx, const int ncy, const int ncz, const float lim,
@@ -281,21 +282,11 @@ __kernel void closest_locate(__global const vv_in_t* pts, const int npts,
 {
     const int i = get_global_id(0);
     if (16 * i >= npts) return;
-    /* the input may be the caller's array in place, aligned to its element only: unaligned
-     * vector loads (PoCL: a vector type of element alignment; else vload16) */
-    __global const vv_in_t* P = pts + 48 * (size_t)i;
-    vv_in16_t a, b, c;
-    if (16 * i + 16 <= npts) {
-        a = VV_LOAD16U(P); b = VV_LOAD16U(P + 16); c = VV_LOAD16U(P + 32);
-    } else {  /* the last, partial block: copies of its first point */
-        const int nl = npts - 16 * i;
-        vv_in_t t[48];
-        for (int l = 0; l < 16; ++l) {
-            const int k = l < nl ? l : 0;
-            t[3 * l] = P[3 * k]; t[3 * l + 1] = P[3 * k + 1]; t[3 * l + 2] = P[3 * k + 2];
-        }
-        a = *(vv_in16_t*)t; b = *(vv_in16_t*)(t + 16); c = *(vv_in16_t*)(t + 32);
-    }
+    /* full blocks from pts (the caller's array in place, aligned to its element only:
+     * unaligned vector loads), the last partial one from tail (16 points, padded by the
+     * host with copies of its first); a pointer select, no branch: no load can stray */
+    __global const vv_in_t* P = i < nfull ? pts + 48 * (size_t)i : tail;
+    const vv_in16_t a = VV_LOAD16U(P), b = VV_LOAD16U(P + 16), c = VV_LOAD16U(P + 32);
     const vv_in16_t X = (vv_in16_t)(a.s0, a.s3, a.s6, a.s9, a.sc, a.sf, b.s2, b.s5, b.s8, b.sb,
                                     b.se, c.s1, c.s4, c.s7, c.sa, c.sd);
     const vv_in16_t Y = (vv_in16_t)(a.s1, a.s4, a.s7, a.sa, a.sd, b.s0, b.s3, b.s6, b.s9, b.sc,
@@ -318,9 +309,7 @@ __kernel void closest_locate(__global const vv_in_t* pts, const int npts,
     const int16 cell = cx + ncx * (cy + ncy * cz);
     const float16 ax = x < 0.0f ? -x : x, ay = y < 0.0f ? -y : y, az = z < 0.0f ? -z : z;
     const int16 isfar = (ax > lim) | (ay > lim) | (az > lim);
-    const int nl = npts - 16 * i < 16 ? npts - 16 * i : 16;
-    const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    int anyfar; ANY16(isfar & (lane < nl), anyfar);
+    int anyfar; ANY16(isfar, anyfar);
     if (anyfar) far[0] = 1;
     lx[i] = x; ly[i] = y; lz[i] = z; lc[i] = cell;
 }
