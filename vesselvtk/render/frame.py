@@ -245,6 +245,10 @@ class FramePipeline:
         Options of :class:`vesselvtk.render.trace.Tracer`; for a Scene ``eps`` (world
         units) and ``max_steps`` are those of the solids' march
         (:class:`vesselvtk.render.trace.CompositeTracer`).
+    cull_margin : int or None, default: 16
+        S5 solves only within this many pixels of the vessels on its finest levels
+        (:class:`~vesselvtk.render.ssp.ScreenSpaceParameterization`; the pattern is drawn on
+        the vessels only); ``U``, ``V`` read 0.5 beyond. ``None`` or 0: every pixel.
     readback : bool, default: True
         ``render`` returns the images; ``False`` keeps them on the device (:meth:`read`).
 
@@ -279,7 +283,7 @@ class FramePipeline:
                  iterations=4, pattern_where=None, brightness=None, colors=None,
                  silhouette=1.5, line_width=1.0, cross_below=0.5, min_cell=3.0,
                  period_pixels=8.0, period_hysteresis=1.25, coherent_iterations=(1, 2),
-                 l_p=None, organ_color=DeviceShade.ORGAN_COLOR, cut_color=DeviceShade.CUT_COLOR,
+                 cull_margin=16, l_p=None, organ_color=DeviceShade.ORGAN_COLOR, cut_color=DeviceShade.CUT_COLOR,
                  part_colors=DeviceShade.PART_COLORS, outline=0.15, **trace_kw):
         import pyopencl as cl
 
@@ -353,7 +357,8 @@ class FramePipeline:
         # deg at zoom 3)
         self.ssp = ScreenSpaceParameterization(self.size, period, iterations=iterations,
                                                coherent_iterations=coherent_iterations,
-                                               lift="screen", runtime=self.rt)
+                                               lift="screen", cull_margin=cull_margin,
+                                               runtime=self.rt)
         self.guide = GuidingField(self.size, mask="segment", runtime=self.rt)
         self.bg = PullPush((h, w), 1, k=25, push="bspline", pull_h="mean", runtime=self.rt)
         self.pattern = pattern
@@ -422,7 +427,8 @@ class FramePipeline:
         if self.lp != "auto":
             return int(self.lp)
         px = float(self.ssp.period) / max(camera.focal_footprint(), 1e-12)
-        return int(np.clip(np.floor(np.log2(max(px / 4.0, 1.0))), 0, 3))
+        # + 1e-6: the default period is exactly 8 px, where rounding must not flip l_p
+        return int(np.clip(np.floor(np.log2(max(px / 4.0, 1.0)) + 1e-6), 0, 3))
 
     # -- per-edge tables ----------------------------------------------------------------------
     def set_colors(self, colors=None):
@@ -516,7 +522,8 @@ class FramePipeline:
         Only the buffers behind the requested arrays are copied back. ``depth``,
         ``position`` and ``normal`` are the traced ones on every hit and the S4 background's
         elsewhere; ``mask`` is 1 on every hit (for a Scene its organ, cut face and parts
-        too; the vessels alone are ``segment >= 0``).
+        too; the vessels alone are ``segment >= 0``). ``U`` and ``V`` are 0.5 where S5 culled
+        the background (``cull_margin``, about 16 px from the vessels).
 
         Examples
         --------
