@@ -17,97 +17,17 @@ from vesselvtk.testing import scene_camera, synthetic_gbuffer
 from vesselvtk.render.ssp import ScreenSpaceParameterization, estimate_period, parameterize
 from vesselvtk.render.ssp_reference import ssp_energy, ssp_reference
 
-
-def circ(a):
-    a = np.abs(a) % 1.0
-    return np.minimum(a, 1.0 - a)
-
-
-def wrap(a):
-    return (a + 0.5) % 1.0 - 0.5
-
-
-def footprint(g, cam):
-    """World size of one pixel at each pixel's position (perspective or parallel)."""
-    h = g["mask"].shape[0]
-    if cam.parallel_projection:
-        return np.full(g["mask"].shape, 2.0 * cam.parallel_scale / h)
-    dist = np.linalg.norm(np.nan_to_num(g["position"]) - np.asarray(cam.position), axis=-1)
-    return dist * 2.0 * np.tan(np.radians(cam.view_angle) / 2.0) / h
-
-
-def interior(g, cam, erode=3, min_cos=0.3, jump=3.0):
-    """Foreground pixels at least ``erode`` px from any silhouette, not grazing.
-
-    A silhouette is the border with the background or with another surface piece: a
-    neighbour whose position jumps by more than ``jump`` footprints (divided by the cosine of
-    the view angle, at least ``min_cos``), such as a vessel passing in front of another one.
-    Differences across such borders do not measure the parameterization of either surface.
-    """
-    p = np.nan_to_num(g["position"])
-    view = np.asarray(cam.position) - p
-    view /= np.maximum(np.linalg.norm(view, axis=-1, keepdims=True), 1e-12)
-    cosv = np.abs(np.einsum("ijc,ijc->ij", np.nan_to_num(g["normal"]), view))
-    reach = jump * footprint(g, cam) / np.maximum(cosv, min_cos)
-    m = g["mask"].copy()
-    bx = np.linalg.norm(p[:, 1:] - p[:, :-1], axis=-1) > reach[:, 1:]
-    by = np.linalg.norm(p[1:] - p[:-1], axis=-1) > reach[1:]
-    m[:, 1:] &= ~bx
-    m[:, :-1] &= ~bx
-    m[1:] &= ~by
-    m[:-1] &= ~by
-    for _ in range(erode):
-        e = m.copy()
-        e[1:, :] &= m[:-1, :]
-        e[:-1, :] &= m[1:, :]
-        e[:, 1:] &= m[:, :-1]
-        e[:, :-1] &= m[:, 1:]
-        e[0, :] = e[-1, :] = e[:, 0] = e[:, -1] = False
-        m = e
-    return m & (cosv > min_cos)
+from ssp_quality import circ, interior, quality_uv
 
 
 def quality(g, cam, U, V):
-    """Mean angle (deg) between grad U and the guide, CV and median of the world period.
+    """:func:`ssp_quality.quality_uv`, with ``angle`` the U angle (deg)."""
+    q = quality_uv(g, cam, U, V)
+    q["angle"] = q["angle_U"]
+    return q
 
-    Gradients are sign-aligned central differences (pitfall P5): the guide's sign is
-    arbitrary per pixel and the solver conjugates a neighbour's phase where the two guides
-    disagree, so a neighbour's U (or V) counts as -U there, exactly as in the solver.
-    """
-    sel = interior(g, cam)[1:-1, 1:-1]
-    out = {}
-    p = g["position"]
-    dpx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2
-    dpy = (p[2:, 1:-1] - p[:-2, 1:-1]) / 2
-    G = g["guide"]
-    gc = G[1:-1, 1:-1]
-    gx, gy = gc[..., 0], gc[..., 1]
-    right, left = (slice(1, -1), slice(2, None)), (slice(1, -1), slice(None, -2))
-    up, down = (slice(2, None), slice(1, -1)), (slice(None, -2), slice(1, -1))
 
-    def aligned(F, sl):
-        flip = np.einsum("ijc,ijc->ij", G[sl], gc) < 0
-        return np.where(flip, -F[sl], F[sl])
 
-    for name, F, (ex, ey) in (("U", U, (gx, gy)), ("V", V, (-gy, gx))):
-        fx = wrap(aligned(F, right) - aligned(F, left)) / 2
-        fy = wrap(aligned(F, up) - aligned(F, down)) / 2
-        gn = np.hypot(fx, fy)
-        ok = sel & (gn > 1e-6)
-        cosang = np.abs(fx * ex + fy * ey) / np.maximum(gn, 1e-12)
-        out["angle" if name == "U" else "angle_V"] = float(
-            np.degrees(np.arccos(np.clip(cosang[ok], 0, 1))).mean())
-        ux, uy = fx / np.maximum(gn, 1e-12), fy / np.maximum(gn, 1e-12)
-        foot = np.linalg.norm(ux[..., None] * dpx + uy[..., None] * dpy, axis=-1)
-        per = (foot / np.maximum(gn, 1e-12))[ok]
-        out["cv_" + name] = float(per.std() / per.mean())
-        out["period_" + name] = float(np.median(per))
-        # where the period is defined: one pixel of 10^4 next to a singularity, whose gradient
-        # vanishes, can be 200 medians and triple the plain CV
-        reg = per[per < 3.0 * np.median(per)]
-        out["cv_reg_" + name] = float(reg.std() / reg.mean())
-    out["pixels"] = int(sel.sum())
-    return out
 
 
 N = 128
