@@ -439,31 +439,11 @@ class SkeletonSDF:
         nseg = len(rec)
         ev = {}
 
-        self.segments_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=rec)
-        boxes, hitoff, n_hits_cap = self._box_info
-        cells = bin_into_cells(rt, prg, self.segments_buf, nseg, boxes, hitoff, n_hits_cap,
-                               self.cell_dims, self.spacing, T, RB)
-        ev.update(cells.events)
-        offsets, core = cells.offsets, cells.core
-        self.n_list_entries = cells.n_entries
-        self.cell_offsets_buf = offsets.data
-        self._offsets_array = offsets
-        self.cell_lists_buf, self.cell_listd_buf = cells.lists, cells.listd
         g = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
         idx = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
         cw = [np.float32(CELL * v) for v in self.spacing]
         self.cell_bound_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
         self.cell_segment_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
-        e1 = K('edt_x')(q, *row_sizes(ncy, ncz), core, offsets.data, self.cell_lists_buf,
-                        self.cell_listd_buf, np.int32(ncx), np.int32(ncy), np.int32(ncz),
-                        cw[0], g, idx, self.segments_buf, self.cell_segment_buf)
-        e2 = K('edt_y')(q, *row_sizes(ncx, ncz), g, idx, np.int32(ncx), np.int32(ncy),
-                       np.int32(ncz), cw[1])
-        e3 = K('edt_z')(q, *row_sizes(ncx, ncy), g, idx, np.int32(ncx), np.int32(ncy),
-                       np.int32(ncz), cw[2], offsets.data, hx, hy, hz, T, RB,
-                       np.int32(self._outside),
-                       self.cell_bound_buf, self.cell_segment_buf)
-        ev["edt"] = [e1, e2, e3]
         ex0, ey0, ez0 = (0, 0, 0) if self.extent is None else self.extent[0::2]
         enx, eny, enz = self.out_dims
         nvox = enx * eny * enz
@@ -477,6 +457,26 @@ class SkeletonSDF:
         else:
             self.sdf_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * nvox)
             self.segment_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * nvox)
+        self.segments_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=rec)
+        boxes, hitoff, n_hits_cap = self._box_info
+        cells = bin_into_cells(rt, prg, self.segments_buf, nseg, boxes, hitoff, n_hits_cap,
+                               self.cell_dims, self.spacing, T, RB)
+        ev.update(cells.events)
+        offsets, core = cells.offsets, cells.core
+        self._cells = cells
+        self.cell_offsets_buf = offsets.data
+        self._offsets_array = offsets
+        self.cell_lists_buf, self.cell_listd_buf = cells.lists, cells.listd
+        e1 = K('edt_x')(q, *row_sizes(ncy, ncz), core, offsets.data, self.cell_lists_buf,
+                        self.cell_listd_buf, np.int32(ncx), np.int32(ncy), np.int32(ncz),
+                        cw[0], g, idx, self.segments_buf, self.cell_segment_buf)
+        e2 = K('edt_y')(q, *row_sizes(ncx, ncz), g, idx, np.int32(ncx), np.int32(ncy),
+                       np.int32(ncz), cw[1])
+        e3 = K('edt_z')(q, *row_sizes(ncx, ncy), g, idx, np.int32(ncx), np.int32(ncy),
+                       np.int32(ncz), cw[2], offsets.data, hx, hy, hz, T, RB,
+                       np.int32(self._outside),
+                       self.cell_bound_buf, self.cell_segment_buf)
+        ev["edt"] = [e1, e2, e3]
         # the tiles (16 x 4 voxels, cell aligned) that cover the output voxels
         ox, oy = ex0 - ex0 % 16, ey0 - ey0 % 4
         tx = -(-(ex0 + enx - ox) // 16)
@@ -514,6 +514,11 @@ class SkeletonSDF:
         np.cumsum(size[:-1], out=hitoff[1:])
         total = int(size.sum())
         return np.ascontiguousarray(np.concatenate([c0, c1], 1), np.int32), hitoff, total
+
+    @property
+    def n_list_entries(self) -> int:
+        """Entries of the cells' segment lists (all cells together)."""
+        return self._cells.n_entries
 
     @property
     def timings(self):

@@ -15,8 +15,6 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 __all__ = ["maxn_option", "row_sizes", "CellLists", "bin_into_cells"]
@@ -35,19 +33,30 @@ def row_sizes(*n):
     return tuple(-(-a // b) * b for a, b in zip(n, loc)), loc
 
 
-@dataclass
 class CellLists:
     """The binning's result on the device: ``offsets`` (pyopencl uint32 array, ncells + 1;
     cell ``c`` lists ``lists[offsets[c]:offsets[c + 1]]``), ``lists`` (item indices) and
     ``listd`` (their distances at the cell centre), ``core`` (uchar per cell: an item within
-    RB of the centre), ``n_entries`` and the events of the stages."""
+    RB of the centre), the events of the stages, and :attr:`n_entries`."""
 
-    offsets: object
-    lists: object
-    listd: object
-    core: object
-    n_entries: int
-    events: dict
+    def __init__(self, offsets, lists, listd, core, events, ncells):
+        self.offsets, self.lists, self.listd, self.core = offsets, lists, listd, core
+        self.events = events
+        self._ncells = ncells
+        self._n_entries = None
+
+    @property
+    def n_entries(self) -> int:
+        """The number of list entries (read from the device on first use: it waits for
+        the scan)."""
+        if self._n_entries is None:
+            import pyopencl as cl
+
+            total = np.empty(1, np.uint32)
+            cl.enqueue_copy(self.offsets.queue, total, self.offsets.data,
+                            src_offset=4 * self._ncells, wait_for=[self.events["scan"][0][1]])
+            self._n_entries = int(total[0])
+        return self._n_entries
 
 
 def bin_into_cells(runtime, program, items, n_items, boxes, hitoff, n_hits, cell_dims,
@@ -55,8 +64,8 @@ def bin_into_cells(runtime, program, items, n_items, boxes, hitoff, n_hits, cell
     """Bin ``n_items`` device records (``items``, as ``program``'s ``bin_count`` reads them)
     into the cells of ``cell_dims``: every cell whose centre is within ``T`` of an item lists
     it. ``boxes``, ``hitoff`` (int32 per item) and ``n_hits`` (their total capacity) come from
-    the host's box pass. Enqueues ``bin_count``, the scan and ``bin_fill``; one blocking read
-    of the entry count sizes the lists."""
+    the host's box pass. Enqueues ``bin_count``, the scan and ``bin_fill`` without waiting:
+    the lists take the hits' capacity (every hit is one entry), so nothing is read back."""
     import pyopencl as cl
     import pyopencl.array as cla
 
@@ -72,22 +81,22 @@ def bin_into_cells(runtime, program, items, n_items, boxes, hitoff, n_hits, cell
     nhits = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_items, 1))
     counts = cla.empty(q, ncells + 1, np.uint32)
     core = cl.Buffer(ctx, mf.READ_WRITE, max(ncells, 1))
+    offsets = cla.empty(q, ncells + 1, np.uint32)
+    lists = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
+    listd = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
+    k_count, k_fill = runtime.kernel(program, "bin_count"), runtime.kernel(program, "bin_fill")
+    # everything allocated: the enqueues follow back to back (on a CPU device the host
+    # thread shares the cores with the kernels it has enqueued)
     ev = {"upload": [cl.enqueue_fill_buffer(q, core, np.uint8(0), 0, ncells),
                      cl.enqueue_fill_buffer(q, counts.data, np.uint32(0), 0, 4 * (ncells + 1))]}
     g16 = (-(-n_items // 16) * 16,)
-    ev["bin_count"] = [runtime.kernel(program, "bin_count")(
+    ev["bin_count"] = [k_count(
         q, g16, (16,), items, np.int32(n_items), boxes_buf, hitoff_buf, np.int32(ncx),
         np.int32(ncy), hx, hy, hz, np.float32(T), np.float32(RB), counts.data, core,
         hitcell, hitslot, hitd, nhits)]
-    offsets = cla.empty(q, ncells + 1, np.uint32)
     scan_ev = runtime.exclusive_scan(counts, offsets, ncells + 1)
     ev["scan"] = [(ev["bin_count"][0], scan_ev)]
-    total = np.empty(1, np.uint32)
-    cl.enqueue_copy(q, total, offsets.data, src_offset=4 * ncells, wait_for=[scan_ev])
-    n_entries = int(total[0])
-    lists = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_entries, 1))
-    listd = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_entries, 1))
-    ev["bin_fill"] = [runtime.kernel(program, "bin_fill")(
+    ev["bin_fill"] = [k_fill(
         q, g16, (16,), np.int32(n_items), hitoff_buf, nhits, hitcell, hitslot, hitd,
         offsets.data, lists, listd)]
-    return CellLists(offsets, lists, listd, core, n_entries, ev)
+    return CellLists(offsets, lists, listd, core, ev, ncells)
