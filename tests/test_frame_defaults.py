@@ -134,3 +134,40 @@ def test_l_p_is_the_paper_name_of_lp():
     assert vv.FramePipeline(sdf, size=(32, 32), l_p=2).lp == 2
     with pytest.raises(ValueError, match="give lp or l_p, not both"):
         vv.FramePipeline(sdf, size=(32, 32), lp=1, l_p=2)
+
+
+def test_read_assembles_on_the_device_and_keeps_results():
+    """FramePipeline.read: the arrays come from one device pass into mapped buffers; a kept
+    result is never overwritten by the next frame, a dropped one's memory is reused, and
+    the values are those of the buffers (mask = every hit, U and V split from the pairs,
+    positions in world coordinates)."""
+    import pyopencl as cl
+    import vesselvtk as vv
+    from vesselvtk.camera import default_camera
+    from vesselvtk.render.frame import FramePipeline
+
+    tree = vv.samples.liver_tree(n_edges=120)
+    sdf = vv.SkeletonSDF(tree, resolution=64)
+    fp = FramePipeline(sdf, (96, 64))
+    cams = [default_camera(tree.surface_bounds, (96, 64), azimuth=a) for a in (0, 30, 60)]
+    first = fp.render(cams[0])
+    keep = {k: np.array(first.point_data[k]) for k in first.point_data.keys()}
+    second = fp.render(cams[1])
+    for k, v in keep.items():       # the first frame's arrays are untouched
+        assert np.array_equal(np.asarray(first.point_data[k]), v, equal_nan=True), k
+    n = 96 * 64
+    seg = np.empty(n, np.int32)
+    uv = np.empty((n, 2), np.float32)
+    pos = np.empty((n, 3), np.float32)
+    cl.enqueue_copy(fp.queue, seg, fp.tracer.buffers["segment"])
+    cl.enqueue_copy(fp.queue, uv, fp.ssp.uv_buffer)
+    cl.enqueue_copy(fp.queue, pos, fp.buffers["position"], is_blocking=True)
+    pd = second.point_data
+    assert np.array_equal(pd["segment"], seg)
+    assert np.array_equal(pd["mask"], (seg != -1).astype(np.uint8))
+    assert np.array_equal(pd["U"], uv[:, 0]) and np.array_equal(pd["V"], uv[:, 1])
+    assert np.allclose(pd["position"], pos + sdf.origin.astype(np.float32))
+    assert pd["rgba"].shape == (n, 4) and pd["normal"].shape == (n, 3)
+    del first, keep, pd
+    third = fp.render(cams[2], arrays=("U", "segment", "U"))
+    assert sorted(third.point_data.keys()) == ["U", "segment"]

@@ -369,6 +369,7 @@ class FramePipeline:
         self.silhouette = float(silhouette)
         prg = self.rt.program("frame.cl")
         self._kprep = cl.Kernel(prg, "bg_prep")
+        self._kout = cl.Kernel(prg, "frame_out")
         self._kunp = cl.Kernel(prg, "bg_unproject")
         ctx, mf = self.rt.context, cl.mem_flags
         n = w * h
@@ -531,45 +532,44 @@ class FramePipeline:
         >>> sorted(img.point_data.keys())                                    # doctest: +SKIP
         ['depth', 'rgba', 'segment']
         """
-        import pyopencl as cl
         import pyvista as pv
 
-        names = self.ARRAYS if arrays is None else tuple(arrays)
+        from vesselvtk.cl import OutputPool
+
+        names = self.ARRAYS if arrays is None else tuple(dict.fromkeys(arrays))
         bad = [a for a in names if a not in self.ARRAYS]
         if bad:
             raise ValueError(f"unknown array(s) {bad}; FramePipeline.read knows {self.ARRAYS}")
         w, h = self.size
         n = w * h
-        q = self.queue
+        # one device pass writes the asked arrays into mapped buffers (frame_out in
+        # kernels/frame.cl); a pool per set of names reuses them once the caller dropped
+        # the earlier ImageData (no copy, no fresh memory on a CPU device)
+        pools = self.__dict__.setdefault("_out_pools", {})
+        pool = pools.get(names)
+        if pool is None:
+            pool = pools[names] = OutputPool(
+                self.rt, [(a, self._OUT[a][0], (n,) + self._OUT[a][1]) for a in names])
+        out = pool.acquire()
         tb, b = self.tracer.buffers, self.buffers
-        need = {"mask": "segment", "U": "uv", "V": "uv"}
-        src = {"depth": (b["full_depth"], np.float32, ()),
-               "position": (b["position"], np.float32, (3,)),
-               "normal": (b["normal"], np.float32, (3,)),
-               "segment": (tb["segment"], np.int32, ()),
-               "guide": (self.guide.field, np.float32, (2,)),
-               "uv": (self.ssp.uv_buffer, np.float32, (2,)),
-               "rgba": (b["rgba"], np.uint8, (4,))}
-        out = {}
-        for a in names:
-            k = need.get(a, a)
-            if k not in out:
-                buf, dt, tail = src[k]
-                out[k] = np.empty((n,) + tail, dt)
-                cl.enqueue_copy(q, out[k], buf, is_blocking=False)
-        q.finish()
+        flags = sum(1 << self.ARRAYS.index(a) for a in names)
+        any_out = next(iter(out.values()))
+        o = self.origin.astype(np.float32)
+        ev = self._kout(self.queue, (n,), None, np.int32(n), np.int32(flags), *o,
+                        b["full_depth"], b["position"], b["normal"], tb["segment"],
+                        self.guide.field, self.ssp.uv_buffer, b["rgba"],
+                        *(out.get(a, any_out) for a in self.ARRAYS))
+        host = pool.hand_out(out, wait_for=[ev])
         img = pv.ImageData(dimensions=(w, h, 1))
-        pd = img.point_data
         for a in names:
-            if a == "position":
-                pd[a] = out[a] + self.origin.astype(np.float32)
-            elif a == "mask":  # every hit (a Scene's organ, cut face and parts too)
-                pd[a] = (out["segment"] != -1).astype(np.uint8)
-            elif a in ("U", "V"):
-                pd[a] = out["uv"][:, 0 if a == "U" else 1].copy()
-            else:
-                pd[a] = out[a]
+            img.point_data[a] = host[a]
         return img
+
+    #: dtype and trailing shape of each array of :meth:`read`
+    _OUT = {"depth": (np.float32, ()), "position": (np.float32, (3,)),
+            "normal": (np.float32, (3,)), "segment": (np.int32, ()), "mask": (np.uint8, ()),
+            "guide": (np.float32, (2,)), "U": (np.float32, ()), "V": (np.float32, ()),
+            "rgba": (np.uint8, (4,))}
 
     def rgba(self):
         """The last frame's RGBA image (H, W, 4) uint8, row 0 at the **top** (for PNG)."""

@@ -230,3 +230,37 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
     }
     out[i] = (uchar4)((uchar)c.x, (uchar)c.y, (uchar)c.z, (uchar)c.w);
 }
+
+/* FramePipeline.read: the frame's images in the layout of its ImageData, into mapped host
+ * buffers (no host pass): bit k of `flags` writes output k of depth, position (world: local
+ * + origin), normal, segment, mask (1 on every hit), guide, U, V (from the interleaved UV),
+ * rgba; the outputs not asked for may be any buffer. */
+__kernel void frame_out(const int n, const int flags, const float ox, const float oy,
+                        const float oz,
+                        __global const float* depth_in, __global const float* pos_in,
+                        __global const float* nrm_in, __global const int* seg_in,
+                        __global const float* guide_in, __global const float* uv_in,
+                        __global const uchar4* rgba_in,
+                        __global float* depth, __global float* pos, __global float* nrm,
+                        __global int* seg, __global uchar* mask, __global float* guide,
+                        __global float* U, __global float* V, __global uchar4* rgba)
+{
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    if (flags & 1) depth[i] = depth_in[i];
+    if (flags & 2) {
+        pos[3 * i] = pos_in[3 * i] + ox;
+        pos[3 * i + 1] = pos_in[3 * i + 1] + oy;
+        pos[3 * i + 2] = pos_in[3 * i + 2] + oz;
+    }
+    if (flags & 4) {
+        nrm[3 * i] = nrm_in[3 * i]; nrm[3 * i + 1] = nrm_in[3 * i + 1];
+        nrm[3 * i + 2] = nrm_in[3 * i + 2];
+    }
+    if (flags & 8) seg[i] = seg_in[i];
+    if (flags & 16) mask[i] = (uchar)(seg_in[i] != -1);
+    if (flags & 32) { guide[2 * i] = guide_in[2 * i]; guide[2 * i + 1] = guide_in[2 * i + 1]; }
+    if (flags & 64) U[i] = uv_in[2 * i];
+    if (flags & 128) V[i] = uv_in[2 * i + 1];
+    if (flags & 256) rgba[i] = rgba_in[i];
+}
