@@ -128,10 +128,7 @@ def mesh_triangles(mesh, *, what="mesh"):
     v = np.asarray(mesh.points, dtype=np.float64)
     if not np.all(np.isfinite(v)):
         raise MeshError(f"{what}: {int((~np.isfinite(v)).any(1).sum())} points are not finite")
-    he = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
-    lo, hi = np.minimum(he[:, 0], he[:, 1]), np.maximum(he[:, 0], he[:, 1])
-    key = lo * (len(v) + 1) + hi
-    _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    he, inv, counts = _edges(faces, len(v))
     n_open = int(np.sum(counts == 1))
     n_nonmanifold = int(np.sum(counts > 2))
     if n_open:
@@ -156,6 +153,15 @@ def mesh_triangles(mesh, *, what="mesh"):
     return v, np.ascontiguousarray(faces)
 
 
+def _edges(faces, n_vertices):
+    """The half-edges (3m, 2) of triangles ``faces`` (ab, bc, ca of each), the index of
+    each one's undirected edge, and how many half-edges each edge has."""
+    he = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
+    key = np.minimum(he[:, 0], he[:, 1]) * (n_vertices + 1) + np.maximum(he[:, 0], he[:, 1])
+    _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    return he, inv, counts
+
+
 def _pseudonormals(v, faces):
     """Per triangle (m, 7, 3) float64: face normal, edge ab, bc, ca pseudonormals (sums of
     the two faces' normals), vertex a, b, c pseudonormals (angle-weighted), and the
@@ -169,9 +175,7 @@ def _pseudonormals(v, faces):
     out = np.zeros((len(faces), 7, 3))
     out[:, 0] = n
     # edges: the sum of the normals of the two faces sharing it
-    he = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
-    key = np.minimum(he[:, 0], he[:, 1]) * (len(v) + 1) + np.maximum(he[:, 0], he[:, 1])
-    _, inv = np.unique(key, return_inverse=True)
+    _, inv, _ = _edges(faces, len(v))
     rep = np.repeat(n, 3, axis=0)
     ne = int(inv.max()) + 1
     esum = np.stack([np.bincount(inv, weights=rep[:, k], minlength=ne) for k in range(3)], 1)
