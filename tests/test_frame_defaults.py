@@ -171,3 +171,42 @@ def test_read_assembles_on_the_device_and_keeps_results():
     del first, keep, pd
     third = fp.render(cams[2], arrays=("U", "segment", "U"))
     assert sorted(third.point_data.keys()) == ["U", "segment"]
+
+
+@pytest.mark.parametrize("size", [(100, 37), (16, 9), (160, 64)])
+def test_background_unprojection_equals_numpy(size):
+    """S4's bg_unproject (16 lanes a work-item, per pixel at the rows' ends): the background
+    pixels' positions are the reconstructed depth unprojected and their normals the cross
+    product of central differences turned to the eye, as render.background's numpy
+    functions (interior pixels: the border's one-sided differences are scaled otherwise)."""
+    import pyopencl as cl
+    import vesselvtk as vv
+    from vesselvtk.camera import default_camera
+    from vesselvtk.render.background import background_normals, unproject_depth
+    from vesselvtk.render.frame import FramePipeline
+
+    tree = vv.samples.liver_tree(n_edges=80)
+    sdf = vv.SkeletonSDF(tree, resolution=48)
+    fp = FramePipeline(sdf, size, pattern=None)
+    cam = default_camera(tree.surface_bounds, size, azimuth=25.0, elevation=15.0)
+    fp.render(cam, readback=False)
+    w, h = size
+    n = w * h
+    full = np.empty(n, np.float32)
+    seg = np.empty(n, np.int32)
+    pos = np.empty((n, 3), np.float32)
+    nrm = np.empty((n, 3), np.float32)
+    for a, b in ((full, fp.buffers["full_depth"]), (seg, fp.tracer.buffers["segment"]),
+                 (pos, fp.buffers["position"]), (nrm, fp.buffers["normal"])):
+        cl.enqueue_copy(fp.queue, a, b)
+    fp.queue.finish()
+    world = unproject_depth(full.reshape(h, w).astype(np.float64), fp.camera)
+    ref_n = background_normals(world, fp.camera)
+    bg = (seg.reshape(h, w) == -1)
+    bg[0, :] = bg[-1, :] = bg[:, 0] = bg[:, -1] = False
+    assert bg.sum() > 0.2 * n
+    scale = float(np.ptp(np.asarray(sdf.bounds).reshape(3, 2), axis=1).max())
+    got = pos.reshape(h, w, 3)[bg] + sdf.origin
+    assert np.abs(got - world[bg]).max() < 1e-4 * scale
+    dots = np.einsum("ij,ij->i", nrm.reshape(h, w, 3)[bg], ref_n[bg])
+    assert np.percentile(dots, 1) > 0.999

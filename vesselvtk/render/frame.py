@@ -485,9 +485,9 @@ class FramePipeline:
         eye = np.zeros(1, cl.cltypes.float4)
         ex = np.asarray(cam.position, float) - self.origin
         eye[0]["x"], eye[0]["y"], eye[0]["z"] = ex
-        e.append(self._kunp(q, (w, h), None, b["full_depth"], tb["segment"], tb["position"],
-                            tb["normal"], i32(w), i32(h), ivp16[0], eye[0], b["position"],
-                            b["normal"]))
+        e.append(self._kunp(q, (-(-w // 16), h), None, b["full_depth"], tb["segment"],
+                            tb["position"], tb["normal"], i32(w), i32(h), ivp16[0], eye[0],
+                            b["position"], b["normal"]))
         ev["S4 background"] = e
         # S4 guiding field
         ev["S4 guiding"] = self.guide.run(tb["depth"], b["normal"], b["position"],

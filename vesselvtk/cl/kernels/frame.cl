@@ -43,36 +43,93 @@ __kernel void bg_prep(__global const float* depth, __global const int* seg,
 
 /* Full positions and normals: hits (segment != -1) from the tracer, misses unprojected from the
  * reconstructed depth, normal = normalize(dp/dx x dp/dy) (central differences of the
- * unprojected positions, one-sided at the border), turned toward the eye. */
+ * unprojected positions, one-sided at the border), turned toward the eye.
+ * One work-item = 16 pixels of a row as float16 lanes (global size (ceil(W / 16), H)); the
+ * spans at the row's ends (their neighbours leave the row) take the per-pixel form. */
+#define BG_PIXEL(x, y) {                                                                   \
+    const int i = (x) + W * (y);                                                          \
+    if (seg[i] != -1) {                                                                   \
+        STORE3(pos, i, LOAD3(tpos, i));                                                   \
+        STORE3(nrm, i, LOAD3(tnrm, i));                                                   \
+    } else {                                                                              \
+        const int xl = (x) > 0 ? (x) - 1 : (x), xr = (x) + 1 < W ? (x) + 1 : (x);          \
+        const int yd = (y) > 0 ? (y) - 1 : (y), yu = (y) + 1 < H ? (y) + 1 : (y);          \
+        float3 p, pl, pr, pd, pu;                                                         \
+        UNPROJ(p, IVP, (x), (y), full[i]);                                                \
+        UNPROJ(pl, IVP, xl, (y), full[xl + W * (y)]);                                     \
+        UNPROJ(pr, IVP, xr, (y), full[xr + W * (y)]);                                     \
+        UNPROJ(pd, IVP, (x), yd, full[(x) + W * yd]);                                     \
+        UNPROJ(pu, IVP, (x), yu, full[(x) + W * yu]);                                     \
+        const float3 dx = pr - pl, dy = pu - pd;                                          \
+        float3 n = (float3)(dx.y * dy.z - dx.z * dy.y, dx.z * dy.x - dx.x * dy.z,         \
+                            dx.x * dy.y - dx.y * dy.x);                                   \
+        const float l2 = DOT3(n, n);                                                      \
+        n = l2 > 1e-30f ? n / VV_SQRT1(l2) : (float3)(0.0f, 0.0f, 1.0f);                  \
+        const float3 v = EYE.xyz - p;                                                     \
+        n = DOT3(n, v) < 0.0f ? -n : n;                                                   \
+        STORE3(pos, i, p);                                                                \
+        STORE3(nrm, i, n);                                                                \
+    } }
+
+typedef float f16u __attribute__((ext_vector_type(16), aligned(4)));
+#define LDU16(p) (*(__global const f16u*)(p))
+/* UNPROJ for 16 lanes: pixel columns X (float16), row YF, depths D */
+#define UNPROJ16(OX, OY, OZ, X, YF, D) {                                                   \
+    const float16 _nx = 2.0f * ((X) + 0.5f) / (float)W - 1.0f;                            \
+    const float _ny = 2.0f * ((float)(YF) + 0.5f) / (float)H - 1.0f;                      \
+    const float16 _nz = 2.0f * (D) - 1.0f;                                                \
+    const float16 _w = IVP.sc * _nx + IVP.sd * _ny + IVP.se * _nz + IVP.sf;               \
+    OX = (IVP.s0 * _nx + IVP.s1 * _ny + IVP.s2 * _nz + IVP.s3) / _w;                      \
+    OY = (IVP.s4 * _nx + IVP.s5 * _ny + IVP.s6 * _nz + IVP.s7) / _w;                      \
+    OZ = (IVP.s8 * _nx + IVP.s9 * _ny + IVP.sa * _nz + IVP.sb) / _w; }
+
 __kernel void bg_unproject(__global const float* full, __global const int* seg,
                            __global const float* tpos, __global const float* tnrm,
                            const int W, const int H, const float16 IVP, const float4 EYE,
                            __global float* pos, __global float* nrm)
 {
-    const int x = get_global_id(0), y = get_global_id(1);
-    const int i = x + W * y;
-    if (seg[i] != -1) {
-        STORE3(pos, i, LOAD3(tpos, i));
-        STORE3(nrm, i, LOAD3(tnrm, i));
+    const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= W) return;
+    if (x0 == 0 || x0 + 17 > W) {   /* the row's ends: per pixel */
+        const int x1 = x0 + 16 < W ? x0 + 16 : W;
+        for (int x = x0; x < x1; ++x) BG_PIXEL(x, y)
         return;
     }
-    const int xl = x > 0 ? x - 1 : x, xr = x + 1 < W ? x + 1 : x;
     const int yd = y > 0 ? y - 1 : y, yu = y + 1 < H ? y + 1 : y;
-    float3 p, pl, pr, pd, pu;
-    UNPROJ(p, IVP, x, y, full[i]);
-    UNPROJ(pl, IVP, xl, y, full[xl + W * y]);
-    UNPROJ(pr, IVP, xr, y, full[xr + W * y]);
-    UNPROJ(pd, IVP, x, yd, full[x + W * yd]);
-    UNPROJ(pu, IVP, x, yu, full[x + W * yu]);
-    const float3 dx = pr - pl, dy = pu - pd;
-    float3 n = (float3)(dx.y * dy.z - dx.z * dy.y, dx.z * dy.x - dx.x * dy.z,
-                        dx.x * dy.y - dx.y * dy.x);
-    const float l2 = DOT3(n, n);
-    n = l2 > 1e-30f ? n / VV_SQRT1(l2) : (float3)(0.0f, 0.0f, 1.0f);
-    const float3 v = EYE.xyz - p;
-    n = DOT3(n, v) < 0.0f ? -n : n;
-    STORE3(pos, i, p);
-    STORE3(nrm, i, n);
+    const float16 X = (float16)((float)x0) + (float16)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f,
+                                                        8.f, 9.f, 10.f, 11.f, 12.f, 13.f,
+                                                        14.f, 15.f);
+    __global const float* row = full + x0 + W * y;
+    float16 px, py, pz, lx, ly, lz, rx, ry, rz, dxx, dxy, dxz, ux, uy, uz;
+    UNPROJ16(px, py, pz, X, y, LDU16(row));
+    UNPROJ16(lx, ly, lz, X - 1.0f, y, LDU16(row - 1));
+    UNPROJ16(rx, ry, rz, X + 1.0f, y, LDU16(row + 1));
+    UNPROJ16(dxx, dxy, dxz, X, yd, LDU16(full + x0 + W * yd));
+    UNPROJ16(ux, uy, uz, X, yu, LDU16(full + x0 + W * yu));
+    const float16 ax = rx - lx, ay = ry - ly, az = rz - lz;      /* dp/dx */
+    const float16 bx = ux - dxx, by = uy - dxy, bz = uz - dxz;   /* dp/dy */
+    float16 nx = ay * bz - az * by, ny = az * bx - ax * bz, nz = ax * by - ay * bx;
+    const float16 l2 = nx * nx + ny * ny + nz * nz;
+    const int16 ok = l2 > 1e-30f;
+    const float16 len = VV_SQRT16(l2);
+    nx = ok ? nx / len : (float16)(0.0f);
+    ny = ok ? ny / len : (float16)(0.0f);
+    nz = ok ? nz / len : (float16)(1.0f);
+    const float16 fl = nx * (EYE.x - px) + ny * (EYE.y - py) + nz * (EYE.z - pz);
+    nx = fl < 0.0f ? -nx : nx; ny = fl < 0.0f ? -ny : ny; nz = fl < 0.0f ? -nz : nz;
+    union { float16 v; float a[16]; } Px, Py, Pz, Nx, Ny, Nz;
+    Px.v = px; Py.v = py; Pz.v = pz; Nx.v = nx; Ny.v = ny; Nz.v = nz;
+    const int i0 = x0 + W * y;
+    for (int l = 0; l < 16; ++l) {
+        const int i = i0 + l;
+        if (seg[i] != -1) {
+            STORE3(pos, i, LOAD3(tpos, i));
+            STORE3(nrm, i, LOAD3(tnrm, i));
+        } else {
+            pos[3 * i] = Px.a[l]; pos[3 * i + 1] = Py.a[l]; pos[3 * i + 2] = Pz.a[l];
+            nrm[3 * i] = Nx.a[l]; nrm[3 * i + 1] = Ny.a[l]; nrm[3 * i + 2] = Nz.a[l];
+        }
+    }
 }
 
 /* |grad F| (periods per pixel) from wrapped differences, the smaller one-sided one inside;
