@@ -398,6 +398,27 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
     const int gx = get_global_id(0), gy = get_global_id(1);
     const int i0 = 4 * gx, j0 = 4 * gy;
     if (i0 >= w || j0 >= h) return;
+#ifdef VV_CAST
+    /* an empty bin: no segment (band included) comes near the tile's rays, which all miss;
+     * the background's values are written without setting the rays up (most tiles of a
+     * whole-tree view: an empty view took 23 ms at 512^2 before) */
+    {
+        const int tile = gx + ((w + 3) >> 2) * gy;
+        if (bin_offsets[tile + 1] == bin_offsets[tile]) {
+            const int rows = j0 + 4 <= h ? 4 : h - j0, cols = i0 + 4 <= w ? 4 : w - i0;
+            for (int r = 0; r < rows; ++r) {
+                for (int c = 0; c < cols; ++c) {
+                    const int p = i0 + c + w * (j0 + r);
+                    o_depth[p] = 1.0f; o_t[p] = VV_BIG; o_seg[p] = -1;
+                    o_dmin[p] = VV_BIG; o_tmin[p] = VV_BIG; o_cmin[p] = VV_BIG;
+                    o_ctmin[p] = VV_BIG; o_steps[p] = 0;
+                    for (int q = 0; q < 3; ++q) { o_pos[3 * p + q] = 0.0f; o_nrm[3 * p + q] = 0.0f; }
+                }
+            }
+            return;
+        }
+    }
+#endif
     const float iw = 1.0f / (float)w, ih = 1.0f / (float)h;
     const float ihx = 1.0f / hx, ihy = 1.0f / hy, ihz = 1.0f / hz;
     const float mx = (float)(nx - 1), my = (float)(ny - 1), mz = (float)(nz - 1);
