@@ -609,53 +609,29 @@ class LinkedViews:
         fp = self._pipeline(size)
         cam = Camera.from_vtk(self._ren3d.GetActiveCamera(), size)
         w, h = size
-        try:  # only the three images the window needs come back from the device
-            import pyopencl as cl
-
-            fp.render(cam, readback=False)
-            seg = np.empty((h, w), np.int32)
-            depth = np.empty((h, w), np.float32)
-            traced = np.empty((h, w), np.float32)
-            rgba = np.empty((h, w, 4), np.uint8)
-            for a, b in ((seg, fp.tracer.buffers["segment"]), (depth, fp.buffers["full_depth"]),
-                         (traced, fp.tracer.buffers["depth"]), (rgba, fp.buffers["rgba"])):
-                cl.enqueue_copy(fp.queue, a, b, is_blocking=False)
-            fp.queue.finish()
-            depth = np.where(seg >= 0, traced, depth)  # exact on the vessels
-        except (AttributeError, KeyError, TypeError):  # another FramePipeline: its ImageData
-            img = fp.render(cam)
-            seg = np.asarray(img.point_data["segment"]).reshape(h, w)
-            depth = np.asarray(img.point_data["depth"]).reshape(h, w)
-            rgba = np.asarray(img.point_data["rgba"]).reshape(h, w, 4)
-        self._seg = seg
-        # "depth" is filled by pull-push off the vessels (S4): silhouettes drawn on missed
-        # rays take it, the depth of the vessel they outline
-        self._depth = depth.astype(np.float64)
-        self._rgba = rgba
+        fp.render(cam, readback=False)
+        # the quad's two textures and the picking arrays, made on the device (the depth is
+        # S4's pull-push fill off the vessels: silhouettes drawn on missed rays take the
+        # depth of the vessel they outline)
+        tex = fp.composite_textures()
+        self._seg, self._depth = tex["segment"], tex["depth"]
+        self._base_tex = (tex["color"], tex["packed"])
         self.camera = cam
         self._state = self._camera_state()
         self.frames += 1
         self.timings["trace"] = 1e3 * (time.perf_counter() - t0)
-        self._composite(frame=True)
+        self._composite()
 
-    def _composite(self, frame=False):
+    def _composite(self):
         """Selection overlay on the last traced frame, into the quad's two textures.
 
-        ``frame=True`` (a new trace): the frame's own textures (colour, and the depth packed
-        into RGB with the shown mask as alpha) are made once and kept; a selection copies
+        The frame's own textures (colour, and the depth packed into RGB with the shown mask
+        as alpha: :meth:`FramePipeline.composite_textures`) are kept; a selection copies
         them and redraws only the selection's bounding box (a click costs a box, not a
         frame)."""
         t0 = time.perf_counter()
         seg, depth = self._seg, self._depth
-        if frame or getattr(self, "_base_tex", None) is None:
-            mask = seg >= 0
-            # silhouettes: drawn on missed rays, at the depth of the vessel they outline
-            show = mask | (self._rgba[..., 3] > 0)
-            d = np.where(show, np.minimum(depth, 1.0 - 1e-7), 1.0)
-            col = self._rgba.copy()
-            col[..., 3] = 255
-            self._base_tex = (col, _pack_depth(d, show), d, show)
-        col, packed, d0, show0 = self._base_tex
+        col, packed = self._base_tex
         sel = None
         if self._selected.size:
             lut = np.zeros(self.n_edges + 1, bool)
@@ -674,10 +650,12 @@ class LinkedViews:
             rgb = col[box][..., :3]
             rgb[sb] = np.clip(0.45 * rgb[sb] + 0.55 * (0.5 * hi + 127.5), 0, 255)
             ring = _dilate(sb, 2) & ~sb
-            near = _min_filter(depth[box], sb, 2)
+            near = _min_filter(depth[box].astype(np.float64), sb, 2)
             rgb[ring] = hi
-            db = np.where(ring, np.minimum(near, d0[box]) - 1e-6, d0[box])
-            packed[box] = _pack_depth(db, show0[box] | ring)
+            show0 = packed[box][..., 3] > 0
+            d0 = np.where(show0, np.minimum(depth[box].astype(np.float64), 1.0 - 1e-7), 1.0)
+            db = np.where(ring, np.minimum(near, d0) - 1e-6, d0)
+            packed[box] = _pack_depth(db, show0 | ring)
         self._tex_color_img.point_data["v"] = col.reshape(-1, 4)
         self._tex_depth_img.point_data["v"] = packed.reshape(-1, 4)
         self._tex_color_img.Modified()

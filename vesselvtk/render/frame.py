@@ -571,6 +571,38 @@ class FramePipeline:
             "guide": (np.float32, (2,)), "U": (np.float32, ()), "V": (np.float32, ()),
             "rgba": (np.uint8, (4,))}
 
+    def composite_textures(self) -> dict:
+        """What a depth-compositing view shows of the last frame, made on the device
+        (``composite_textures`` in ``kernels/frame.cl``) into mapped buffers: ``color``
+        (H, W, 4) uint8 with alpha 255, ``packed`` (H, W, 4) uint8: the depth (the tracer's
+        on the vessels, S4's elsewhere, so a silhouette takes its vessel's) in 24 bits of
+        RGB and alpha 255 where the frame shows a vessel or ink, ``segment`` (H, W) int32
+        and ``depth`` (H, W) float32; row 0 at the bottom (:class:`vesselvtk.LinkedViews`).
+
+        Examples
+        --------
+        >>> fp.render(camera, readback=False)                                # doctest: +SKIP
+        >>> fp.composite_textures()["packed"].shape                          # doctest: +SKIP
+        (512, 512, 4)
+        """
+        from vesselvtk.cl import OutputPool
+
+        w, h = self.size
+        if getattr(self, "_ktex", None) is None:
+            fp64 = "cl_khr_fp64" in self.rt.device.extensions
+            prg = self.rt.program("frame.cl", ("-DVV_FP64",) if fp64 else ())
+            self._ktex = self.rt.kernel(prg, "composite_textures")
+            self._tex_pool = OutputPool(self.rt, [("segment", np.int32, (h, w)),
+                                                  ("depth", np.float32, (h, w)),
+                                                  ("color", np.uint8, (h, w, 4)),
+                                                  ("packed", np.uint8, (h, w, 4))])
+        out = self._tex_pool.acquire()
+        tb, b = self.tracer.buffers, self.buffers
+        ev = self._ktex(self.queue, (w * h,), None, np.int32(w * h), tb["segment"],
+                        b["full_depth"], tb["depth"], b["rgba"], out["segment"], out["depth"],
+                        out["color"], out["packed"])
+        return self._tex_pool.hand_out(out, wait_for=[ev])
+
     def rgba(self):
         """The last frame's RGBA image (H, W, 4) uint8, row 0 at the **top** (for PNG)."""
         import pyopencl as cl

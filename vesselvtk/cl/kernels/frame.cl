@@ -321,3 +321,39 @@ __kernel void frame_out(const int n, const int flags, const float ox, const floa
     if (flags & 128) V[i] = uv_in[2 * i + 1];
     if (flags & 256) rgba[i] = rgba_in[i];
 }
+
+/* FramePipeline.composite_textures: what a depth-compositing view (vesselvtk.views'
+ * full-viewport quad) shows of the frame, into mapped host buffers: the colour with alpha
+ * 255, the depth (the tracer's on the vessels, S4's elsewhere, so a silhouette drawn on a
+ * missed ray takes its vessel's) packed into 24 bits of RGB with alpha 255 where the frame
+ * shows something (a vessel or ink) and depth 1 elsewhere, and the segment and depth for
+ * picking. The packing in double where the device has it (as the numpy it replaces). */
+#ifdef VV_FP64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double PACK_T;
+#else
+typedef float PACK_T;
+#endif
+__kernel void composite_textures(const int n, __global const int* seg,
+                                 __global const float* full, __global const float* traced,
+                                 __global const uchar4* rgba, __global int* seg_o,
+                                 __global float* depth_o, __global uchar4* color_o,
+                                 __global uchar4* packed_o)
+{
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    const int s = seg[i];
+    const float d = s >= 0 ? traced[i] : full[i];
+    const uchar4 c = rgba[i];
+    const int show = s >= 0 || c.w > 0;
+    seg_o[i] = s;
+    depth_o[i] = d;
+    color_o[i] = (uchar4)(c.x, c.y, c.z, 255);
+    PACK_T dd = show ? ((PACK_T)d < (PACK_T)1.0 - (PACK_T)1e-7 ? (PACK_T)d
+                                                               : (PACK_T)1.0 - (PACK_T)1e-7)
+                     : (PACK_T)1.0;
+    dd = dd < (PACK_T)0.0 ? (PACK_T)0.0 : dd;
+    const uint q = (uint)rint(dd * (PACK_T)16777215.0);
+    packed_o[i] = (uchar4)((uchar)(q >> 16), (uchar)((q >> 8) & 255u), (uchar)(q & 255u),
+                           (uchar)(show ? 255 : 0));
+}
