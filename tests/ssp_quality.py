@@ -136,3 +136,16 @@ def quality_uv(g, cam, U, V, away=1):
         out["dropped_" + name] = float(1.0 - reg.sum() / max(ok.sum(), 1))
         out["cv_reg_" + name] = float(pr.std() / pr.mean())
     return out
+
+
+def tracked_uv(cam, g, pts, U, V):
+    """(U, V) at the pixels where the world points ``pts`` project, and whether each is
+    visible there (a foreground pixel whose position is the point's): the frame-coherence
+    measure follows the same surface points from frame to frame."""
+    N = g["mask"].shape[1]
+    x, y, _ = cam.project(pts)
+    ix = np.clip(np.round(x).astype(int), 0, N - 1)
+    iy = np.clip(np.round(y).astype(int), 0, g["mask"].shape[0] - 1)
+    vis = g["mask"][iy, ix] & (np.linalg.norm(np.nan_to_num(g["position"][iy, ix]) - pts,
+                                              axis=-1) < 0.05)
+    return np.stack([U[iy, ix], V[iy, ix]], -1), vis

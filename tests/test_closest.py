@@ -9,19 +9,9 @@ import pytest
 import vesselvtk as vv
 from vesselvtk.geometry import _pair_distance, exact_sdf, tree_segments
 
+from test_scene import random_tree
+
 TOL = 5e-5  # float32 rounding in grid-local coordinates (measured ~2e-5 mm at 220 mm)
-
-
-def random_tree(seed, n=12, spread=10.0):
-    rng = np.random.default_rng(seed)
-    pts = [rng.uniform(-2, 2, 3)]
-    parents = [-1]
-    for i in range(1, n):
-        p = int(rng.integers(0, i))
-        pts.append(pts[p] + rng.normal(scale=spread / 3, size=3))
-        parents.append(p)
-    radii = rng.uniform(0.2, 1.5, n)
-    return vv.VesselTree(np.array(pts), radii, parents)
 
 
 def brute(tree, pts):

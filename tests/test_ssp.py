@@ -17,7 +17,7 @@ from vesselvtk.testing import scene_camera, synthetic_gbuffer
 from vesselvtk.render.ssp import ScreenSpaceParameterization, estimate_period, parameterize
 from vesselvtk.render.ssp_reference import ssp_energy, ssp_reference
 
-from ssp_quality import circ, interior, quality_uv
+from ssp_quality import circ, interior, quality_uv, tracked_uv
 
 
 def quality(g, cam, U, V):
@@ -266,12 +266,7 @@ def _rotate(scene, coherent, frames=30, step=1.0):
         s.run(g["position"], g["normal"], g["mask"], g["guide"],
               view_projection=cam.view_projection, previous=coherent and f > 0)
         U, V = s.uv()
-        x, y, _ = cam.project(pts)
-        ix = np.clip(np.round(x).astype(int), 0, N - 1)
-        iy = np.clip(np.round(y).astype(int), 0, N - 1)
-        vis = g["mask"][iy, ix] & (np.linalg.norm(np.nan_to_num(g["position"][iy, ix]) - pts,
-                                                  axis=-1) < 0.05)
-        uv = np.stack([U[iy, ix], V[iy, ix]], -1)
+        uv, vis = tracked_uv(cam, g, pts, U, V)
         if prev is not None:
             both = vis & prev[1]
             per_frame.append(np.median(circ(uv[both] - prev[0][both])))

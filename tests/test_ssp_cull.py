@@ -17,12 +17,9 @@ import pytest
 from vesselvtk.testing import scene_camera, synthetic_gbuffer
 from vesselvtk.render.ssp import ScreenSpaceParameterization, estimate_period
 
+from ssp_quality import circ, tracked_uv
+
 N = 256
-
-
-def circ(a):
-    a = np.abs(a) % 1.0
-    return np.minimum(a, 1.0 - a)
 
 
 def _args(g):
@@ -189,12 +186,7 @@ def _track(frames, per, cull_margin):
     for f, (cam, g) in enumerate(frames):
         s.run(*_args(g), view_projection=cam.view_projection, previous=f > 0)
         U, V = s.uv()
-        x, y, _ = cam.project(pts)
-        ix = np.clip(np.round(x).astype(int), 0, N - 1)
-        iy = np.clip(np.round(y).astype(int), 0, N - 1)
-        vis = g["mask"][iy, ix] & (np.linalg.norm(np.nan_to_num(g["position"][iy, ix]) - pts,
-                                                  axis=-1) < 0.05)
-        uv = np.stack([U[iy, ix], V[iy, ix]], -1)
+        uv, vis = tracked_uv(cam, g, pts, U, V)
         if prev is not None:
             both = vis & prev[1]
             changes.append(np.median(circ(uv[both] - prev[0][both]), axis=0))

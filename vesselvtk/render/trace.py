@@ -541,6 +541,8 @@ class CompositeTracer:
     [-3, -2, -1, 1]
     """
 
+    FIELDS = _FIELDS
+
     def __init__(self, scene, size=(512, 512), *, eps=None, max_steps=1024, **tracer_kw):
         from vesselvtk.scene import SceneTracer
 
@@ -592,19 +594,11 @@ class CompositeTracer:
 
     def read(self, names=None) -> dict:
         """The last frame's buffers as numpy arrays; ``position`` in world coordinates
-        (float64), NaN on background (as :meth:`vesselvtk.scene.SceneTracer.read`)."""
-        from vesselvtk.cl import read_buffers
+        (float64), NaN on background (:meth:`vesselvtk.scene.SceneTracer.read`: the same
+        buffers and labels)."""
+        from vesselvtk.scene import SceneTracer
 
-        w, h = self.size
-        want = None if names is None else set(names) | ({"segment"} if "position" in names
-                                                         else set())
-        out = read_buffers(self.runtime.queue, self.buffers, _FIELDS, w * h, want,
-                           [self.last_event])
-        if "position" in out:
-            pos = out["position"].astype(np.float64) + self.sdf.origin
-            pos[out["segment"] == -1] = np.nan
-            out["position"] = pos
-        return out
+        return SceneTracer.read(self, names)  # type: ignore[arg-type]
 
 
 _TRACERS: dict = {}
