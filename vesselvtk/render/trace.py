@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..camera import Camera, as_camera, camera_coefficients, default_camera
+from ..camera import Camera, as_camera, camera_coefficients
 from ..cl import OutputPool
 
 if TYPE_CHECKING:  # annotations only
