@@ -361,7 +361,7 @@ def test_coherence_liver_sample(liver_sdf):
 
 def test_static_camera_converges_then_stops(scenes):
     cam, g, per = scenes["torus"]
-    s = ScreenSpaceParameterization((N, N), per)
+    s = ScreenSpaceParameterization((N, N), per, static_runs=200)
     args = (g["position"], g["normal"], g["mask"], g["guide"])
     s.run(*args, view_projection=cam.view_projection)
     U0, _ = s.uv()
@@ -438,3 +438,18 @@ def test_pattern_gradient_is_sign_aligned():
     want = np.hypot(1 / 16.0, 0.3 / 16.0)
     assert np.allclose(_grad(stored, guide), want, atol=1e-9)
     assert np.abs(_grad(stored) - want).max() > 0.05     # without the guide: broken at folds
+
+
+def test_static_runs_are_capped(scenes):
+    """A still camera refines its frame at most ``static_runs`` times (default 3), then the
+    runs do nothing; a moving camera starts the count again."""
+    cam, g, per = scenes["torus"]
+    s = ScreenSpaceParameterization((N, N), per, converge_tol=0.0)   # never "converged"
+    args = (g["position"], g["normal"], g["mask"], g["guide"])
+    vp = cam.view_projection
+    s.run(*args, view_projection=vp)
+    done = [bool(s.run(*args, view_projection=vp, previous=True, static=True))
+            for _ in range(5)]
+    assert done == [True, True, True, False, False] and not s.converged
+    assert s.run(*args, view_projection=vp, previous=True)           # moving: solves
+    assert s.run(*args, view_projection=vp, previous=True, static=True)

@@ -225,6 +225,10 @@ class ScreenSpaceParameterization:
         pitfall P9); default ``period / 2``.
     converge_tol : float, default: 2e-3
         Static-camera stop criterion (see :meth:`run`).
+    static_runs : int, default: 3
+        At most this many static runs refine a still frame; later ones do nothing (on the
+        sample trees a few pixels at junctions keep moving by up to a phase flip, so the
+        maximum change never falls under ``converge_tol``).
     lift : {"screen", "surface"}, default: "surface"
         How the 2D guide becomes the 3D tangent direction Z
         (:func:`vesselvtk.render.ssp_reference.lift_reference`).
@@ -256,6 +260,7 @@ class ScreenSpaceParameterization:
 
     def __init__(self, size, period=None, *, levels=None, iterations=4, schedule="redblack",
                  background_weight=0.01, eps=None, reproject_tol=None, converge_tol=2e-3,
+                 static_runs=3,
                  lift="surface", coherent_iterations=None, cull_margin=16, cull_levels=None,
                  runtime=None):
         import pyopencl as cl
@@ -274,6 +279,8 @@ class ScreenSpaceParameterization:
         self.schedule = schedule
         self.background_weight = float(background_weight)
         self.converge_tol = float(converge_tol)
+        self.static_runs = int(static_runs)
+        self._static_done = 0
         self._eps_arg, self._tol_arg = eps, reproject_tol
         self.period = None
         if period is not None:
@@ -349,6 +356,7 @@ class ScreenSpaceParameterization:
         """
         self.period = float(check_parameters(period, 0, "redblack", 0.0))
         self.converged = False
+        self._static_done = 0
         self.nu = 2 * np.pi / self.period
         self.eps = (1e-3 * self.period) ** 2 if self._eps_arg is None else float(self._eps_arg)
         self.reproject_tol = (0.5 * self.period if self._tol_arg is None
@@ -504,8 +512,8 @@ class ScreenSpaceParameterization:
         static : bool, default: False
             The camera and scene did not change since the previous frame: optimise from level 0
             (``l_p = 0``) and stop once no phase moves more than ``converge_tol`` (as a unit
-            complex number; 2e-3 is 3e-4 period, invisible) in one run (:attr:`converged`);
-            later static runs then do nothing.
+            complex number; 2e-3 is 3e-4 period, invisible) in one run (:attr:`converged`),
+            or after ``static_runs`` such runs; later static runs then do nothing.
         wait : bool, default: True
             Finish the queue before returning.
 
@@ -530,12 +538,14 @@ class ScreenSpaceParameterization:
             else:
                 prev_vp = np.asarray(previous, float)
         if static and prev_vp is not None:
-            if self.converged:
+            if self.converged or self._static_done >= self.static_runs:
                 self.events = []
                 return []
+            self._static_done += 1
             lp = 0
         else:
             self.converged = False
+            self._static_done = 0
         q = self.queue
         i32 = np.int32
         NU, EPS, MBG = self._scalars()
