@@ -28,7 +28,7 @@ import numpy as np
 from .errors import TreeError
 
 __all__ = ["exact_sdf", "ray_sphere_cone", "sphere_cone_distance", "tree_segments",
-           "union_distance", "label_points"]
+           "union_distance", "label_points", "as_points"]
 
 #: Default number of (point, edge) pairs evaluated at once by :func:`exact_sdf`
 #: (about 20 float64 temporaries each: ~100 MB).
@@ -64,6 +64,24 @@ def tree_segments(tree):
         raise TreeError("parent index out of range", nodes=np.flatnonzero(parents >= n))
     par = parents[ids]
     return points[par], points[ids], radii[par], radii[ids], ids
+
+
+def as_points(points) -> np.ndarray:
+    """``points`` as an (M, 3) float64 array (one point may be given as (3,)); a clear
+    ``ValueError`` for any other shape.
+
+    Examples
+    --------
+    >>> from vesselvtk.geometry import as_points
+    >>> as_points([1, 2, 3]).shape
+    (1, 3)
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim == 1:
+        p = p.reshape(1, 3)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must have shape (M, 3), got {p.shape}")
+    return p
 
 
 def _pair_distance(w, d, s, ra, rb):
@@ -230,11 +248,7 @@ def exact_sdf(tree, points, *, chunk: int = DEFAULT_CHUNK_PAIRS) -> tuple[np.nda
     (array([2.47995, 2.     ]), array([1, 1]))
     """
     a, b, ra, rb, ids = tree_segments(tree)
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim == 1:
-        p = p.reshape(1, 3)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"points must have shape (M, 3), got {p.shape}")
+    p = as_points(points)
     ref = np.minimum(a.min(axis=0), b.min(axis=0))
     a = a - ref
     d = b - ref - a

@@ -63,8 +63,8 @@ import weakref
 import numpy as np
 
 from .cl import DeviceMemoryError, get_runtime, gib, profile_ms
-from .cl.cellgrid import bin_into_cells, maxn_option, row_sizes
-from .geometry import exact_sdf, tree_segments
+from .cl.cellgrid import CELL, bin_into_cells, maxn_option, row_sizes, cell_grid
+from .geometry import as_points, exact_sdf, tree_segments
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -73,7 +73,6 @@ if TYPE_CHECKING:  # annotations only
 
 __all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
 
-CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
 _CLOSEST_KEEP = 1 << 21  # closest_segment keeps its device buffers for calls up to this size
 
 
@@ -332,22 +331,12 @@ class SkeletonSDF:
                         n[0] = n16
             centre = 0.5 * (lo + hi)
             origin = centre - 0.5 * (n - 1) * h
-        if np.any(n < 1) or np.any(h <= 0):
-            raise ValueError(f"invalid grid: dims {tuple(n)}, spacing {tuple(h)}")
-        self.origin = np.asarray(origin, np.float64)
-        self.spacing = np.asarray(h, np.float64)
-        self.dims = tuple(int(v) for v in n)
-        self.cell_dims = tuple(int(-(-v // CELL)) for v in self.dims)
-
-        diag = float(np.sqrt(np.sum(self.spacing ** 2)))
-        self.voxel_diagonal = diag
-        self.band = 2.0 * diag
+        (self.origin, self.spacing, self.dims, self.cell_dims, self.voxel_diagonal, self.band,
+         self.box_half_diagonal, lo_box, hi_box) = cell_grid(origin, h, n)
+        diag = self.voxel_diagonal
         # small relative margins for float32 rounding in the kernels' tests
         self.list_threshold = (1.5 * diag + self.band) * (1 + 1e-5) + 1e-4 * diag
-        self.box_half_diagonal = 2.0 * diag * (1 + 1e-5) + 1e-4 * diag
         # does the surface reach outside the cell boxes?
-        lo_box = -0.5 * self.spacing
-        hi_box = (np.asarray(self.cell_dims) * CELL - 0.5) * self.spacing
         slo = np.minimum((a - ra[:, None]).min(0), (b - rb[:, None]).min(0)) - self.origin
         shi = np.maximum((a + ra[:, None]).max(0), (b + rb[:, None]).max(0)) - self.origin
         self._outside = bool(np.any(slo < lo_box) or np.any(shi > hi_box))
@@ -633,11 +622,7 @@ class SkeletonSDF:
         segment : (M,) int64 ndarray, only with ``return_segment=True``
         """
         import pyopencl as cl
-        p = np.asarray(points, np.float64)
-        if p.ndim == 1:
-            p = p.reshape(1, 3)
-        if p.ndim != 2 or p.shape[1] != 3:
-            raise ValueError(f"points must have shape (M, 3), got {p.shape}")
+        p = as_points(points)
         m = len(p)
         dist = np.empty(m, np.float64)
         seg = np.empty(m, np.int64)
@@ -753,11 +738,7 @@ class SkeletonSDF:
         """
         import threading
 
-        p = np.asarray(points, np.float64)
-        if p.ndim == 1:
-            p = p.reshape(1, 3)
-        if p.ndim != 2 or p.shape[1] != 3:
-            raise ValueError(f"points must have shape (M, 3), got {p.shape}")
+        p = as_points(points)
         m = len(p)
         if m == 0:
             return np.zeros(0, np.int64), np.zeros(0)
@@ -783,7 +764,6 @@ class SkeletonSDF:
         if st is not None:
             return st
         import pyopencl as cl
-        import pyopencl.array as cla
 
         rt = self.runtime
         ctx, q = rt.context, rt.queue
@@ -828,7 +808,6 @@ class SkeletonSDF:
         segs, sph_buf, clus_buf, index_buf = buf(rec), buf(sph), buf(clus), buf(index)
         ncx, ncy, ncz = self.cell_dims
         ncells = ncx * ncy * ncz
-        h32 = [np.float32(v) for v in self.spacing]
         rp = 2.0 * diag * (1 + 1e-5)                 # the cell box's half diagonal
         pad = np.float32(2.0 * rp + 4.0 * eps)
         common = (segs, sph_buf, clus_buf, np.int32(len(starts)), np.int32(n))

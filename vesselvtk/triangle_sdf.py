@@ -45,12 +45,11 @@ from __future__ import annotations
 import numpy as np
 
 from .cl import DeviceMemoryError, available_memory
-from .cl.cellgrid import bin_into_cells, maxn_option, row_sizes
+from .cl.cellgrid import CELL, bin_into_cells, maxn_option, row_sizes, cell_grid
 
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
            "mesh_triangles", "winding_number"]
 
-CELL = 4  # voxels per cell edge, as in the vessel SDF
 _CHUNK_PAIRS = 1 << 15
 
 
@@ -446,21 +445,12 @@ class MeshSDF:
                 h = np.full(3, hh)
                 n = np.minimum(np.ceil(ext / h - 1e-9).astype(np.int64) + 1 + 2 * extra, res)
             origin = 0.5 * (lo + hi) - 0.5 * (n - 1) * h
-        if np.any(n < 1) or np.any(h <= 0):
-            raise ValueError(f"invalid grid: dims {tuple(n)}, spacing {tuple(h)}")
-        self.origin = np.asarray(origin, np.float64)
-        self.spacing = np.asarray(h, np.float64)
-        self.dims = tuple(int(x) for x in n)
-        self.cell_dims = tuple(int(-(-x // CELL)) for x in self.dims)
-        diag = float(np.sqrt(np.sum(self.spacing ** 2)))
-        self.voxel_diagonal = diag
-        self.band = 2.0 * diag
+        (self.origin, self.spacing, self.dims, self.cell_dims, self.voxel_diagonal, self.band,
+         self.box_half_diagonal, lo_box, hi_box) = cell_grid(origin, h, n)
+        diag = self.voxel_diagonal
         T = max(1.5 * diag + self.band, 4.01 * float(self.spacing.max()))
         self.list_threshold = T * (1 + 1e-5) + 1e-4 * diag
-        self.box_half_diagonal = 2.0 * diag * (1 + 1e-5) + 1e-4 * diag
         self.sign_margin = 1e-3 * diag
-        lo_box = -0.5 * self.spacing
-        hi_box = (np.asarray(self.cell_dims) * CELL - 0.5) * self.spacing
         loc = v - self.origin
         self._outside = bool(np.any(loc.min(0) < lo_box) or np.any(loc.max(0) > hi_box))
 

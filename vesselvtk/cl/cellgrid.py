@@ -15,9 +15,54 @@ Examples
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
+
 import numpy as np
 
-__all__ = ["maxn_option", "row_sizes", "CellLists", "bin_into_cells"]
+__all__ = ["CELL", "CellGrid", "cell_grid", "maxn_option", "row_sizes", "CellLists", "bin_into_cells"]
+
+CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
+
+
+class CellGrid(NamedTuple):
+    """A checked grid of an SDF (see :func:`cell_grid`)."""
+
+    origin: np.ndarray
+    spacing: np.ndarray
+    dims: tuple
+    cell_dims: tuple
+    voxel_diagonal: float
+    band: float
+    box_half_diagonal: float
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+
+
+def cell_grid(origin, spacing, dims) -> CellGrid:
+    """Check a grid and derive what the vessel and mesh SDFs keep of it: ``origin``,
+    ``spacing`` (float64), ``dims``, ``cell_dims`` (cells of ``CELL^3`` voxels),
+    ``voxel_diagonal``, ``band`` (two voxel diagonals), ``box_half_diagonal`` (with small
+    margins for float32 rounding in the kernels), and the lower and upper corner of the
+    cells' boxes in grid-local coordinates (a surface beyond them needs the kernels'
+    boundary bound), in that order.
+
+    Examples
+    --------
+    >>> from vesselvtk.cl.cellgrid import cell_grid
+    >>> g = cell_grid((0, 0, 0), (1.0, 1.0, 1.0), (10, 9, 8))
+    >>> g.cell_dims, round(g.band, 4)
+    ((3, 3, 2), 3.4641)
+    """
+    n = np.asarray(dims, np.int64)
+    h = np.asarray(spacing, np.float64)
+    if np.any(n < 1) or np.any(h <= 0):
+        raise ValueError(f"invalid grid: dims {tuple(n)}, spacing {tuple(h)}")
+    d = tuple(int(v) for v in n)
+    cd = tuple(int(-(-v // CELL)) for v in d)
+    diag = float(np.sqrt(np.sum(h ** 2)))
+    return CellGrid(np.asarray(origin, np.float64), h, d, cd, diag, 2.0 * diag,
+                    2.0 * diag * (1 + 1e-5) + 1e-4 * diag, -0.5 * h,
+                    (np.asarray(cd) * CELL - 0.5) * h)
 
 
 def maxn_option(cell_dims) -> str:
