@@ -19,7 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["CELL", "CellGrid", "cell_grid", "maxn_option", "row_sizes", "CellLists", "bin_into_cells"]
+__all__ = ["CELL", "CellGrid", "cell_grid", "maxn_option", "row_sizes", "CellLists",
+           "bin_into_cells"]
 
 CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
 

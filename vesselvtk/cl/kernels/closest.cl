@@ -56,25 +56,26 @@ typedef int vv_id_t;
 #define ALL16(M, OUT) do { const int8 a8_ = (M).lo & (M).hi; const int4 a4_ = a8_.lo & a8_.hi; \
     const int2 a2_ = a4_.lo & a4_.hi; OUT = a2_.x & a2_.y; } while (0)
 
+/* OUT = some lane of (PX, PY, PZ) lies within REACH (>= 0) of the sphere SPH (centre xyz,
+ * radius w) */
+#define SPHERE_NEAR(SPH, PX, PY, PZ, REACH, OUT) do {                                   \
+    const float4 s_ = (SPH);                                                            \
+    const float16 sx_ = (PX) - s_.x, sy_ = (PY) - s_.y, sz_ = (PZ) - s_.z;              \
+    const float16 sr_ = (REACH) + s_.w;                                                 \
+    const int16 sn_ = (sr_ >= 0.0f) & (sx_ * sx_ + sy_ * sy_ + sz_ * sz_ <= sr_ * sr_); \
+    ANY16(sn_, OUT); } while (0)
+
 /* For the float16 points (PX, PY, PZ) with per-lane reach REACH (float16, may shrink in
  * BODY; a negative reach visits nothing for that lane): every segment j (cluster order,
  * record S) whose bounding sphere comes within REACH of some lane, with D its exact distance
  * at the 16 lanes. */
 #define VISIT_NEAR(PX, PY, PZ, REACH, J, S, D, BODY) do {                               \
     for (int c_ = 0; c_ < nclusters; ++c_) {                                            \
-        const float4 M_ = clusters[c_];                                                 \
-        const float16 cx_ = (PX) - M_.x, cy_ = (PY) - M_.y, cz_ = (PZ) - M_.z;          \
-        const float16 cr_ = (REACH) + M_.w;                                             \
-        const int16 cn_ = (cr_ >= 0.0f) & (cx_ * cx_ + cy_ * cy_ + cz_ * cz_ <= cr_ * cr_); \
-        int ca_; ANY16(cn_, ca_);                                                       \
+        int ca_; SPHERE_NEAR(clusters[c_], PX, PY, PZ, REACH, ca_);                    \
         if (!ca_) continue;                                                             \
         const int k1_ = (c_ + 1) * 16 < nseg ? (c_ + 1) * 16 : nseg;                    \
         for (int J = c_ * 16; J < k1_; ++J) {                                           \
-            const float4 m_ = spheres[J];                                               \
-            const float16 dx_ = (PX) - m_.x, dy_ = (PY) - m_.y, dz_ = (PZ) - m_.z;      \
-            const float16 r_ = (REACH) + m_.w;                                          \
-            const int16 n_ = (r_ >= 0.0f) & (dx_ * dx_ + dy_ * dy_ + dz_ * dz_ <= r_ * r_); \
-            int a_; ANY16(n_, a_);                                                      \
+            int a_; SPHERE_NEAR(spheres[J], PX, PY, PZ, REACH, a_);                   \
             if (!a_) continue;                                                          \
             const float16 S = segs[J];                                                  \
             float16 D;                                                                  \
