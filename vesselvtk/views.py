@@ -650,10 +650,11 @@ class LinkedViews:
             rgb = col[box][..., :3]
             rgb[sb] = np.clip(0.45 * rgb[sb] + 0.55 * (0.5 * hi + 127.5), 0, 255)
             ring = _dilate(sb, 2) & ~sb
-            near = _min_filter(depth[box].astype(np.float64), sb, 2)
+            db64 = depth[box].astype(np.float64)
+            near = _min_filter(db64, sb, 2)
             rgb[ring] = hi
             show0 = packed[box][..., 3] > 0
-            d0 = np.where(show0, np.minimum(depth[box].astype(np.float64), 1.0 - 1e-7), 1.0)
+            d0 = np.where(show0, np.minimum(db64, 1.0 - 1e-7), 1.0)
             db = np.where(ring, np.minimum(near, d0) - 1e-6, d0)
             packed[box] = _pack_depth(db, show0 | ring)
         self._tex_color_img.point_data["v"] = col.reshape(-1, 4)

@@ -283,8 +283,9 @@ class FramePipeline:
                  iterations=4, pattern_where=None, brightness=None, colors=None,
                  silhouette=1.5, line_width=1.0, cross_below=0.5, min_cell=3.0,
                  period_pixels=8.0, period_hysteresis=1.25, coherent_iterations=(1, 2),
-                 cull_margin=16, l_p=None, organ_color=DeviceShade.ORGAN_COLOR, cut_color=DeviceShade.CUT_COLOR,
-                 part_colors=DeviceShade.PART_COLORS, outline=0.15, **trace_kw):
+                 cull_margin=16, l_p=None, organ_color=DeviceShade.ORGAN_COLOR,
+                 cut_color=DeviceShade.CUT_COLOR, part_colors=DeviceShade.PART_COLORS,
+                 outline=0.15, **trace_kw):
         import pyopencl as cl
 
         if l_p is not None:  # the paper's name
@@ -370,6 +371,8 @@ class FramePipeline:
         prg = self.rt.program("frame.cl")
         self._kprep = cl.Kernel(prg, "bg_prep")
         self._kout = cl.Kernel(prg, "frame_out")
+        self._out_pools: dict = {}   # read(): an OutputPool per set of array names
+        self._ktex = None            # composite_textures(): built on first use
         self._kunp = cl.Kernel(prg, "bg_unproject")
         ctx, mf = self.rt.context, cl.mem_flags
         n = w * h
@@ -461,7 +464,6 @@ class FramePipeline:
         """Enqueue one frame on the device (nothing comes back); returns the events by stage."""
         import pyopencl as cl
 
-
         cam = as_camera(camera, self.size)
         w, h = self.size
         q = self.queue
@@ -545,10 +547,9 @@ class FramePipeline:
         # one device pass writes the asked arrays into mapped buffers (frame_out in
         # kernels/frame.cl); a pool per set of names reuses them once the caller dropped
         # the earlier ImageData (no copy, no fresh memory on a CPU device)
-        pools = self.__dict__.setdefault("_out_pools", {})
-        pool = pools.get(names)
+        pool = self._out_pools.get(names)
         if pool is None:
-            pool = pools[names] = OutputPool(
+            pool = self._out_pools[names] = OutputPool(
                 self.rt, [(a, self._OUT[a][0], (n,) + self._OUT[a][1]) for a in names])
         out = pool.acquire()
         tb, b = self.tracer.buffers, self.buffers
@@ -588,7 +589,7 @@ class FramePipeline:
         from vesselvtk.cl import OutputPool
 
         w, h = self.size
-        if getattr(self, "_ktex", None) is None:
+        if self._ktex is None:
             fp64 = "cl_khr_fp64" in self.rt.device.extensions
             prg = self.rt.program("frame.cl", ("-DVV_FP64",) if fp64 else ())
             self._ktex = self.rt.kernel(prg, "composite_textures")

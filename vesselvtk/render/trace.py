@@ -556,7 +556,10 @@ class CompositeTracer:
         self.buffers = self.vessels.buffers
         self.camera_buffer = self.vessels.camera_buffer
         rt = self.runtime
-        self._combine = rt.kernel(rt.program("gbuffer.cl"), "combine_nearer")
+        # the options of Tracer.gbuffer's build of gbuffer.cl: one program for both
+        fp64 = "cl_khr_fp64" in rt.device.extensions
+        self._combine = rt.kernel(rt.program("gbuffer.cl", ["-DVV_FP64"] if fp64 else []),
+                                  "combine_nearer")
         self.camera = None
         self.last_event = None
         self._events: tuple = ()
