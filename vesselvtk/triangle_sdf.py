@@ -100,6 +100,13 @@ def mesh_triangles(mesh, *, what="mesh"):
     >>> v.shape, f.shape
     ((8, 3), (12, 3))
     """
+    v, faces, _ = _checked_triangles(mesh, what)
+    return v, faces
+
+
+def _checked_triangles(mesh, what="mesh"):
+    """:func:`mesh_triangles` and the undirected edge of each half-edge of the returned
+    faces (``inv`` of :func:`_edges`, for :func:`_pseudonormals`)."""
     import pyvista as pv
 
     if not isinstance(mesh, pv.DataSet):
@@ -147,9 +154,10 @@ def mesh_triangles(mesh, *, what="mesh"):
     scale = float(np.ptp(v, axis=0).max()) or 1.0
     if abs(vol) <= 1e-12 * scale ** 3:
         raise MeshError(f"{what} encloses no volume")
-    if vol < 0:
+    if vol < 0:  # flipped: the half-edges ab, bc, ca become ac, cb, ba
         faces = faces[:, [0, 2, 1]]
-    return v, np.ascontiguousarray(faces)
+        inv = inv.reshape(-1, 3)[:, ::-1].ravel()
+    return v, np.ascontiguousarray(faces), inv
 
 
 def _edges(faces, n_vertices):
@@ -161,38 +169,37 @@ def _edges(faces, n_vertices):
     return he, inv, counts
 
 
-def _pseudonormals(v, faces):
+def _pseudonormals(v, faces, inv=None):
     """Per triangle (m, 7, 3) float64: face normal, edge ab, bc, ca pseudonormals (sums of
     the two faces' normals), vertex a, b, c pseudonormals (angle-weighted), and the
-    per-triangle "degenerate" flag (zero area)."""
-    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-    n = np.cross(b - a, c - a)
-    area2 = np.linalg.norm(n, axis=1)
+    per-triangle "degenerate" flag (zero area). ``inv``: the undirected edge of each
+    half-edge (from :func:`_edges`), computed when not given."""
+    P = v[faces]                                          # (m, 3 corners, 3)
+    e1 = np.roll(P, -1, axis=1) - P                       # corner k to corner k + 1
+    e2 = np.roll(P, -2, axis=1) - P                       # corner k to corner k + 2
+    n = np.cross(e1[:, 0], e2[:, 0])
+    area2 = np.sqrt(np.einsum("ij,ij->i", n, n))
     scale = float(np.ptp(v, axis=0).max()) or 1.0
     degenerate = area2 <= 1e-14 * scale * scale
-    n = np.where(degenerate[:, None], 0.0, n / np.where(degenerate, 1.0, area2)[:, None])
-    out = np.zeros((len(faces), 7, 3))
+    n *= (np.where(degenerate, 0.0, 1.0) / np.where(degenerate, 1.0, area2))[:, None]
+    out = np.empty((len(faces), 7, 3))
     out[:, 0] = n
     # edges: the sum of the normals of the two faces sharing it
-    _, inv, _ = _edges(faces, len(v))
-    rep = np.repeat(n, 3, axis=0)
+    if inv is None:
+        _, inv, _ = _edges(faces, len(v))
     ne = int(inv.max()) + 1
-    esum = np.stack([np.bincount(inv, weights=rep[:, k], minlength=ne) for k in range(3)], 1)
-    out[:, 1:4] = esum[inv].reshape(-1, 3, 3)
-    # vertices: angle-weighted sums of the incident face normals
-    corners = (a, b, c)
-    angles = []
+    rep = np.repeat(n, 3, axis=0)
     for k in range(3):
-        p, q, r = corners[k], corners[(k + 1) % 3], corners[(k + 2) % 3]
-        e1, e2 = q - p, r - p
-        l1, l2 = np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1)
-        cosang = np.einsum("ij,ij->i", e1, e2) / np.maximum(l1 * l2, 1e-300)
-        angles.append(np.arccos(np.clip(cosang, -1.0, 1.0)))
-    corner_vertex = faces.T.ravel()                      # corner k of every face, k = 0, 1, 2
-    weighted = np.concatenate([ang[:, None] * n for ang in angles])
-    vsum = np.stack([np.bincount(corner_vertex, weights=weighted[:, k], minlength=len(v))
-                     for k in range(3)], 1)
-    out[:, 4:7] = vsum[faces]
+        out[:, 1:4, k] = np.bincount(inv, weights=rep[:, k], minlength=ne)[inv].reshape(-1, 3)
+    # vertices: angle-weighted sums of the incident face normals (the corner angles)
+    l12 = np.sqrt(np.einsum("ijk,ijk->ij", e1, e1) * np.einsum("ijk,ijk->ij", e2, e2))
+    cosang = np.einsum("ijk,ijk->ij", e1, e2) / np.maximum(l12, 1e-300)
+    ang = np.arccos(np.clip(cosang, -1.0, 1.0))           # (m, 3)
+    corner_vertex = faces.ravel()
+    w = ang.ravel()
+    for k in range(3):
+        vsum = np.bincount(corner_vertex, weights=w * rep[:, k], minlength=len(v))
+        out[:, 4:7, k] = vsum[faces]
     return out, degenerate
 
 
@@ -274,8 +281,8 @@ def mesh_sdf_reference(mesh, points, *, chunk=_CHUNK_PAIRS, return_triangle=Fals
     >>> mesh_sdf_reference(cube, [[0, 0, 0], [3, 0, 0], [2, 2, 1]]).round(6).tolist()
     [-1.0, 2.0, 1.414214]
     """
-    v, faces = mesh_triangles(mesh)
-    pn, degenerate = _pseudonormals(v, faces)
+    v, faces, inv = _checked_triangles(mesh)
+    pn, degenerate = _pseudonormals(v, faces, inv)
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     keep = np.flatnonzero(~degenerate)
     f = faces[keep]
@@ -399,10 +406,10 @@ class MeshSDF:
 
     def __init__(self, mesh, *, like=None, resolution=128, spacing=None, bounds=None,
                  padding=None, device=None):
-        v, faces = mesh_triangles(mesh)
+        v, faces, inv = _checked_triangles(mesh)
         self.n_triangles = len(faces)
         self._grid(v, like, resolution, spacing, bounds, padding)
-        pn, degenerate = _pseudonormals(v, faces)
+        pn, degenerate = _pseudonormals(v, faces, inv)
         self._prepare(v, faces, pn, degenerate)
         self._check_memory()
         from .cl import get_runtime
