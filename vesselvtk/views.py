@@ -46,6 +46,9 @@ PATTERNS = (None, "stipple", "hatch", "grid")
 HIGHLIGHT = (1.0, 0.84, 0.0)
 #: Radius in pixels within which a 2D pick finds a graph line.
 PICK_RADIUS_2D = 3.0
+#: Fraction of the 2D view's height kept below the graph for the scalar bar and its title
+#: (when a scalar colours the views), so that no label is drawn over a vessel.
+BAR_STRIP = 0.18
 
 _LABEL_KEYS = ("name", "label", "names", "labels", "edge:name", "edge:label", "branch_name",
                "Name", "Label")
@@ -731,7 +734,7 @@ class LinkedViews:
         lo = (np.array([-0.5, -0.5]) - T[:2, 2]) / s
         hi = (np.array([bw - 0.5, bh - 0.5]) - T[:2, 2]) / s
         self._bg_lo, self._bg_hi = lo, hi
-        self._px_per_unit = s * w / bw  # window pixels per layout unit at the reset zoom
+        self._px_full = s * w / bw  # window pixels per layout unit, the graph filling the view
         self._bg_nearest = None
         self._bg_surface = self._bg_path = None
         plane = pv.Plane(center=(*(0.5 * (lo + hi)), -0.02), direction=(0, 0, 1),
@@ -743,15 +746,25 @@ class LinkedViews:
         self._replace_2d("background", plane, texture=tex)
         self._reset_camera_2d()
 
+    def _bar_strip(self):
+        if self.color_by == "layout":
+            return 0.0
+        _, h = self._view_size(self._ren2d)  # the title's font has a fixed pixel size
+        return min(max(BAR_STRIP, (self._bar_title.GetPosition()[1] * h + 20.0) / max(h, 1)), 0.4)
+
     def _reset_camera_2d(self):
+        """The whole graph in view, above the scalar bar's strip when the bar is shown."""
         lo, hi = self._bg_lo, self._bg_hi
+        self._strip = m = self._bar_strip()
+        self._px_per_unit = self._px_full * (1.0 - m)  # at the reset zoom
+        half = 0.5 * (hi[1] - lo[1]) / (1.0 - m)
         c = self._ren2d.GetActiveCamera()
-        cx, cy = 0.5 * (lo + hi)
+        cx, cy = 0.5 * (lo[0] + hi[0]), hi[1] - half
         c.SetFocalPoint(cx, cy, 0.0)
         c.SetPosition(cx, cy, 10.0)
         c.SetViewUp(0.0, 1.0, 0.0)
         c.ParallelProjectionOn()
-        c.SetParallelScale(0.5 * (hi[1] - lo[1]))
+        c.SetParallelScale(half)
         c.SetClippingRange(1.0, 20.0)
         self._ren2d.camera_set = True
 
@@ -1074,6 +1087,8 @@ class LinkedViews:
         if self._fp is not None:
             self._fp.set_colors(self._rgb)
             self._state = None  # re-trace
+        if self._bar_strip() != self._strip:  # the scalar bar appears or goes
+            self._reset_camera_2d()
         self._lines_2d()
         self._update_bar()
 
