@@ -13,7 +13,8 @@ checkout ran. "(rgba depth segment)" rows read back only what an interactive vie
 cameras, whose S5 is the "S5 unculled" row, and the active fraction of the spans per level is
 printed. ``--edges`` picks the sample tree's size (1000 or 6000 edges). The roofline table gives, for each S5 kernel of the default
 frame, the bytes it moves and the operations it executes (S5_MODEL, counted from
-kernels/ssp.cl) against the copy bandwidth and the f16 throughput of pocl-facts.md, both
+kernels/ssp.cl), and the same for S3, S4 and the shading as whole stages (STAGE_MODEL; S3 by
+the frame's tile-bin entries), against the copy bandwidth and the f16 throughput of pocl-facts.md, both
 scaled by the reference kernel's achieved rate in the same run.
 
 S5 alone runs on an analytic G-buffer (two crossing cylinders) so it does not depend on the
@@ -102,6 +103,73 @@ S5_MODEL = {
 }
 
 
+# The other stages of the frame, per pixel of the image (bytes of the planes read and
+# written at least once, 4 bytes each; lane flops counted from the kernels as above), with
+# ``f`` the fraction of pixels on a vessel. S3 (Tracer kernel "cast", kernels/trace.cl and
+# trace_grid.cl) is counted per entry of the tiles' segment bins instead: each entry is one
+# 64-byte record and a 4-byte index read, and 16 lanes x (SC_RAY ~160 + SC_DIST ~52 + the
+# bounding-sphere test, the closest-approach point and the selects ~100) flops, plus the
+# G-buffer written (14 floats a pixel), the rays set up (~60 flops a pixel) and the binning
+# (two passes over the segment records, ~30 flops an entry). Tiles whose bin exceeds
+# BIN_MAX are sphere traced and not counted (none on the sample's views).
+STAGE_MODEL = {
+    # bg_prep 5 planes; pull16/push16 on (g, w) over the pyramid (x 4/3): pull reads 2
+    # and writes 2/4, push reads 2 fine + 2/4 coarse and writes 2; bg_unproject reads
+    # depth and segment, copies traced position/normal on hits (f), writes 6 planes.
+    # Flops: 5 unprojections (~57 each) + gradient, cross, normalise (~65) a pixel.
+    "S4 background": (lambda f: 4 * (5 + (2.5 + 4.5) * 4 / 3 + 2 + 6 * f + 6),
+                      lambda f: 3 + 35 + 350),
+    # gp_init_pull: depth (4 rows for 2), positions, normals + the contour's t01 (f),
+    # 7 planes at 1/4; the 7-plane pyramid above level 1 (~19 B); gp_push_eigen:
+    # positions, t01 (f), 7 coarse planes (cached), the field (2). Flops: Sobel ~20,
+    # tensor ~40 on contours, push 4 neighbours x ~22, blend ~10, eigen ~40, pyramid ~37.
+    "S4 guiding": (lambda f: 4 * (1 + 3 + 7 / 4 + 3 + 2) + 19 + 4 * (3 + 2 + 2) * f,
+                   lambda f: 20 + 20 + 88 + 10 + 40 + 37 + 40 * f),
+    # shade: segment, dmin, dmin_t on every pixel, normal, t, cmin, ctmin, UV, guide on
+    # vessels, rgba written; flops: the ray (~20), lighting + contours (~60) and the
+    # pattern (~120: four gradients, two square roots, the smooth steps) on vessels.
+    "shade+pattern": (lambda f: 4 * (3 + 1) + 4 * (3 + 3 + 2 + 2) * f,
+                      lambda f: 20 + 180 * f),
+}
+# Why a kernel (or stage) stays below 20 % of its roofline; printed under the table for each
+# row below 20 % in the run.
+BELOW_ROOFLINE = {
+    "S3 trace (stage)": "the 16 lanes of a tile walk its bin one segment at a time (~10 a "
+                        "tile): a gather by index, then SC_RAY's chain of 3 square roots and 2 "
+                        "divisions and two ANY16 reductions with branches, latency-bound; the "
+                        "binning's blocking read of the bin total is a host round trip",
+    "S4 guiding (stage)": "seven launches down the pyramid to 1 px (launch-bound below 64^2) "
+                          "and gp_push_eigen's per-lane gathers of 4 coarse neighbours x 7 "
+                          "planes with a division each",
+    "shade+pattern (stage)": "a scalar kernel (a pixel a work-item; its data-dependent branches "
+                             "keep PoCL from vectorising): on a whole-tree view most pixels "
+                             "are background, three loads and a store each",
+    "push": "each work-item gathers 4 coarse pixels x 14 planes through lane shuffles: bound "
+            "by shuffles, not by bytes or flops",
+    "reproject": "lanes whose previous pixels are not one or two contiguous runs fall back to "
+                 "16 scalar loads a plane: latency-bound gathers",
+    "pull_phase": "4 children x 15 planes through even/odd lane shuffles",
+    "pull_geom": "4 children x 10 planes through even/odd lane shuffles (as pull_phase)",
+    "read-back all arrays": "not a kernel: 13.6 MB copied out of mapped buffers by the host",
+    "init_top": "the 1-pixel top level: one launch and no work",
+    "read-back rgba depth segment": "not a kernel: three small copies out of mapped buffers, "
+                                    "call overhead against 3 MB",
+}
+S3_ENTRY_BYTES, S3_ENTRY_FLOPS = 68 + 2 * 4, 16 * 310 + 30
+S3_PIXEL_BYTES, S3_PIXEL_FLOPS = 4 * 14, 60
+
+
+def stage_roofline(stage, ms, n_pixels, hit_fraction, bin_entries=0, n_segments=0):
+    """(bytes, flops) of one frame stage by STAGE_MODEL (S3: by its bin entries)."""
+    if stage == "S3 trace":
+        nb = S3_PIXEL_BYTES * n_pixels + S3_ENTRY_BYTES * bin_entries + 2 * 64 * n_segments
+        fl = S3_PIXEL_FLOPS * n_pixels + S3_ENTRY_FLOPS * bin_entries
+    else:
+        b, f = STAGE_MODEL[stage]
+        nb, fl = b(hit_fraction) * n_pixels, f(hit_fraction) * n_pixels
+    return {"ms": ms, "bytes": nb, "flops": fl, "fraction": roofline(ms, nb, fl)}
+
+
 def s5_launch_pixels(ssp, lp, coherent_iterations, active=None):
     """Pixels (padded rows) each S5 kernel touches in one coherent frame, summed over levels;
     ``active`` (the fraction of spans solved per level) scales the culled kernels' pixels."""
@@ -155,14 +223,17 @@ def bench_pipeline(size, frames, n_edges=1000, unculled_twin=False, **fp_kw):
     if unculled_twin:
         twin = FramePipeline(sdf, size=(size, size), **fp_kw)
         twin.ssp.set_cull(None)
-    times, refs, s5k, s5u, s5u_k, active = [], [], [], [], [], []
+    times, refs, s5k, s5u, s5u_k, active, entries, hits = [], [], [], [], [], [], [], []
     for f in range(frames + 1):
         refs.append(reference_ms())
         cam = orbit_camera(sdf, (size, size), azimuth=f * 1.0)
         fp.render(cam)
         t0 = time.perf_counter()
-        fp.read(FramePipeline.VIEW_ARRAYS)
+        img = fp.read(FramePipeline.VIEW_ARRAYS)
         view_rb = (time.perf_counter() - t0) * 1e3
+        hits.append(float(np.mean(np.asarray(img.point_data["segment"]) >= 0)))
+        total = getattr(fp.tracer, "_total", None)  # kernel "cast": this frame's bin entries
+        entries.append(int(total[0]) if total is not None else 0)
         if twin is not None:
             twin.render(cam)
         if f > 0:
@@ -190,12 +261,18 @@ def bench_pipeline(size, frames, n_edges=1000, unculled_twin=False, **fp_kw):
     out["period_px"] = fp.period / cam.focal_footprint()
     pix = s5_launch_pixels(fp.ssp, lp, fp.ssp.coherent_iterations, out["active"])
     roof = {}
+    n = size * size
+    for stage in ("S3 trace", "S4 background", "S4 guiding", "shade+pattern"):
+        roof[stage + " (stage)"] = stage_roofline(
+            stage, out[stage], n, float(np.median(hits)), int(np.median(entries)),
+            fp.sdf.n_segments)
+    out["hit_fraction"] = float(np.median(hits))
+    out["bin_entries"] = int(np.median(entries))
     for name in s5k[0]:
         ms = float(np.median([k.get(name, 0.0) for k in s5k]))
         nb, fl = S5_MODEL[name]
         roof[name] = {"ms": ms, "bytes": nb * pix[name], "flops": fl * pix[name],
                       "fraction": roofline(ms, nb * pix[name], fl * pix[name])}
-    n = size * size
     rb = {"all arrays": (out["read-back"], n * (4 + 12 + 12 + 4 + 8 + 8 + 4)),
           "rgba depth segment": (out["read-back (rgba depth segment)"], n * 12)}
     for k, (ms, nb) in rb.items():
@@ -260,7 +337,7 @@ def main(argv=None):
                      "S4 guiding": "S4 guiding", "S5": "S5 kernels",
                      "shade+pattern": "shade+pattern", "frame": "frame"}
         skip = ("ref_ms", "roofline", "lp", "period_px", "active", "cull_margin",
-                "s5_unculled_by_kernel")
+                "s5_unculled_by_kernel", "hit_fraction", "bin_entries")
         for pipe, label in (("pipeline lp3", "lp=3"), ("pipeline", "default")):
             for k in res[a.sizes[0]][pipe]:
                 if k in skip:
@@ -307,7 +384,7 @@ def main(argv=None):
             print(f"\nS5 per kernel, {s}^2 default frame (ms; reference kernel "
                   f"{p['ref_ms']:.3f} ms): {'culled':>8s} {'unculled':>9s}")
             for name in list(p["roofline"]) + [n for n in uk if n not in p["roofline"]]:
-                if name.startswith("read-back"):
+                if name.startswith("read-back") or name.endswith("(stage)"):
                     continue
                 c = p["roofline"].get(name, {}).get("ms", 0.0)
                 print(f"  {name:32s} {c:8.2f} {uk.get(name, 0.0):9.2f}")
@@ -316,13 +393,17 @@ def main(argv=None):
             print(f"\nroofline, {s}^2 frame with the defaults (l_p {p['lp']}, period "
                   f"{p['period_px']:.1f} px; reference kernel {p['ref_ms']:.3f} ms = "
                   f"{REF_FLOP / p['ref_ms'] / 1e6:.0f} GFLOP/s now, "
-                  f"{PEAK_FLOPS / 1e9:.0f} unloaded):")
+                  f"{PEAK_FLOPS / 1e9:.0f} unloaded; vessels on {100 * p['hit_fraction']:.0f} % "
+                  f"of the pixels, {p['bin_entries']} S3 bin entries):")
             print(f"  {'kernel':32s} {'ms':>8s} {'MB':>8s} {'MFLOP':>8s} {'B/FLOP':>7s} "
                   f"{'of roofline':>11s}  (nominal rates; lower bounds under load)")
             for name, r in p["roofline"].items():
                 bf = r["bytes"] / r["flops"] if r["flops"] else float("inf")
                 print(f"  {name:32s} {r['ms']:8.2f} {r['bytes'] / 1e6:8.2f} "
                       f"{r['flops'] / 1e6:8.1f} {bf:7.2f} {100 * r['fraction']:10.0f} %")
+            low = [n for n, r in p["roofline"].items() if r["fraction"] < 0.2]
+            for name in low:
+                print(f"  below 20 %, {name}: {BELOW_ROOFLINE.get(name, 'NO REASON WRITTEN')}")
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     res_json = {str(s): v for s, v in res.items()}

@@ -405,6 +405,27 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
     {
         const int tile = gx + ((w + 3) >> 2) * gy;
         if (bin_offsets[tile + 1] == bin_offsets[tile]) {
+#ifndef VV_SCALAR_STORE
+            if ((w & 3) == 0 && j0 + 3 < h) {  /* whole 4 x 4 tile: 16-byte row stores */
+                const float4 one = (float4)(1.0f), big = (float4)(VV_BIG), zero = (float4)(0.0f);
+                for (int r = 0; r < 4; ++r) {
+                    const int p0 = i0 + w * (j0 + r);
+                    *(__global float4*)(o_depth + p0) = one;
+                    *(__global float4*)(o_t + p0) = big;
+                    *(__global int4*)(o_seg + p0) = (int4)(-1);
+                    *(__global float4*)(o_dmin + p0) = big;
+                    *(__global float4*)(o_tmin + p0) = big;
+                    *(__global float4*)(o_cmin + p0) = big;
+                    *(__global float4*)(o_ctmin + p0) = big;
+                    *(__global int4*)(o_steps + p0) = (int4)(0);
+                    for (int q = 0; q < 3; ++q) {
+                        *(__global float4*)(o_pos + 3 * p0 + 4 * q) = zero;
+                        *(__global float4*)(o_nrm + 3 * p0 + 4 * q) = zero;
+                    }
+                }
+                return;
+            }
+#endif
             const int rows = j0 + 4 <= h ? 4 : h - j0, cols = i0 + 4 <= w ? 4 : w - i0;
             for (int r = 0; r < rows; ++r) {
                 for (int c = 0; c < cols; ++c) {
