@@ -54,8 +54,9 @@ def main(argv=None):
                                     "height": args.size + 200})
         page.set_default_timeout(120_000)
         page.goto(url)
-        page.wait_for_function("Number(document.getElementById('view3d').dataset.frames)"
-                               " >= 1 && window.vv.state !== null")
+        page.wait_for_function("document.getElementById('view3d') && "
+                               "Number(document.getElementById('view3d').dataset.frames)"
+                               " >= 1 && window.vv && window.vv.state !== null")
         box = page.locator("#view3d").bounding_box()
         cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
         page.mouse.move(cx, cy)

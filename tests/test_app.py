@@ -4,8 +4,10 @@ The server runs as ``vesselvtk serve`` in a subprocess on 127.0.0.1 and a free p
 views and SDF to keep the run short), the page is opened in headless chromium; the tests
 click a 2D edge at its known position (``/api/edges``), drag the 3D view, move the risk
 threshold, upload a bad and a good file, reload a URL with a state in it, and check that
-two tabs keep their own selection. They skip where chromium, Playwright or aiohttp are
-missing, except with ``CI=true`` (then they fail).
+two tabs keep their own selection. The server is a trame app: the page reaches it through
+trame's client (``window.trame``), the tests through the page and the two plain HTTP
+routes ``/api/edges`` and ``/api/health``. They skip where chromium, Playwright or trame
+are missing, except with ``CI=true`` (then they fail).
 """
 
 from __future__ import annotations
@@ -75,9 +77,10 @@ def test_cli_serve_usage_errors(tmp_path, capsys):
 def server():
     pytest.importorskip("PIL")
     try:
-        import aiohttp  # noqa: F401
+        import trame.app
     except ImportError:
-        _need(False, "aiohttp is not installed (pip install 'vesselvtk[app]')")
+        _need(False, "trame is not installed (pip install 'vesselvtk[app]')")
+    assert trame.app.get_server  # the server is trame's
     from vesselvtk.app.launch import serve_subprocess
 
     try:
@@ -122,10 +125,12 @@ def _frames(page):
 
 
 def _wait_frames(page, n3, n2):
+    # the views exist once trame's client has connected and mounted the page's template
     page.wait_for_function(
+        "document.getElementById('view3d') && document.getElementById('view2d') && "
         f"Number(document.getElementById('view3d').dataset.frames) >= {n3} && "
         f"Number(document.getElementById('view2d').dataset.frames) >= {n2} && "
-        "window.vv.state !== null")
+        "window.vv && window.vv.state !== null")
 
 
 def _png(page, sel):
@@ -143,6 +148,10 @@ def test_click_2d_edge_selects_in_both_views(server, browser):
     try:
         for sel in ("#view3d", "#view2d", "#selection", "#pattern", "#threshold"):
             assert page.locator(sel).count() == 1, sel
+        # a trame page: trame's client is connected and answers the app's triggers
+        assert page.evaluate("document.documentElement.dataset.appName") == "trame"
+        assert page.evaluate("window.trame.trigger('vv_health')"
+                             ".then((h) => h.ok)") is True
         row = _known_edge(server)
         before3d = _png(page, "#view3d")
         f3, f2 = _frames(page)
@@ -251,6 +260,9 @@ def test_good_upload_with_progress(server, browser, tmp_path):
         page.wait_for_function("window.vv.state && window.vv.state.file === 'small.swc'")
         seen = page.evaluate("window.vv.progressSeen")
         assert any("SDF" in t for t in seen), seen
+        # the stages came while the server built the case (trame state pushes)
+        live = page.evaluate("window.vv.progressLive")
+        assert any("SDF" in t for t in live), live
         assert page.locator("#progress-box").is_hidden()
         assert "file=small.swc" in page.url
     finally:

@@ -1,11 +1,12 @@
 """``vesselvtk serve``: the linked 2D/3D views of :class:`~vesselvtk.views.LinkedViews` on a
-web page.
+web page, a trame app.
 
-The server renders off screen (the traced 3D frame, depth-composited with the tumours and
-the access path, and the 2D graph) and streams each view as JPEG frames over one
-WebSocket per browser tab; each tab has its own camera, selection and settings, kept in
-the page's URL. See :mod:`vesselvtk.app.server` for the routes and the protocol,
-:mod:`vesselvtk.app.page` for the element ids, :mod:`vesselvtk.app.state` for the URL.
+The trame server renders off screen (the traced 3D frame, depth-composited with the
+tumours and the access path, and the 2D graph) and answers each tab's trame triggers with
+the JPEG frames of its views; each tab has its own camera, selection and settings (sent
+with every request, kept in the page's URL and in trame client-only state). See
+:mod:`vesselvtk.app.server` for the triggers, :mod:`vesselvtk.app.page` for the trame
+layout and the element ids, :mod:`vesselvtk.app.state` for the URL.
 
 Examples
 --------

@@ -1,187 +1,338 @@
-"""The page of ``vesselvtk serve`` (HTML, CSS and the tab's JavaScript in one string).
+"""The page of ``vesselvtk serve``: a trame layout of ``trame.widgets.html`` elements, its
+CSS (``trame.widgets.client.Style``) and the tab's script (``trame.widgets.client.Script``).
 
 Stable element ids for tests and users' automation: ``#view3d`` and ``#view2d`` (the two
 views, ``<img>`` elements whose ``data-frames`` attribute counts the frames shown),
 ``#selection`` (the side panel text of the selected branch: ``edge <id>  branch <b> ...``),
 ``#pattern``, ``#color``, ``#mode``, ``#threshold`` (a range input), ``#threshold-value``,
 ``#tumours``, ``#path``, ``#reset``, ``#files``, ``#upload`` (a file input),
-``#progress`` (shown while an upload builds), ``#progress-text``, ``#message`` (errors).
-``window.vv`` holds the tab's state and the drag-to-frame latencies (ms).
+``#progress-box`` / ``#progress`` (shown while an upload builds), ``#progress-text``,
+``#message`` (errors).
+
+Per-tab state: trame's shared ``state`` is one per server, so what differs between tabs
+lives in the tab. The keys in :data:`CLIENT_KEYS` are trame *client-only* state
+(``state.client_only``): the server gives their first values, each tab then changes its
+own copy and none is sent back. ``window.vv`` holds the tab's view state (a
+:class:`~vesselvtk.app.state.ViewState` as JSON and its URL query), its id and the
+drag-to-frame latencies (ms); every request to the server carries the tab's URL query
+(see :mod:`vesselvtk.app.server`).
 
 Examples
 --------
->>> from vesselvtk.app.page import PAGE
->>> 'id="view3d"' in PAGE and 'id="selection"' in PAGE
+>>> from vesselvtk.app.page import CLIENT_KEYS, SCRIPT
+>>> "vv_panel" in CLIENT_KEYS and "window.trame" in SCRIPT
 True
 """
 
 from __future__ import annotations
 
-__all__ = ["PAGE"]
+__all__ = ["CLIENT_KEYS", "SCRIPT", "CSS", "build_page"]
 
-PAGE = r"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<title>vesselvtk serve</title>
-<style>
+#: trame state keys each tab keeps for itself (client-only) and their first values.
+CLIENT_KEYS = {
+    "vv_panel": "no selection", "vv_title": "linked 3D + 2D views", "vv_stats": "",
+    "vv_message": "", "vv_progress_on": False, "vv_progress_value": 0.0,
+    "vv_progress_text": "",
+    "vv_file": "sample", "vv_files": ["sample"], "vv_pattern": "stipple",
+    "vv_patterns": ["none", "stipple", "hatch", "grid"], "vv_color": "layout",
+    "vv_colors": ["layout"], "vv_mode": "radial", "vv_threshold": 15.0, "vv_thr_lo": 0.0,
+    "vv_thr_hi": 60.0, "vv_risk": "surface", "vv_tumours": True, "vv_path": True,
+    "vv_has_tumours": False, "vv_has_path": False,
+}
+
+CSS = """
  body { font: 14px/1.35 system-ui, sans-serif; margin: 0; background: #f4f4f2; color: #222; }
- header { padding: 6px 12px; background: #2b3a4a; color: #fff; font-weight: 600; }
- header span { font-weight: 400; opacity: .8; margin-left: 1em; }
- main { display: flex; gap: 8px; padding: 8px; align-items: flex-start; }
- .view { width: __SIZE__px; height: __SIZE__px; background: #fff; border: 1px solid #bbb;
-         user-select: none; -webkit-user-drag: none; display: block; }
+ .vv-header { padding: 6px 12px; background: #2b3a4a; color: #fff; font-weight: 600; }
+ .vv-header span { font-weight: 400; opacity: .8; margin-left: 1em; }
+ .vv-main { display: flex; gap: 8px; padding: 8px; align-items: flex-start; }
+ .vv-view { width: __SIZE__px; height: __SIZE__px; background: #fff; border: 1px solid #bbb;
+            user-select: none; -webkit-user-drag: none; display: block; touch-action: none; }
  #view3d { cursor: grab; } #view3d:active { cursor: grabbing; } #view2d { cursor: crosshair; }
- figure { margin: 0; } figcaption { font-size: 12px; color: #555; padding: 2px 0; }
- aside { width: 300px; background: #fff; border: 1px solid #bbb; padding: 8px 10px; }
- aside label { display: block; margin: 6px 0 2px; font-size: 12px; color: #444; }
- aside select, aside input[type=range] { width: 100%; }
- #selection { white-space: pre-wrap; font: 12px/1.4 ui-monospace, monospace; background: #fffbe8;
-              border: 1px solid #e0d8a8; padding: 6px; min-height: 4.2em; margin: 4px 0 8px; }
+ .vv-main figure { margin: 0; }
+ .vv-main figcaption { font-size: 12px; color: #555; padding: 2px 0; }
+ .vv-aside { width: 300px; background: #fff; border: 1px solid #bbb; padding: 8px 10px; }
+ .vv-aside label { display: block; margin: 6px 0 2px; font-size: 12px; color: #444; }
+ .vv-aside select, .vv-aside input[type=range] { width: 100%; }
+ #selection { white-space: pre-wrap; font: 12px/1.4 ui-monospace, monospace;
+              background: #fffbe8; border: 1px solid #e0d8a8; padding: 6px; min-height: 4.2em;
+              margin: 4px 0 8px; }
  #message { color: #a00; background: #fdecec; border: 1px solid #e4aaaa; padding: 6px;
-            margin-top: 8px; display: none; white-space: pre-wrap; }
- #progress-box { display: none; margin-top: 6px; } #progress { width: 100%; }
- .row { display: flex; gap: 10px; } .row label { display: inline; }
+            margin-top: 8px; white-space: pre-wrap; }
+ #progress-box { margin-top: 6px; } #progress { width: 100%; }
+ .vv-row { display: flex; gap: 10px; } .vv-row label { display: inline; }
  #stats { font-size: 11px; color: #777; margin-top: 8px; }
-</style></head>
-<body>
-<header>vesselvtk serve<span id="title">linked 3D + 2D views</span></header>
-<main>
- <figure><img id="view3d" class="view" alt="3D view" draggable="false" data-frames="0">
-  <figcaption>3D: drag to rotate, wheel to zoom, click a vessel to select its branch</figcaption></figure>
- <figure><img id="view2d" class="view" alt="2D graph" draggable="false" data-frames="0">
-  <figcaption>2D graph: click a line to select its branch</figcaption></figure>
- <aside>
-  <div><b>Selection</b></div>
-  <div id="selection">no selection</div>
-  <label for="pattern">Pattern</label>
-  <select id="pattern"></select>
-  <label for="color">Colour by</label>
-  <select id="color"></select>
-  <label for="mode">Layout</label>
-  <select id="mode"><option value="radial">radial</option><option value="linear">linear</option></select>
-  <label for="threshold">Risk threshold: <span id="risk-name">surface</span> &lt;
-   <span id="threshold-value"></span></label>
-  <input id="threshold" type="range" min="0" max="60" step="0.5" value="15">
-  <div class="row" style="margin-top:6px">
-   <span><input id="tumours" type="checkbox" checked> <label for="tumours">tumours</label></span>
-   <span><input id="path" type="checkbox" checked> <label for="path">access path</label></span>
-  </div>
-  <div style="margin-top:8px"><button id="reset">reset camera</button></div>
-  <label for="files">Case</label>
-  <select id="files"></select>
-  <label for="upload">Open a tree file (.swc .vtp .vtk .tre .json)</label>
-  <input id="upload" type="file" accept=".swc,.vtp,.vtk,.tre,.json">
-  <div id="progress-box"><progress id="progress"></progress><div id="progress-text"></div></div>
-  <div id="message" role="alert"></div>
-  <div id="stats"></div>
- </aside>
-</main>
-<script>
+"""
+
+#: The tab's script: events -> ``trame.trigger("vv_frame", ...)`` (one request in flight
+#: per tab, later events merged into the next), answers -> client-only state and URL.
+SCRIPT = r"""
+(function () {
 "use strict";
-const $ = (id) => document.getElementById(id);
-const v3 = $("view3d"), v2 = $("view2d");
-const vv = window.vv = {tab: null, state: null, query: "", latencies: [], seq: 0,
-                        sent: new Map(), connected: false, errors: [], progressSeen: []};
-const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
-ws.binaryType = "arraybuffer";
-function send(msg) { vv.seq += 1; msg.seq = vv.seq; if (ws.readyState === 1) ws.send(JSON.stringify(msg)); return vv.seq; }
-ws.onopen = () => { vv.connected = true; send({type: "hello", query: location.search}); };
-ws.onclose = () => { vv.connected = false; showMessage("connection to the server closed"); };
-function showMessage(text) { const m = $("message"); m.textContent = text; m.style.display = text ? "block" : "none"; if (text) vv.errors.push(text); }
-function showProgress(value, text) {
-  const box = $("progress-box"), bar = $("progress");
-  if (text) vv.progressSeen.push(text);
-  if (value === null || value === undefined) { box.style.display = "none"; return; }
-  box.style.display = "block";
-  if (value < 0) bar.removeAttribute("value"); else { bar.max = 1; bar.value = value; }
-  $("progress-text").textContent = text || "";
-}
-function fillSelect(sel, names, value) {
-  const cur = Array.from(sel.options).map((o) => o.value).join("|");
-  if (cur !== names.join("|")) { sel.innerHTML = ""; for (const n of names) { const o = document.createElement("option"); o.value = n; o.textContent = n; sel.appendChild(o); } }
-  sel.value = value;
-}
-ws.onmessage = (ev) => {
-  if (typeof ev.data !== "string") {
-    const dv = new DataView(ev.data), view = dv.getUint8(0), seq = dv.getUint32(1, true);
-    const img = view === 0 ? v3 : v2;
-    const url = URL.createObjectURL(new Blob([new Uint8Array(ev.data, 5)], {type: "image/jpeg"}));
-    const old = img.dataset.url;
-    img.onload = () => {
-      if (old) URL.revokeObjectURL(old);
-      img.dataset.frames = String(Number(img.dataset.frames) + 1);
-      img.dataset.seq = String(seq);
-      if (view === 0) {
-        const now = performance.now();
-        for (const [s, t] of vv.sent) { if (s <= seq) { vv.latencies.push(now - t); vv.sent.delete(s); } }
-      }
-    };
-    img.dataset.url = url; img.src = url;
-    return;
+if (window.vesselvtk) return;
+const vv = window.vv = {
+  tab: Math.random().toString(36).slice(2, 10) + Date.now().toString(36),
+  state: null, query: location.search.replace(/^\?/, ""), latencies: [], seq: 0,
+  sent: new Map(), connected: true, errors: [], progressSeen: [], progressLive: [], timings: {},
+  options: null, lastStateSeq: 0, roundTrips: [], displays: [], answered: 0, shown3d: 0, shown2d: 0, hello: false};
+const pending = {dx: 0, dy: 0, zoom: 1, events: []};
+let busy = false, frameSeq = 0, urls = {"3d": null, "2d": null};
+const T = () => window.trame;
+const shown = {};
+function put(values) {  // only what changed: each change re-renders the template
+  const changed = {};
+  let n = 0;
+  for (const [k, v] of Object.entries(values)) {
+    const j = JSON.stringify(v);
+    if (shown[k] !== j) { shown[k] = j; changed[k] = v; n += 1; }
   }
-  const msg = JSON.parse(ev.data);
-  if (msg.type === "tab") { vv.tab = msg.id; }
-  else if (msg.type === "error") { showMessage(msg.message); }
-  else if (msg.type === "progress") { showProgress(msg.value, msg.text); }
-  else if (msg.type === "state") {
-    const s = msg.state, o = msg.options;
-    vv.state = s; vv.query = msg.query; vv.options = o; vv.timings = msg.timings; vv.lastStateSeq = msg.seq;
-    history.replaceState(null, "", "?" + msg.query);
-    $("selection").textContent = msg.panel;
-    fillSelect($("pattern"), o.patterns, s.pattern);
-    fillSelect($("color"), o.color_by, s.color_by);
-    fillSelect($("files"), o.files, s.file);
-    $("mode").value = s.mode;
-    const t = $("threshold"), [lo, hi] = o.threshold_range;
-    t.min = lo; t.max = hi; t.step = "any"; t.value = s.threshold;
-    $("threshold-value").textContent = Number(s.threshold).toFixed(1);
-    $("risk-name").textContent = o.risk;
-    $("tumours").checked = s.tumours; $("tumours").disabled = !o.tumours;
-    $("path").checked = s.path; $("path").disabled = !o.path;
-    $("title").textContent = s.file + " (" + o.edges + " edges)";
-    const tm = msg.timings || {};
-    $("stats").textContent = "frame " + (tm.render || 0).toFixed(0) + " ms (trace " + (tm.lv_trace || 0).toFixed(0) + " ms), jpeg " + (tm.encode || 0).toFixed(0) + " ms";
+  if (n) T().state.update(changed);
+}
+function showMessage(text) {
+  put({vv_message: text || ""});
+  if (text) vv.errors.push(text);
+}
+function progress(value, text) {
+  if (text && vv.progressSeen[vv.progressSeen.length - 1] !== text) vv.progressSeen.push(text);
+  if (value === null || value === undefined) { put({vv_progress_on: false}); return; }
+  put({vv_progress_on: true, vv_progress_value: Math.max(0, value), vv_progress_text: text || ""});
+}
+function send(ev) {
+  vv.seq += 1;
+  if (ev.type === "drag") { pending.dx += ev.dx; pending.dy += ev.dy; }
+  else if (ev.type === "zoom") { pending.zoom *= ev.factor; }
+  else pending.events.push(ev);
+  pump();
+  return vv.seq;
+}
+function take() {
+  const evs = [];
+  if (pending.dx || pending.dy || pending.zoom !== 1)
+    evs.push({type: "drag", dx: pending.dx, dy: pending.dy, zoom: pending.zoom});
+  evs.push(...pending.events);
+  pending.dx = 0; pending.dy = 0; pending.zoom = 1; pending.events = [];
+  return evs;
+}
+function pump() {
+  if (busy || !T() || !vv.hello) return;
+  const evs = take();
+  if (!evs.length) return;
+  busy = true;
+  const seq = vv.seq, t0 = performance.now();
+  T().trigger("vv_frame", [vv.tab, vv.query, evs, seq])
+    .then((ans) => { vv.roundTrips.push(performance.now() - t0); answer(ans, seq); })
+    .catch((err) => showMessage("request failed: " + (err && err.message || err)))
+    .finally(() => { busy = false; pump(); });
+}
+function toBlobUrl(bytes) {
+  return URL.createObjectURL(new Blob([bytes], {type: "image/jpeg"}));
+}
+function answer(ans, seq) {
+  if (!ans) return;
+  if (ans.error) showMessage(ans.error);
+  if (ans.state) {
+    const s = ans.state, o = ans.options;
+    vv.state = s; vv.query = ans.query; vv.options = o; vv.timings = ans.timings || {};
+    vv.lastStateSeq = seq;
+    history.replaceState(null, "", location.pathname + "?" + ans.query);
+    const tm = vv.timings;
+    put({vv_panel: ans.panel, vv_file: s.file, vv_files: o.files, vv_pattern: s.pattern,
+         vv_patterns: o.patterns, vv_color: s.color_by, vv_colors: o.color_by,
+         vv_mode: s.mode, vv_threshold: s.threshold, vv_thr_lo: o.threshold_range[0],
+         vv_thr_hi: o.threshold_range[1], vv_risk: o.risk, vv_tumours: s.tumours,
+         vv_path: s.path, vv_has_tumours: o.tumours, vv_has_path: o.path,
+         vv_title: s.file + " (" + o.edges + " edges)",
+         vv_stats: "frame " + (tm.render || 0).toFixed(0) + " ms (trace " +
+           (tm.lv_trace || 0).toFixed(0) + " ms), jpeg " + (tm.encode || 0).toFixed(0) + " ms"});
   }
-};
-function imgXY(img, ev) { return [ev.offsetX * img.naturalWidth / img.clientWidth, ev.offsetY * img.naturalHeight / img.clientHeight]; }
+  // the JPEGs go straight to their <img> (no state, no re-render of the template)
+  const frames = ans.frames || {};
+  for (const view of ["3d", "2d"]) {
+    if (!frames[view]) continue;
+    if (view === "3d") { frameSeq = seq; vv.answered = performance.now(); }
+    document.getElementById("view" + view).src = toBlobUrl(frames[view]);
+  }
+}
+function loaded(view, ev) {
+  const img = ev.target, url = img.src;
+  if (urls[view] && urls[view] !== url) URL.revokeObjectURL(urls[view]);
+  urls[view] = url;
+  if (view === "3d") {
+    vv.shown3d += 1;
+    const now = performance.now();
+    for (const [s, t] of vv.sent) { if (s <= frameSeq) { vv.latencies.push(now - t); vv.sent.delete(s); } }
+    img.dataset.seq = String(frameSeq);
+    img.dataset.frames = String(vv.shown3d);
+    vv.displays.push(now - vv.answered);
+  } else {
+    vv.shown2d += 1;
+    img.dataset.frames = String(vv.shown2d);
+  }
+}
+function imgXY(img, ev) {
+  return [ev.offsetX * img.naturalWidth / img.clientWidth,
+          ev.offsetY * img.naturalHeight / img.clientHeight];
+}
 let drag = null;
-v3.addEventListener("pointerdown", (ev) => { drag = {x: ev.clientX, y: ev.clientY, moved: 0}; v3.setPointerCapture(ev.pointerId); ev.preventDefault(); });
-v3.addEventListener("pointermove", (ev) => {
+function down(ev) {
+  drag = {x: ev.clientX, y: ev.clientY, moved: 0};
+  ev.target.setPointerCapture(ev.pointerId); ev.preventDefault();
+}
+function move(ev) {
   if (!drag) return;
   const dx = ev.clientX - drag.x, dy = ev.clientY - drag.y;
   if (!dx && !dy) return;
   drag.x = ev.clientX; drag.y = ev.clientY; drag.moved += Math.abs(dx) + Math.abs(dy);
   const s = send({type: "drag", dx: dx, dy: dy}); vv.sent.set(s, performance.now());
-});
-v3.addEventListener("pointerup", (ev) => {
-  if (drag && drag.moved < 3) { const [x, y] = imgXY(v3, ev); send({type: "click", view: "3d", x: x, y: y}); }
+}
+function up(ev) {
+  if (drag && drag.moved < 3) {
+    const [x, y] = imgXY(ev.target, ev); send({type: "click", view: "3d", x: x, y: y});
+  }
   drag = null;
-});
-v3.addEventListener("wheel", (ev) => { ev.preventDefault(); const s = send({type: "zoom", factor: Math.pow(1.1, -ev.deltaY / 100)}); vv.sent.set(s, performance.now()); }, {passive: false});
-v2.addEventListener("click", (ev) => { const [x, y] = imgXY(v2, ev); send({type: "click", view: "2d", x: x, y: y}); });
-$("pattern").addEventListener("change", (ev) => send({type: "set", key: "pattern", value: ev.target.value}));
-$("color").addEventListener("change", (ev) => send({type: "set", key: "color_by", value: ev.target.value}));
-$("mode").addEventListener("change", (ev) => send({type: "set", key: "mode", value: ev.target.value}));
-$("files").addEventListener("change", (ev) => send({type: "set", key: "file", value: ev.target.value}));
-$("threshold").addEventListener("input", (ev) => { $("threshold-value").textContent = Number(ev.target.value).toFixed(1); });
-$("threshold").addEventListener("change", (ev) => send({type: "set", key: "threshold", value: Number(ev.target.value)}));
-$("tumours").addEventListener("change", (ev) => send({type: "set", key: "tumours", value: ev.target.checked}));
-$("path").addEventListener("change", (ev) => send({type: "set", key: "path", value: ev.target.checked}));
-$("reset").addEventListener("click", () => send({type: "reset"}));
-$("upload").addEventListener("change", (ev) => {
-  const f = ev.target.files[0]; if (!f) return;
-  showMessage(""); showProgress(0, "uploading " + f.name);
-  const form = new FormData(); form.append("file", f, f.name);
-  const xhr = new XMLHttpRequest();
-  xhr.open("POST", "/upload?tab=" + encodeURIComponent(vv.tab || ""));
-  xhr.upload.onprogress = (e) => { if (e.lengthComputable) showProgress(0.05 * e.loaded / e.total, "uploading " + f.name); };
-  xhr.onload = () => {
-    let r = {}; try { r = JSON.parse(xhr.responseText); } catch (e) { r = {ok: false, error: "upload failed (" + xhr.status + ")"}; }
-    if (!r.ok) { showProgress(null); showMessage(r.error); }
-    ev.target.value = "";
-  };
-  xhr.onerror = () => { showProgress(null); showMessage("upload of " + f.name + " failed: no answer from the server"); };
-  xhr.send(form);
-});
-</script>
-</body></html>
+}
+function wheel(ev) {
+  ev.preventDefault();
+  const s = send({type: "zoom", factor: Math.pow(1.1, -ev.deltaY / 100)});
+  vv.sent.set(s, performance.now());
+}
+function click2d(ev) {
+  const [x, y] = imgXY(ev.target, ev); send({type: "click", view: "2d", x: x, y: y});
+}
+function set(key, value) { send({type: "set", key: key, value: value}); }
+function reset() { send({type: "reset"}); }
+async function upload(ev) {
+  const input = ev.target, f = input.files && input.files[0];
+  if (!f) return;
+  showMessage(""); progress(0.02, "uploading " + f.name);
+  uploading = true;
+  try {
+    const r = await T().trigger("vv_upload", [vv.tab, f]);
+    uploading = false;
+    for (const t of (r && r.stages) || []) if (!vv.progressSeen.includes(t)) vv.progressSeen.push(t);
+    progress(null);
+    if (!r || !r.ok) showMessage((r && r.error) || ("upload of " + f.name + " failed"));
+    else set("file", r.file);
+  } catch (err) {
+    uploading = false;
+    progress(null);
+    showMessage("upload of " + f.name + " failed: " + (err && err.message || err));
+  }
+  input.value = "";
+}
+let uploading = false;
+function onProgress(p) {  // the shared state key: every tab hears it, shows only its own
+  // (trame publishes state changes in batches, the last may come after the answer)
+  if (uploading && p && p.tab === vv.tab && p.value !== null && p.value !== undefined) {
+    vv.progressLive.push(p.text);
+    progress(p.value, p.text);
+  }
+}
+function start() {
+  if (!T() || !T().state || !document.getElementById("view3d")) { setTimeout(start, 20); return; }
+  T().state.watch(["vv_progress"], onProgress);
+  vv.hello = true;
+  send({type: "hello"});
+}
+window.vesselvtk = {down, move, up, wheel, click2d, set, reset, upload, loaded};
+start();
+})();
 """
+
+
+def _for(target):
+    return {"for": target}
+
+
+def build_page(server, size=512):
+    """Build the page of ``server`` (a trame server): a ``trame.ui.html.DivLayout`` with the
+    two views, the side panel and the tab's script; returns the layout.
+
+    Examples
+    --------
+    >>> from trame.app import get_server                    # doctest: +SKIP
+    >>> layout = build_page(get_server("demo", client_type="vue3"), 256)  # doctest: +SKIP
+    >>> 'id="view3d"' in layout.html                        # doctest: +SKIP
+    True
+    """
+    from trame.ui.html import DivLayout
+    from trame.widgets import client, html
+
+    state = server.state
+    for key, value in CLIENT_KEYS.items():
+        state.setdefault(key, value)
+    state.client_only(*CLIENT_KEYS)
+    state.setdefault("vv_progress", None)
+    state.trame__title = "vesselvtk serve"
+    js = "window.vesselvtk."
+    with DivLayout(server) as layout:
+        client.Style(CSS.replace("__SIZE__", str(int(size))))
+        html.Div('vesselvtk serve<span id="title">{{ vv_title }}</span>', classes="vv-header")
+        with html.Div(classes="vv-main"):
+            with html.Figure():
+                html.Img(id="view3d", classes="vv-view", alt="3D view", draggable="false",
+                         raw_attrs=['data-frames="0"',
+                                    f'@pointerdown="{js}down($event)"',
+                                    f'@pointermove="{js}move($event)"',
+                                    f'@pointerup="{js}up($event)"',
+                                    f'@wheel="{js}wheel($event)"',
+                                    f'@load="{js}loaded(\'3d\', $event)"'])
+                html.Figcaption("3D: drag to rotate, wheel to zoom, click a vessel to select "
+                                "its branch")
+            with html.Figure():
+                html.Img(id="view2d", classes="vv-view", alt="2D graph", draggable="false",
+                         raw_attrs=['data-frames="0"',
+                                    f'@click="{js}click2d($event)"',
+                                    f'@load="{js}loaded(\'2d\', $event)"'])
+                html.Figcaption("2D graph: click a line to select its branch")
+            with html.Div(classes="vv-aside"):
+                html.Div("<b>Selection</b>")
+                html.Div("{{ vv_panel }}", id="selection")
+                html.Label("Pattern", **_for("pattern"))
+                with html.Select(id="pattern", v_model="vv_pattern",
+                                 change=f"{js}set('pattern', $event.target.value)"):
+                    html.Option("{{ p }}", v_for="p in vv_patterns", key="p", value=("p",))
+                html.Label("Colour by", **_for("color"))
+                with html.Select(id="color", v_model="vv_color",
+                                 change=f"{js}set('color_by', $event.target.value)"):
+                    html.Option("{{ c }}", v_for="c in vv_colors", key="c", value=("c",))
+                html.Label("Layout", **_for("mode"))
+                with html.Select(id="mode", v_model="vv_mode",
+                                 change=f"{js}set('mode', $event.target.value)"):
+                    html.Option("radial", value="radial")
+                    html.Option("linear", value="linear")
+                html.Label('Risk threshold: <span id="risk-name">{{ vv_risk }}</span> &lt; '
+                           '<span id="threshold-value">{{ Number(vv_threshold).toFixed(1) }}'
+                           '</span>', **_for("threshold"))
+                # keyed by the file: a new case re-mounts the slider, so its range is set
+                # before its value
+                html.Input(id="threshold", type="range", step="any", min=("vv_thr_lo",),
+                           max=("vv_thr_hi",), v_model_number="vv_threshold", key=("vv_file",),
+                           change=f"{js}set('threshold', Number($event.target.value))")
+                with html.Div(classes="vv-row", style="margin-top:6px"):
+                    with html.Span():
+                        html.Input(id="tumours", type="checkbox", v_model="vv_tumours",
+                                   disabled=("!vv_has_tumours",),
+                                   change=f"{js}set('tumours', $event.target.checked)")
+                        html.Label("tumours", **_for("tumours"))
+                    with html.Span():
+                        html.Input(id="path", type="checkbox", v_model="vv_path",
+                                   disabled=("!vv_has_path",),
+                                   change=f"{js}set('path', $event.target.checked)")
+                        html.Label("access path", **_for("path"))
+                with html.Div(style="margin-top:8px"):
+                    html.Button("reset camera", id="reset", click=f"{js}reset()")
+                html.Label("Case", **_for("files"))
+                with html.Select(id="files", v_model="vv_file",
+                                 change=f"{js}set('file', $event.target.value)"):
+                    html.Option("{{ f }}", v_for="f in vv_files", key="f", value=("f",))
+                html.Label("Open a tree file (.swc .vtp .vtk .tre .json)", **_for("upload"))
+                html.Input(id="upload", type="file", accept=".swc,.vtp,.vtk,.tre,.json",
+                           change=f"{js}upload($event)")
+                with html.Div(id="progress-box", v_show="vv_progress_on"):
+                    html.Progress(id="progress", max=1, value=("vv_progress_value",))
+                    html.Div("{{ vv_progress_text }}", id="progress-text")
+                html.Div("{{ vv_message }}", id="message", role="alert",
+                         v_show="vv_message")
+                html.Div("{{ vv_stats }}", id="stats")
+        client.Script(SCRIPT)
+    return layout

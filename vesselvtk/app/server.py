@@ -1,24 +1,30 @@
-"""The web server of ``vesselvtk serve``: one page, one WebSocket per browser tab.
+"""The trame app of ``vesselvtk serve``: one trame server, one page, every tab its own view.
 
-Routes:
+The server is trame's (``trame.app.get_server``, client ``vue3``, wslink on aiohttp); the
+page is built from trame widgets (:func:`vesselvtk.app.page.build_page`). The tab talks to
+the server through trame triggers (``window.trame.trigger(name, args)`` in the page, whose
+Promise resolves to the Python function's return value):
 
-* ``GET /``: the page (:data:`vesselvtk.app.page.PAGE`);
-* ``GET /ws``: the tab's WebSocket. The tab sends JSON events (``hello`` with its URL
-  query, ``drag``, ``zoom``, ``click``, ``set``, ``reset``); the server answers with JSON
-  (``state``: the tab's state, its URL query and the side panel text; ``progress``;
-  ``error``) and binary frames (1 byte view: 0 = 3D, 1 = 2D; 4 bytes little-endian
-  sequence number of the last event the frame includes; the JPEG);
-* ``POST /upload?tab=ID``: a tree file (multipart field ``file``); the tab sees the
-  build stages as ``progress`` messages and switches to the new case, or gets an
-  ``error`` naming the file (the server keeps running);
-* ``GET /api/edges?file=KEY&mode=radial&limit=N&view=2d``: image positions where a click
-  picks an edge, in the default view of the case (2D: graph line midpoints; ``view=3d``:
-  vessel pixels of the home camera), for tests and users' automation; ``GET /api/health``.
+* ``vv_frame(tab, query, events, seq)``: the tab's view state as its URL query
+  (:meth:`ViewState.to_query <vesselvtk.app.state.ViewState.to_query>`) and the events since
+  its last request (``hello``, ``drag`` with dx, dy and zoom summed over the drag steps,
+  ``click`` on a view, ``set`` a setting, ``reset``); returns the new state, its URL query,
+  the side panel text, the case's options, the server's timings and the JPEG bytes of the
+  views that changed (``frames: {"3d": bytes, "2d": bytes}``), or ``error``;
+* ``vv_upload(tab, file)``: a tree file from the page's file input (trame sends it as
+  ``{name, size, type, content}``); the build stages go to the shared state key
+  ``vv_progress`` (``{tab, value, text}``: each tab shows only its own), the answer is
+  ``{ok, file, stages}`` or ``{ok: False, error}`` naming the file; the server keeps running;
+* ``vv_edges(query, limit, view)`` and ``vv_health()``: what ``GET /api/edges`` and
+  ``GET /api/health`` answer too (plain HTTP routes added to trame's aiohttp app through
+  ``on_server_bind``, for tests and users' automation without a browser).
 
-Every tab has its own :class:`~vesselvtk.app.state.ViewState` (camera, selection,
-pattern...); tabs on the same file share one :class:`~vesselvtk.app.cases.Case`. All
-VTK / OpenCL work runs on one render thread; events that arrive while a frame is being
-made are merged, so a drag never queues frames for cameras already left behind.
+The server keeps nothing per tab: a tab's camera, selection, pattern... travel with each
+request (and live in its URL and its trame client-only state), so tabs never see each
+other's view. Tabs on the same file share one :class:`~vesselvtk.app.cases.Case`. All VTK /
+OpenCL work runs on one render thread; a tab sends its next request when the last one is
+answered, with the drag steps of the meantime merged, so a drag never queues frames for
+cameras already left behind.
 
 Examples
 --------
@@ -30,41 +36,61 @@ Examples
 from __future__ import annotations
 
 import asyncio
-import json
+import itertools
+import os
 import re
-import struct
 import tempfile
-import uuid
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
 from .cases import TREE_SUFFIXES, CaseError, load_case
-from .page import PAGE
 from .state import PATTERN_NAMES, StateError, ViewState
 
-__all__ = ["VesselApp", "MAX_UPLOAD"]
+__all__ = ["VesselApp", "MAX_UPLOAD", "apply_setting"]
 
 #: Largest accepted upload (bytes).
 MAX_UPLOAD = 256 * 1024 * 1024
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_names = itertools.count(1)
 
 
-class _Tab:
-    def __init__(self, ws, state):
-        self.id = uuid.uuid4().hex[:12]
-        self.ws = ws
-        self.state = state
-        self.seq = 0
-        self.drag = [0.0, 0.0, 1.0]  # pending dx, dy, zoom
-        self.need = {"3d", "2d"}
-        self.click = None
-        self.wake = asyncio.Event()
-        self.busy = False
+def apply_setting(state: ViewState, key: str, value) -> ViewState:
+    """``state`` with one page setting changed (``pattern``, ``color_by``, ``mode``,
+    ``threshold``, ``tumours``, ``path``); raises :class:`StateError` on a bad one.
+
+    Examples
+    --------
+    >>> apply_setting(ViewState(), "pattern", "hatch").pattern
+    'hatch'
+    >>> apply_setting(ViewState(), "mode", "spiral")
+    Traceback (most recent call last):
+    ...
+    vesselvtk.app.state.StateError: mode 'spiral' is not radial or linear
+    """
+    if key == "pattern":
+        if value not in PATTERN_NAMES:
+            raise StateError(f"pattern {value!r} is not one of {', '.join(PATTERN_NAMES)}")
+        return replace(state, pattern=value)
+    if key == "color_by":
+        return replace(state, color_by=str(value))
+    if key == "mode":
+        if value not in ("radial", "linear"):
+            raise StateError(f"mode {value!r} is not radial or linear")
+        return replace(state, mode=value)
+    if key == "threshold":
+        try:
+            return replace(state, threshold=float(value))
+        except (TypeError, ValueError):
+            raise StateError(f"threshold {value!r} is not a number") from None
+    if key in ("tumours", "path"):
+        return replace(state, **{key: bool(value)})
+    raise StateError(f"unknown setting {key!r}")
 
 
 class VesselApp:
-    """The ``vesselvtk serve`` application.
+    """The ``vesselvtk serve`` application: a trame server and the cases it shows.
 
     Parameters
     ----------
@@ -82,6 +108,11 @@ class VesselApp:
         Where uploads are kept (default a temporary folder).
     max_cases : int, default: 3
         Cases kept open (least recently used closed first; the first file stays).
+
+    Attributes
+    ----------
+    server : trame_server.Server
+        The trame server (its ``state``, ``controller`` and ``ui``).
 
     Examples
     --------
@@ -115,10 +146,52 @@ class VesselApp:
             self.files[p.name] = (str(p), tuple(surfaces or ()), path)
             self.files.setdefault("sample", ("sample", (), None))
         self.cases: dict = {}
-        self.tabs: dict = {}
         self.frames = 0
+        self.tabs: set = set()
+        self._loop = None
+        self.server = self._build_server()
 
-    # -- cases (render thread) ---------------------------------------------------------
+    # -- the trame server ----------------------------------------------------------------
+    def _build_server(self):
+        from trame.app import get_server
+
+        from .page import build_page
+
+        server = get_server(f"vesselvtk-serve-{next(_names)}", client_type="vue3",
+                            ws_max_msg_size=MAX_UPLOAD + (1 << 20))
+        build_page(server, self.size)
+        ctrl = server.controller
+        server.trigger("vv_frame")(self._on_frame)
+        server.trigger("vv_upload")(self._on_upload)
+        server.trigger("vv_edges")(self._on_edges)
+        server.trigger("vv_health")(self.health)
+        ctrl.on_server_bind.add(self._bind_routes)
+        return server
+
+    def _bind_routes(self, wslink_server):
+        """Plain HTTP routes beside trame's page and websocket: ``/api/edges`` and
+        ``/api/health`` (JSON, for automation without a browser)."""
+        from aiohttp import web
+
+        async def edges(request):
+            q = request.query
+            try:
+                rows = await self._on_edges(q.get("file", ""), int(q.get("limit", "20")),
+                                            q.get("view", "2d"), q.get("mode", "radial"))
+            except (CaseError, ValueError) as err:
+                return web.json_response({"error": str(err)}, status=400)
+            return web.json_response(rows)
+
+        async def health(request):
+            return web.json_response(self.health())
+
+        wslink_server.app.router.add_get("/api/edges", edges)
+        wslink_server.app.router.add_get("/api/health", health)
+
+    async def _run(self, fn, *args):
+        return await asyncio.get_running_loop().run_in_executor(self._pool, fn, *args)
+
+    # -- cases (render thread) -------------------------------------------------------------
     def _case(self, key, progress=None):
         case = self.cases.pop(key, None)
         if case is None:
@@ -134,16 +207,65 @@ class VesselApp:
             self.cases.pop(old).close()
         return case
 
+    def _fresh(self, key):
+        """The default state of a case (without opening it: its defaults are applied by
+        :meth:`Case.check` on the first frame)."""
+        case = self.cases.get(key)
+        if case is not None:
+            return case.default_state()
+        if key == "sample":
+            return ViewState(file="sample", color_by="surface", threshold=15.0)
+        return ViewState(file=key, color_by="", threshold=None)  # "": the case's own
+
     def _panel(self, case, state):
         if not state.selection:
             return "no selection: click a vessel in either view"
         return "\n\n".join(case.info(e) for e in state.selection)
 
-    def _work(self, tab_state, drag, click, need):
-        """One round on the render thread: a click (pick + select), then the camera, then
-        the frames. Returns (state, {view: jpeg}, panel, options, timings)."""
-        case = self._case(tab_state.file)
-        state = case.check(tab_state)
+    def _events(self, query, events):
+        """A tab's state from its URL query and its events: (state, drag, click, views)."""
+        state, drag, click, need = None, [0.0, 0.0, 1.0], None, set()
+        for ev in events:
+            kind = ev.get("type")
+            if kind == "hello" or state is None:
+                q = str(query or "")
+                st = ViewState.from_query(q, self._fresh(self.default_key))
+                if "file=" in q and st.file in self.files:
+                    st = ViewState.from_query(q, self._fresh(st.file))
+                state = st
+                if kind == "hello":
+                    need |= {"3d", "2d"}
+                    continue
+            if kind == "drag":
+                drag[0] += float(ev.get("dx", 0.0))
+                drag[1] += float(ev.get("dy", 0.0))
+                drag[2] *= min(max(float(ev.get("zoom", 1.0)), 0.2), 5.0)
+                need.add("3d")
+            elif kind == "click":
+                view = "2d" if ev.get("view") == "2d" else "3d"
+                click = (view, float(ev["x"]), float(ev["y"]))
+            elif kind == "reset":
+                state = replace(state, camera=None)
+                drag = [0.0, 0.0, 1.0]
+                need |= {"3d", "2d"}
+            elif kind == "set":
+                key, value = ev.get("key"), ev.get("value")
+                if key == "file":
+                    if value not in self.files:
+                        raise StateError(f"no file {value!r} on this server")
+                    state = self._fresh(str(value))
+                else:
+                    state = apply_setting(state, key, value)
+                need |= {"3d", "2d"}
+            else:
+                raise StateError(f"unknown event {kind!r}")
+        return state, drag, click, need
+
+    def _work(self, state, drag, click, need):
+        """One round on the render thread: the camera, a click (pick + select), then the
+        frames. Returns the answer of ``vv_frame``."""
+        case = self._case(state.file)
+        state = case.check(state)
         if drag != [0.0, 0.0, 1.0]:
             state = replace(state, camera=case.rotate(case.camera_of(state), *drag))
         if click is not None:
@@ -158,260 +280,118 @@ class VesselApp:
                    "threshold_range": list(case.threshold_range), "risk": case.risk,
                    "files": sorted(self.files), "edges": case.n_edges,
                    "tumours": bool(case.lv.tumours), "path": case.lv.path is not None}
-        return state, jpegs, self._panel(case, state), options, dict(case.timings)
+        return {"state": _state_json(state), "query": state.to_query(),
+                "panel": self._panel(case, state), "options": options,
+                "timings": dict(case.timings), "frames": jpegs}
 
-    # -- tabs ----------------------------------------------------------------------------
-    async def _send(self, tab, msg):
-        if not tab.ws.closed:
-            await tab.ws.send_str(json.dumps(msg))
-
-    async def _tab_loop(self, tab):
-        loop = asyncio.get_running_loop()
-        while not tab.ws.closed:
-            await tab.wake.wait()
-            tab.wake.clear()
-            drag, tab.drag = tab.drag, [0.0, 0.0, 1.0]
-            click, tab.click = tab.click, None
-            need, tab.need = tab.need, set()
-            seq = tab.seq
-            try:
-                state, jpegs, panel, options, timings = await loop.run_in_executor(
-                    self._pool, self._work, tab.state, drag, click, need)
-            except (CaseError, StateError) as err:
-                await self._send(tab, {"type": "error", "message": str(err)})
-                if tab.state.file != self.default_key:
-                    tab.state = replace(tab.state, file=self.default_key, camera=None,
-                                        selection=())
-                    tab.need = {"3d", "2d"}
-                    tab.wake.set()
-                continue
-            except Exception as err:  # the server keeps running; the tab hears why
-                await self._send(tab, {"type": "error", "message": f"render failed: {err}"})
-                continue
-            tab.state = state
-            if tab.ws.closed:
-                break
-            for view, data in jpegs.items():
-                head = struct.pack("<BI", 0 if view == "3d" else 1, seq)
-                await tab.ws.send_bytes(head + data)
-            await self._send(tab, {"type": "state", "state": _state_json(state),
-                                   "query": state.to_query(), "panel": panel,
-                                   "options": options, "timings": timings, "seq": seq})
-
-    def _on_event(self, tab, msg):
-        kind = msg.get("type")
-        s = tab.state
-        if "seq" in msg:
-            tab.seq = int(msg["seq"])
-        if kind == "drag":
-            tab.drag[0] += float(msg.get("dx", 0.0))
-            tab.drag[1] += float(msg.get("dy", 0.0))
-            tab.need.add("3d")
-        elif kind == "zoom":
-            tab.drag[2] *= min(max(float(msg.get("factor", 1.0)), 0.2), 5.0)
-            tab.need.add("3d")
-        elif kind == "click":
-            view = "2d" if msg.get("view") == "2d" else "3d"
-            tab.click = (view, float(msg["x"]), float(msg["y"]))
-        elif kind == "reset":
-            tab.state = replace(s, camera=None)
-            tab.drag = [0.0, 0.0, 1.0]
-            tab.need |= {"3d", "2d"}
-        elif kind == "set":
-            key, value = msg.get("key"), msg.get("value")
-            if key == "pattern":
-                if value not in PATTERN_NAMES:
-                    raise StateError(f"pattern {value!r} is not one of "
-                                     f"{', '.join(PATTERN_NAMES)}")
-                tab.state = replace(s, pattern=value)
-            elif key == "color_by":
-                tab.state = replace(s, color_by=str(value))
-            elif key == "mode":
-                if value not in ("radial", "linear"):
-                    raise StateError(f"mode {value!r} is not radial or linear")
-                tab.state = replace(s, mode=value)
-            elif key == "threshold":
-                tab.state = replace(s, threshold=float(value))
-            elif key in ("tumours", "path"):
-                tab.state = replace(s, **{key: bool(value)})
-            elif key == "file":
-                if value not in self.files:
-                    raise StateError(f"no file {value!r} on this server")
-                tab.state = ViewState(file=str(value))
-                tab.state = self._fresh(tab.state.file)
-            else:
-                raise StateError(f"unknown setting {key!r}")
-            tab.need |= {"3d", "2d"}
-        elif kind == "hello":
-            query = str(msg.get("query", ""))
-            try:
-                st = ViewState.from_query(query, self._fresh(self.default_key))
-                if "file=" in query and st.file in self.files:
-                    st = ViewState.from_query(query, self._fresh(st.file))
-            except StateError:
-                tab.state = self._fresh(self.default_key)
-                raise
-            tab.state = st
-            tab.need |= {"3d", "2d"}
-        else:
-            raise StateError(f"unknown event {kind!r}")
-        tab.wake.set()
-
-    def _fresh(self, key):
-        """The default state of a case (without opening it: its defaults are applied by
-        :meth:`Case.check` on the first frame)."""
-        case = self.cases.get(key)
-        if case is not None:
-            return case.default_state()
-        if key == "sample":
-            return ViewState(file="sample", color_by="surface", threshold=15.0)
-        return ViewState(file=key, color_by="", threshold=None)  # "": the case's own
-
-    async def _ws(self, request):
-        from aiohttp import WSMsgType, web
-
-        ws = web.WebSocketResponse(max_msg_size=1 << 20, heartbeat=30.0)
-        await ws.prepare(request)
-        tab = _Tab(ws, self._fresh(self.default_key))
-        self.tabs[tab.id] = tab
-        await ws.send_str(json.dumps({"type": "tab", "id": tab.id}))
-        task = asyncio.create_task(self._tab_loop(tab))
+    # -- triggers --------------------------------------------------------------------------
+    async def _on_frame(self, tab, query, events, seq=0):
+        """``vv_frame``: see the module docstring."""
+        t0 = time.perf_counter()
+        self.tabs.add(str(tab))
+        error = None
         try:
-            async for m in ws:
-                if m.type != WSMsgType.TEXT:
-                    continue
+            state, drag, click, need = self._events(query, list(events or ()))
+            if state is None:  # nothing to do
+                return {"seq": seq}
+            ans = await self._run(self._work, state, drag, click, need)
+        except (CaseError, StateError, ValueError, KeyError, TypeError) as err:
+            error = str(err)
+            ans = None
+        except Exception as err:  # the server keeps running; the tab hears why
+            error = f"render failed: {err}"
+            ans = None
+        if ans is None:  # the tab's view before these events, else the first file's
+            try:
+                state = self._events(query, [{"type": "hello"}])[0]
+                ans = await self._run(self._work, state, [0.0, 0.0, 1.0], None, {"3d", "2d"})
+            except Exception:
                 try:
-                    self._on_event(tab, json.loads(m.data))
-                except (StateError, ValueError, KeyError, TypeError) as err:
-                    await self._send(tab, {"type": "error", "message": str(err)})
-                    tab.need |= {"3d", "2d"}
-                    tab.wake.set()
-        finally:
-            self.tabs.pop(tab.id, None)
-            tab.wake.set()
-            task.cancel()
-        return ws
+                    ans = await self._run(self._work, self._fresh(self.default_key),
+                                          [0.0, 0.0, 1.0], None, {"3d", "2d"})
+                except Exception as err:  # pragma: no cover - the first file renders
+                    return {"seq": seq, "error": f"{error}; and render failed: {err}"}
+        ans["seq"] = seq
+        ans["timings"]["handle"] = 1e3 * (time.perf_counter() - t0)
+        if error:
+            ans["error"] = error
+        return ans
 
-    # -- upload --------------------------------------------------------------------------
-    async def _upload(self, request):
-        from aiohttp import web
+    def _progress(self, tab, stages):
+        loop = self._loop or asyncio.get_event_loop()
+        state = self.server.state
 
-        tab = self.tabs.get(request.query.get("tab", ""))
-        loop = asyncio.get_running_loop()
+        def push(value, text):
+            with state:
+                state.vv_progress = {"tab": tab, "value": value, "text": text,
+                                     "n": len(stages)}
 
-        async def fail(message, status=400):
-            if tab is not None:
-                await self._send(tab, {"type": "error", "message": message})
-                await self._send(tab, {"type": "progress", "value": None, "text": ""})
-            return web.json_response({"ok": False, "error": message}, status=status)
+        def report(fraction, text):
+            stages.append(text)
+            loop.call_soon_threadsafe(push, float(fraction), str(text))
 
-        try:
-            reader = await request.multipart()
-            part = await reader.next()
-        except Exception:
-            return await fail("upload: expected a multipart form with a field 'file'")
-        if part is None or getattr(part, "name", None) != "file" or not part.filename:
-            return await fail("upload: expected a multipart form with a field 'file'")
-        name = _SAFE.sub("_", Path(part.filename).name).strip("._") or "upload"
+        return report
+
+    async def _on_upload(self, tab, file):
+        """``vv_upload``: see the module docstring."""
+        self._loop = asyncio.get_running_loop()
+        if not isinstance(file, dict) or "name" not in file:
+            return {"ok": False, "error": "upload: expected a file"}
+        raw = str(file.get("name") or "upload")
+        if file.get("error"):
+            return {"ok": False, "error": f"{raw}: could not be read ({file['error']})"}
+        name = _SAFE.sub("_", Path(raw).name).strip("._") or "upload"
         if Path(name).suffix.lower() not in TREE_SUFFIXES:
-            return await fail(f"{part.filename}: not a tree file "
-                              f"({' '.join(TREE_SUFFIXES)})")
-        key = name
-        n = 1
+            return {"ok": False, "error": f"{raw}: not a tree file ({' '.join(TREE_SUFFIXES)})"}
+        content = file.get("content") or b""
+        if not isinstance(content, (bytes, bytearray, memoryview)):
+            return {"ok": False, "error": f"{raw}: no file content received"}
+        if len(content) > MAX_UPLOAD:
+            return {"ok": False, "error": f"{raw}: larger than {MAX_UPLOAD >> 20} MiB"}
+        key, n = name, 1
         while key in self.files:
             n += 1
             key = f"{Path(name).stem}-{n}{Path(name).suffix}"
         dest = self.upload_dir / key
-        size = 0
-        with open(dest, "wb") as fh:
-            while True:
-                chunk = await part.read_chunk(1 << 16)
-                if not chunk:
-                    break
-                size += len(chunk)
-                if size > MAX_UPLOAD:
-                    fh.close()
-                    dest.unlink(missing_ok=True)
-                    return await fail(f"{part.filename}: larger than {MAX_UPLOAD >> 20} MiB",
-                                      413)
-                fh.write(chunk)
-
-        def progress(fraction, text):
-            if tab is not None:
-                asyncio.run_coroutine_threadsafe(
-                    self._send(tab, {"type": "progress", "value": fraction, "text": text}),
-                    loop)
-
+        dest.write_bytes(bytes(content))
         self.files[key] = (str(dest), (), None)
-
-        def build():
-            self._case(key, progress=progress)
-
+        stages = [f"uploaded {raw}"]
+        report = self._progress(str(tab), stages)
+        report(0.04, stages[0])
         try:
-            await loop.run_in_executor(self._pool, build)
+            await self._run(self._case, key, report)
         except Exception as err:  # a bad file: the tab hears why, the server goes on
             self.files.pop(key, None)
             dest.unlink(missing_ok=True)
-            msg = str(err) if isinstance(err, CaseError) else f"{part.filename}: {err}"
-            return await fail(msg)
-        if tab is not None:
-            await self._send(tab, {"type": "progress", "value": None, "text": ""})
-            tab.state = self.cases[key].default_state()
-            tab.need |= {"3d", "2d"}
-            tab.wake.set()
-        return web.json_response({"ok": True, "file": key})
+            msg = str(err) if isinstance(err, CaseError) else f"{raw}: {err}"
+            return {"ok": False, "error": msg, "stages": stages}
+        return {"ok": True, "file": key, "stages": stages}
 
-    # -- automation ----------------------------------------------------------------------
-    async def _edges(self, request):
-        from aiohttp import web
-
-        q = request.query
-        key = q.get("file", self.default_key)
-        mode = q.get("mode", "radial")
-        limit = int(q.get("limit", "20"))
-        view = "3d" if q.get("view") == "3d" else "2d"
+    async def _on_edges(self, file="", limit=20, view="2d", mode="radial"):
+        """``vv_edges`` / ``GET /api/edges?file=KEY&mode=radial&limit=N&view=2d``: image
+        positions where a click picks an edge, in the default view of the case (2D: graph
+        line midpoints; ``view=3d``: vessel pixels of the home camera)."""
+        key = file or self.default_key
+        view = "3d" if view == "3d" else "2d"
+        if mode not in ("radial", "linear"):
+            raise ValueError(f"mode {mode!r} is not radial or linear")
 
         def work():
             case = self._case(key)
             state = case.check(replace(case.default_state(), mode=mode))
-            return case.edge_positions(state, limit=limit, view=view)
+            return case.edge_positions(state, limit=int(limit), view=view)
 
-        try:
-            rows = await asyncio.get_running_loop().run_in_executor(self._pool, work)
-        except (CaseError, ValueError) as err:
-            return web.json_response({"error": str(err)}, status=400)
-        return web.json_response({"file": key, "mode": mode, "view": view, "size": self.size,
-                                  "edges": [{"edge": e, "x": x, "y": y} for e, x, y in rows]})
+        rows = await self._run(work)
+        return {"file": key, "mode": mode, "view": view, "size": self.size,
+                "edges": [{"edge": e, "x": x, "y": y} for e, x, y in rows]}
 
-    async def _health(self, request):
-        from aiohttp import web
+    def health(self):
+        """``vv_health`` / ``GET /api/health``: ``{"ok": True, "tabs": ..., "frames": ...,
+        "files": [...]}``."""
+        return {"ok": True, "tabs": len(self.tabs), "frames": self.frames,
+                "files": sorted(self.files)}
 
-        return web.json_response({"ok": True, "tabs": len(self.tabs), "frames": self.frames,
-                                  "files": sorted(self.files)})
-
-    async def _page(self, request):
-        from aiohttp import web
-
-        return web.Response(text=PAGE.replace("__SIZE__", str(self.size)),
-                            content_type="text/html")
-
-    def web_app(self):
-        """The ``aiohttp.web.Application``."""
-        from aiohttp import web
-
-        app = web.Application(client_max_size=MAX_UPLOAD + (1 << 20))
-        app.router.add_get("/", self._page)
-        app.router.add_get("/ws", self._ws)
-        app.router.add_post("/upload", self._upload)
-        app.router.add_get("/api/edges", self._edges)
-        app.router.add_get("/api/health", self._health)
-        app.on_shutdown.append(self._shutdown)
-        return app
-
-    async def _shutdown(self, app):
-        for tab in list(self.tabs.values()):
-            await tab.ws.close()
-
+    # -- life ------------------------------------------------------------------------------
     def warm(self):
         """Open the first case now (before the first tab connects)."""
         self._pool.submit(self._case, self.default_key).result()
@@ -428,23 +408,23 @@ class VesselApp:
             self._tmp.cleanup()
 
     def run(self, host="127.0.0.1", port=8080, *, ready=None):
-        """Serve until interrupted. ``ready(url)`` is called once the port listens."""
-        from aiohttp import web
+        """Serve (trame's ``server.start``) until interrupted. ``ready(url)`` is called
+        once the port listens."""
+        # trame would read its own options from sys.argv (ours): give it only these
+        os.environ["TRAME_ARGS"] = f"--server --host {host} --port {int(port)} --timeout 0"
+        # JPEGs do not deflate: no per-message compression of the frames
+        os.environ.setdefault("WSLINK_WS_COMPRESS", "0")
+        server = self.server
 
-        async def main():
-            runner = web.AppRunner(self.web_app())
-            await runner.setup()
-            site = web.TCPSite(runner, host, int(port))
-            await site.start()
+        def on_ready(**_):
+            self._loop = asyncio.get_event_loop()
             if ready is not None:
-                ready(f"http://{host}:{port}/")
-            try:
-                await asyncio.Event().wait()
-            finally:
-                await runner.cleanup()
+                ready(f"http://{host}:{server.port}/")
 
+        server.controller.on_server_ready.add(on_ready)
         try:
-            asyncio.run(main())
+            server.start(host=host, port=int(port), open_browser=False, timeout=0,
+                         show_connection_info=False, disable_logging=True)
         finally:
             self.close()
 

@@ -1,4 +1,5 @@
-"""``vesselvtk serve``: the linked 2D/3D views as a web page (see :mod:`vesselvtk.app`).
+"""``vesselvtk serve``: the linked 2D/3D views as a web page, a trame app (see
+:mod:`vesselvtk.app`).
 
 Examples
 --------
@@ -39,9 +40,11 @@ def add_serve_command(sub):
 
 def cmd_serve(args):
     try:
+        import trame.app  # noqa: F401  (the web app is a trame app)
+
         from ..app import VesselApp
-    except ImportError as err:  # pragma: no cover - aiohttp missing
-        raise UsageError(f"the web app needs aiohttp (pip install 'vesselvtk[app]'): {err}")
+    except ImportError as err:  # pragma: no cover - trame missing
+        raise UsageError(f"the web app needs trame (pip install 'vesselvtk[app]'): {err}")
     if args.file is None and (args.surface or args.path):
         raise UsageError("--surface and --path need a FILE (the sample has its own)")
     if not 0 < int(args.port) < 65536:
