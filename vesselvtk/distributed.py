@@ -43,16 +43,14 @@ Examples
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Callable, Optional
 
 import numpy as np
 
-from .geometry import tree_segments
+from .geometry import segment_boxes, tree_segments
 from .sdf import SkeletonSDF
 
 __all__ = ["build_sdf", "DistributedSDF", "sdf_grid", "resolution_spacing", "assign_bricks",
@@ -119,12 +117,6 @@ def _thresholds(h):
     return diag, T
 
 
-def _segment_boxes(a, b, ra, rb):
-    lo = np.minimum(a - ra[:, None], b - rb[:, None])
-    hi = np.maximum(a + ra[:, None], b + rb[:, None])
-    return lo, hi
-
-
 def assign_bricks(tree, origin, spacing, dims, brick, reach):
     """The edges whose sphere-cone box comes within ``reach`` of each brick.
 
@@ -154,7 +146,7 @@ def assign_bricks(tree, origin, spacing, dims, brick, reach):
     ([1, 1, 0], [1])
     """
     a, b, ra, rb, ids = tree_segments(tree)
-    lo, hi = _segment_boxes(a, b, ra, rb)
+    lo, hi = segment_boxes(a, b, ra, rb)
     h = np.asarray(spacing, np.float64)
     n = np.asarray(dims, np.int64)
     nb = -(-n // brick)
@@ -522,7 +514,7 @@ def build_sdf(tree, *, spacing, brick: int = 256, store, client=None, halo: int 
     a, b, ra, rb, ids = tree_segments(tree)
     pos_of = np.full(int(ids.max()) + 1, -1, np.int64)
     pos_of[ids] = np.arange(len(ids))
-    seg_lo, seg_hi = _segment_boxes(a, b, ra, rb)
+    seg_lo, seg_hi = segment_boxes(a, b, ra, rb)
     nlev = _pyramid_levels(dims, brick, levels)
     store = str(store)
     meta = {"spacing": [float(v) for v in h], "origin": [float(v) for v in origin],

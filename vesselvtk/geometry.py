@@ -28,11 +28,49 @@ import numpy as np
 from .errors import TreeError
 
 __all__ = ["exact_sdf", "ray_sphere_cone", "sphere_cone_distance", "tree_segments",
-           "union_distance", "label_points", "as_points"]
+           "union_distance", "label_points", "as_points", "column_bounds", "segment_boxes"]
 
 #: Default number of (point, edge) pairs evaluated at once by :func:`exact_sdf`
 #: (about 20 float64 temporaries each: ~100 MB).
 DEFAULT_CHUNK_PAIRS = 1 << 19
+
+
+def column_bounds(x):
+    """Per-column minimum and maximum of an (N, k) array, as two (k,) float64 arrays.
+
+    The same as ``x.min(axis=0), x.max(axis=0)``, column by column: numpy's axis-0
+    reductions over rows of three are about 3x slower than three 1-D reductions (the
+    host setup of the SDF builds).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.geometry import column_bounds
+    >>> lo, hi = column_bounds(np.array([[0.0, 5.0, -1.0], [2.0, 3.0, 4.0]]))
+    >>> lo.tolist(), hi.tolist()
+    ([0.0, 3.0, -1.0], [2.0, 5.0, 4.0])
+    """
+    x = np.asarray(x)
+    cols = [x[:, k] for k in range(x.shape[1])]
+    return (np.array([c.min() for c in cols], np.float64),
+            np.array([c.max() for c in cols], np.float64))
+
+
+def segment_boxes(a, b, ra, rb):
+    """Axis-aligned boxes (lo, hi), each (M, 3), of the sphere-cones of segments
+    ``a``-``b`` (M, 3) with end radii ``ra``, ``rb`` (M,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.geometry import segment_boxes
+    >>> lo, hi = segment_boxes(np.zeros((1, 3)), np.array([[10.0, 0, 0]]), np.array([2.0]),
+    ...                        np.array([1.0]))
+    >>> lo.tolist(), hi.tolist()
+    ([[-2.0, -2.0, -2.0]], [[11.0, 2.0, 2.0]])
+    """
+    return (np.minimum(a - ra[:, None], b - rb[:, None]),
+            np.maximum(a + ra[:, None], b + rb[:, None]))
 
 
 def tree_segments(tree):

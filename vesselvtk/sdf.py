@@ -64,7 +64,7 @@ import numpy as np
 
 from .cl import DeviceMemoryError, get_runtime, gib, profile_ms
 from .cl.cellgrid import CELL, bin_into_cells, maxn_option, row_sizes, cell_grid
-from .geometry import as_points, exact_sdf, tree_segments
+from .geometry import as_points, column_bounds, exact_sdf, segment_boxes, tree_segments
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -231,7 +231,7 @@ class SkeletonSDF:
         self._grid(tree, a, b, ra, rb, resolution, dims, bounds, spacing, padding,
                    reference_image)
         self.extent = self._extent(extent)
-        self._box_info = self._boxes(a, b, ra, rb)
+        self._box_info = self._boxes()
         while True:
             try:
                 self._check_memory(device)
@@ -246,7 +246,7 @@ class SkeletonSDF:
                 bb = self.bounds
                 self._grid(tree, a, b, ra, rb, None, None, bb, 2.0 * float(max(self.spacing)),
                            0.0, None)
-                self._box_info = self._boxes(a, b, ra, rb)
+                self._box_info = self._boxes()
         self.runtime = get_runtime(device)
         self._volume = None
         bar.update(2)
@@ -290,8 +290,8 @@ class SkeletonSDF:
         else:
             default_bounds = bounds is None
             if default_bounds:
-                pts = np.concatenate([a, b])
-                lo, hi = pts.min(axis=0), pts.max(axis=0)
+                (alo, ahi), (blo, bhi) = column_bounds(a), column_bounds(b)
+                lo, hi = np.minimum(alo, blo), np.maximum(ahi, bhi)
                 pad = 2.0 * float(max(ra.max(), rb.max())) if padding is None else float(padding)
             else:
                 bb = np.asarray(bounds, np.float64).reshape(3, 2)
@@ -337,9 +337,12 @@ class SkeletonSDF:
         # small relative margins for float32 rounding in the kernels' tests
         self.list_threshold = (1.5 * diag + self.band) * (1 + 1e-5) + 1e-4 * diag
         # does the surface reach outside the cell boxes?
-        slo = np.minimum((a - ra[:, None]).min(0), (b - rb[:, None]).min(0)) - self.origin
-        shi = np.maximum((a + ra[:, None]).max(0), (b + rb[:, None]).max(0)) - self.origin
-        self._outside = bool(np.any(slo < lo_box) or np.any(shi > hi_box))
+        # each segment's surface box (kept for _boxes); does the surface reach outside
+        # the cell boxes?
+        self._seg_lo, self._seg_hi = segment_boxes(a, b, ra, rb)
+        slo = column_bounds(self._seg_lo)[0] - self.origin
+        shi = column_bounds(self._seg_hi)[1] - self.origin
+        self._outside = bool((slo < lo_box).any() or (shi > hi_box).any())
 
     @property
     def n_voxels(self):
@@ -484,12 +487,12 @@ class SkeletonSDF:
         # the temporaries (counts, core flags, hit records, EDT arrays) are released now:
         # OpenCL keeps a buffer alive until the commands using it have completed
 
-    def _boxes(self, a, b, ra, rb):
+    def _boxes(self):
         """Per segment the cell range (x0, y0, z0, x1, y1, z1) whose centres lie within T of
         its bounding box, the offsets of its part of the hit arrays and their total size."""
         o = self.origin
-        lo = np.minimum(a - ra[:, None], b - rb[:, None]) - o - self.list_threshold
-        hi = np.maximum(a + ra[:, None], b + rb[:, None]) - o + self.list_threshold
+        lo = self._seg_lo - o - self.list_threshold
+        hi = self._seg_hi - o + self.list_threshold
         h = self.spacing
         eps = 1e-3
         c0 = np.ceil((lo / h - 1.5) / CELL - eps)
@@ -498,7 +501,8 @@ class SkeletonSDF:
         c0 = np.clip(c0, 0, nc - 1).astype(np.int64)
         c1 = np.clip(c1, -1, nc - 1).astype(np.int64)
         c1 = np.where(c1 < c0, c0 - 1, c1)
-        size = np.prod(np.maximum(c1 - c0 + 1, 0), axis=1)
+        ext = np.maximum(c1 - c0 + 1, 0)
+        size = ext[:, 0] * ext[:, 1] * ext[:, 2]
         hitoff = np.zeros(len(size), np.uint32)
         np.cumsum(size[:-1], out=hitoff[1:])
         total = int(size.sum())

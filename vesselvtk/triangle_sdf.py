@@ -46,6 +46,7 @@ import numpy as np
 
 from .cl import DeviceMemoryError, available_memory
 from .cl.cellgrid import CELL, bin_into_cells, maxn_option, row_sizes, cell_grid
+from .geometry import column_bounds
 
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
            "mesh_triangles", "winding_number"]
@@ -427,7 +428,7 @@ class MeshSDF:
             n = np.asarray(n, np.int64)
         else:
             if bounds is None:
-                lo, hi = v.min(0), v.max(0)
+                lo, hi = column_bounds(v)
                 extra = 2
             else:
                 bb = np.asarray(bounds, np.float64).reshape(3, 2)
@@ -459,7 +460,8 @@ class MeshSDF:
         self.list_threshold = T * (1 + 1e-5) + 1e-4 * diag
         self.sign_margin = 1e-3 * diag
         loc = v - self.origin
-        self._outside = bool(np.any(loc.min(0) < lo_box) or np.any(loc.max(0) > hi_box))
+        llo, lhi = column_bounds(loc)
+        self._outside = bool((llo < lo_box).any() or (lhi > hi_box).any())
 
     @property
     def n_voxels(self) -> int:
