@@ -5,8 +5,9 @@
 * ``app_selection.png``: after a click on a 2D line (the branch highlighted in both views,
   its numbers in the side panel), a drag in 3D, the hatch pattern and a 30 mm threshold.
 
-Run from the repository root (needs ``apt-get install chromium`` and ``pip install
-playwright aiohttp``)::
+The page is the trame app of ``vesselvtk serve`` (trame's vue3 client, the views streamed
+as JPEG answers of trame triggers). Run from the repository root (needs ``apt-get install
+chromium`` and ``pip install -e ".[app]" playwright``)::
 
     python docs/gallery/make_app_gallery.py
 """
@@ -43,9 +44,12 @@ def main():
             page = b.new_page(viewport={"width": 2 * SIZE + 360, "height": SIZE + 90})
             page.set_default_timeout(120_000)
             page.goto(url)
-            page.wait_for_function("Number(document.getElementById('view3d').dataset.frames)"
+            # the views exist once trame's client has mounted the page's template
+            page.wait_for_function("document.getElementById('view3d') && "
+                                   "document.getElementById('view2d') && "
+                                   "Number(document.getElementById('view3d').dataset.frames)"
                                    " >= 1 && Number(document.getElementById('view2d')"
-                                   ".dataset.frames) >= 1")
+                                   ".dataset.frames) >= 1 && window.vv.state !== null")
             page.screenshot(path=str(HERE / "app_page.png"))
             # one of the longest 2D lines: a long branch, visible in both views
             row = rows[min(len(rows) - 1, 1)]
