@@ -58,18 +58,21 @@ def _plane(size, seed=0):
     return pos, nrm, mask, g
 
 
+def _scene_inputs(scene, size):
+    """(position, normal, mask, guide) and the period of a test scene."""
+    if scene == "plane":
+        return _plane(size), 0.7
+    g = synthetic_gbuffer(scene_camera(size), scene)
+    return ((g["position"], g["normal"], g["mask"], g["guide"]),
+            estimate_period(g["position"], g["normal"], g["mask"]))
+
+
 @pytest.mark.parametrize("schedule", ["redblack", "jacobi"])
 @pytest.mark.parametrize("scene,size", [("cross", (40, 33)), ("torus", (37, 29)),
                                         ("plane", (16, 1)), ("plane", (1, 9)),
                                         ("plane", (23, 17))])
 def test_kernel_matches_reference(schedule, scene, size):
-    if scene == "plane":
-        args, per = _plane(size), 0.7
-    else:
-        cam = scene_camera(size)
-        g = synthetic_gbuffer(cam, scene)
-        args = (g["position"], g["normal"], g["mask"], g["guide"])
-        per = estimate_period(g["position"], g["normal"], g["mask"])
+    args, per = _scene_inputs(scene, size)
     U, V = ssp_reference(*args, per, schedule=schedule)
     s = ScreenSpaceParameterization(size, per, schedule=schedule, cull_margin=None)
     s.run(*args)
@@ -84,13 +87,7 @@ def test_kernel_matches_reference(schedule, scene, size):
 @pytest.mark.parametrize("scene,size", [("torus", (37, 29)), ("plane", (23, 17))])
 def test_kernel_matches_reference_screen_lift(scene, size):
     """lift="screen" (the frame pipeline's): kernel = reference."""
-    if scene == "plane":
-        args, per = _plane(size), 0.7
-    else:
-        cam = scene_camera(size)
-        g = synthetic_gbuffer(cam, scene)
-        args = (g["position"], g["normal"], g["mask"], g["guide"])
-        per = estimate_period(g["position"], g["normal"], g["mask"])
+    args, per = _scene_inputs(scene, size)
     U, V = ssp_reference(*args, per, lift="screen")
     s = ScreenSpaceParameterization(size, per, lift="screen", cull_margin=None)
     s.run(*args)

@@ -73,6 +73,14 @@ SAMPLE_FILES = {
     "access_path.vtp": "needle path from the skin to the largest tumour's centre (polyline)",
 }
 
+def _check_n_edges(n_edges) -> int:
+    """``n_edges`` as an int, at least 12 (the generated trees' smallest)."""
+    n = int(n_edges)
+    if n < 12:
+        raise ValueError(f"n_edges must be at least 12, got {n}")
+    return n
+
+
 # --------------------------------------------------------------------------------------
 # the liver shape
 
@@ -352,9 +360,7 @@ def liver_tree(n_edges=1000, *, seed=0, avoid_tumours=True):
     >>> tree.n_edges, tree.is_binary, round(float(tree.radii[tree.root]), 3)
     (300, True, 5.0)
     """
-    n_edges = int(n_edges)
-    if n_edges < 12:
-        raise ValueError(f"n_edges must be at least 12, got {n_edges}")
+    n_edges = _check_n_edges(n_edges)
     rng = np.random.default_rng(seed)
     if avoid_tumours:
         centres, radii_t = tumour_spheres(seed)
@@ -655,9 +661,7 @@ def large_liver_tree(n_edges: int = 100_000, *, seed: int = 0, avoid_tumours: bo
     >>> tree.n_edges, tree.is_binary, round(float(tree.radii[tree.root]), 3)
     (3000, True, 5.0)
     """
-    n_edges = int(n_edges)
-    if n_edges < 12:
-        raise ValueError(f"n_edges must be at least 12, got {n_edges}")
+    n_edges = _check_n_edges(n_edges)
     s0, s1 = (float(v) for v in split)
     if not 0.0 < s0 <= s1 < 1.0:
         raise ValueError(f"split must be a range inside (0, 1), got {split}")

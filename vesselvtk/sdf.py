@@ -57,13 +57,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import functools
 import warnings
 import weakref
 
 import numpy as np
 
 from .cl import DeviceMemoryError, get_runtime, gib, profile_ms
-from .cl.cellgrid import CELL, bin_into_cells, maxn_option, row_sizes, cell_grid
+from .cl.cellgrid import CELL, bin_into_cells, cell_grid, kernel_scalars, maxn_option, row_sizes
 from .geometry import as_points, column_bounds, exact_sdf, segment_boxes, tree_segments
 from .progress import progress
 
@@ -419,15 +420,9 @@ class SkeletonSDF:
         mf = cl.mem_flags
         prg = rt.program("sdf.cl", self.kernel_options)
         self.program = prg
-
-        def K(name):
-            return rt.kernel(prg, name)
-        nx, ny, nz = self.dims
-        ncx, ncy, ncz = self.cell_dims
+        K = functools.partial(rt.kernel, prg)
+        nx, ny, nz, ncx, ncy, ncz, hx, hy, hz, T, RB = kernel_scalars(self)
         ncells = ncx * ncy * ncz
-        hx, hy, hz = (np.float32(v) for v in self.spacing)
-        T = np.float32(self.list_threshold)
-        RB = np.float32(self.box_half_diagonal)
         nseg = len(rec)
         ev = {}
 

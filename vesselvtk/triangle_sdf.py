@@ -41,11 +41,12 @@ True
 
 from __future__ import annotations
 
+import functools
 
 import numpy as np
 
 from .cl import DeviceMemoryError, available_memory
-from .cl.cellgrid import CELL, bin_into_cells, maxn_option, row_sizes, cell_grid
+from .cl.cellgrid import CELL, bin_into_cells, cell_grid, kernel_scalars, maxn_option, row_sizes
 from .geometry import column_bounds
 
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
@@ -537,16 +538,9 @@ class MeshSDF:
         ctx, q = rt.context, rt.queue
         mf = cl.mem_flags
         prg = rt.program("mesh_sdf.cl", (maxn_option(self.cell_dims),))
-
-        def K(name):
-            return rt.kernel(prg, name)
-
-        nx, ny, nz = self.dims
-        ncx, ncy, ncz = self.cell_dims
+        K = functools.partial(rt.kernel, prg)
+        nx, ny, nz, ncx, ncy, ncz, hx, hy, hz, T, RB = kernel_scalars(self)
         ncells = ncx * ncy * ncz
-        hx, hy, hz = (np.float32(x) for x in self.spacing)
-        T = np.float32(self.list_threshold)
-        RB = np.float32(self.box_half_diagonal)
         ntri = self.n_triangles
         ev = {}
         self.triangles_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._records)

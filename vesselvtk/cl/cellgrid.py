@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["CELL", "CellGrid", "cell_grid", "maxn_option", "row_sizes", "CellLists",
-           "bin_into_cells"]
+           "bin_into_cells", "kernel_scalars"]
 
 CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
 
@@ -64,6 +64,25 @@ def cell_grid(origin, spacing, dims) -> CellGrid:
     return CellGrid(np.asarray(origin, np.float64), h, d, cd, diag, 2.0 * diag,
                     2.0 * diag * (1 + 1e-5) + 1e-4 * diag, -0.5 * h,
                     (np.asarray(cd) * CELL - 0.5) * h)
+
+
+def kernel_scalars(sdf) -> tuple:
+    """What the cell-grid kernels take of an SDF build (a SkeletonSDF or MeshSDF):
+    ``(nx, ny, nz, ncx, ncy, ncz, hx, hy, hz, T, RB)``, the voxel and cell dims as ints,
+    the spacing, the list threshold ``T`` and the box half diagonal ``RB`` as float32.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from vesselvtk.cl.cellgrid import kernel_scalars
+    >>> g = SimpleNamespace(dims=(8, 8, 4), cell_dims=(2, 2, 1), spacing=(1.0, 1.0, 2.0),
+    ...                     list_threshold=3.5, box_half_diagonal=2.5)
+    >>> kernel_scalars(g)[:6], float(kernel_scalars(g)[8])
+    ((8, 8, 4, 2, 2, 1), 2.0)
+    """
+    return (*(int(v) for v in sdf.dims), *(int(v) for v in sdf.cell_dims),
+            *(np.float32(v) for v in sdf.spacing), np.float32(sdf.list_threshold),
+            np.float32(sdf.box_half_diagonal))
 
 
 def maxn_option(cell_dims) -> str:

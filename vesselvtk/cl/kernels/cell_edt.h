@@ -175,6 +175,21 @@ __kernel void bin_fill(const int n, __global const uint* hitoff, __global const 
         BODY                                                                          \
     } }
 
+/* The first pass along x, a work-item per (cy, cz) row: per cell cx, bi = its nearest
+ * listed item (NEAREST_LISTED; -1: an empty list) and BODY; then AFTER, then the nearest
+ * core cell along x (NEAREST_CORE_ROW, cell width WX). */
+#define EDT_X_ROW(WX, BODY, AFTER) {                                                   \
+    const int cy = get_global_id(0), cz = get_global_id(1);                           \
+    if (cy >= ncy || cz >= ncz) return;                                               \
+    const int row = CELL_IDX(0, cy, cz);                                              \
+    for (int cx = 0; cx < ncx; ++cx) {                                                \
+        int bi;                                                                       \
+        NEAREST_LISTED(offsets[row + cx], offsets[row + cx + 1], bi);                 \
+        BODY                                                                          \
+    }                                                                                 \
+    AFTER                                                                             \
+    NEAREST_CORE_ROW(row, WX, cy, cz); }
+
 /* The arguments of bin_count after the primitives (float16 records) and their count. */
 #define BIN_COUNT_ARGS                                                                 \
     __global const int* boxes, __global const uint* hitoff, const int ncx, const int ncy, \

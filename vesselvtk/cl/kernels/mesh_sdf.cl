@@ -154,18 +154,11 @@ __kernel void edt_x(__global const uchar* core, __global const uint* offsets,
                     const float hx, const float hy, const float hz,
                     __global float* g, __global int* idx, __global char* sgn)
 {
-    const int cy = get_global_id(0), cz = get_global_id(1);
-    if (cy >= ncy || cz >= ncz) return;
-    const int row = CELL_IDX(0, cy, cz);
-    for (int cx = 0; cx < ncx; ++cx) {
-        int bi;
-        NEAREST_LISTED(offsets[row + cx], offsets[row + cx + 1], bi);
-        sgn[row + cx] = bi < 0 ? 0 : (tri_sign(tri, pn, bi, (4.0f * cx + 1.5f) * hx,
-                                               (4.0f * cy + 1.5f) * hy,
-                                               (4.0f * cz + 1.5f) * hz) > 0.0f ? 1 : -1);
-    }
-    SIGN_FILL(ncx, 1, row)
-    NEAREST_CORE_ROW(row, 4.0f * hx, cy, cz);
+    EDT_X_ROW(4.0f * hx,
+              sgn[row + cx] = bi < 0 ? 0 : (tri_sign(tri, pn, bi, (4.0f * cx + 1.5f) * hx,
+                                                     (4.0f * cy + 1.5f) * hy,
+                                                     (4.0f * cz + 1.5f) * hz) > 0.0f ? 1 : -1);,
+              SIGN_FILL(ncx, 1, row))
 }
 
 /* FH_PASS: cell_edt.h */

@@ -53,15 +53,7 @@ __kernel void edt_x(__global const uchar* core, __global const uint* offsets,
                     const float wx, __global float* g, __global int* idx,
                     __global const float16* segs, __global int* cellseg)
 {
-    const int cy = get_global_id(0), cz = get_global_id(1);
-    if (cy >= ncy || cz >= ncz) return;
-    const int row = CELL_IDX(0, cy, cz);
-    for (int cx = 0; cx < ncx; ++cx) {
-        int bi;
-        NEAREST_LISTED(offsets[row + cx], offsets[row + cx + 1], bi);
-        cellseg[row + cx] = bi >= 0 ? as_int(segs[bi].sf) : -1;
-    }
-    NEAREST_CORE_ROW(row, wx, cy, cz);
+    EDT_X_ROW(wx, cellseg[row + cx] = bi >= 0 ? as_int(segs[bi].sf) : -1;, )
 }
 
 /* FH_PASS: cell_edt.h */
