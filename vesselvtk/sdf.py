@@ -63,8 +63,9 @@ import weakref
 
 import numpy as np
 
-from .cl import DeviceMemoryError, get_runtime, gib, profile_ms
-from .cl.cellgrid import CELL, bin_into_cells, cell_grid, kernel_scalars, maxn_option, row_sizes
+from .cl import DeviceMemoryError, get_runtime, gib
+from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, kernel_scalars,
+                          maxn_option, row_sizes)
 from .geometry import as_points, column_bounds, exact_sdf, segment_boxes, tree_segments
 from .progress import progress
 
@@ -135,7 +136,7 @@ def _release(event, keep):
     del keep
 
 
-class SkeletonSDF:
+class SkeletonSDF(DeviceBuild):
     """Signed distance field of a vessel tree's sphere-cones on a regular grid (OpenCL).
 
     Parameters
@@ -508,23 +509,6 @@ class SkeletonSDF:
         """Entries of the cells' segment lists (all cells together)."""
         return self._cells.n_entries
 
-    @property
-    def timings(self):
-        """Kernel time per stage in ms (waits for the build to finish)."""
-        out = {k: profile_ms(*v) for k, v in self._events.items()}
-        out["total"] = sum(out.values())
-        return out
-
-    def finish(self):
-        """Wait for the device build to complete."""
-        self._done.wait()
-        return self
-
-    @property
-    def done_event(self):
-        """The event of the build's last kernel: kernels reading this SDF's buffers on the
-        same device can wait for it instead of the host (``wait_for=[sdf.done_event]``)."""
-        return self._done
 
     # -- results ---------------------------------------------------------------------------
     def _read(self):

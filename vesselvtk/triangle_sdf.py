@@ -46,7 +46,8 @@ import functools
 import numpy as np
 
 from .cl import DeviceMemoryError, available_memory
-from .cl.cellgrid import CELL, bin_into_cells, cell_grid, kernel_scalars, maxn_option, row_sizes
+from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, kernel_scalars,
+                          maxn_option, row_sizes)
 from .geometry import column_bounds
 
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
@@ -356,7 +357,7 @@ def _grid_of(like):
     raise TypeError(f"like= takes a SkeletonSDF or an ImageData, got {type(like).__name__}")
 
 
-class MeshSDF:
+class MeshSDF(DeviceBuild):
     """Signed distance volume of a closed triangle mesh on a regular grid (OpenCL).
 
     Parameters
@@ -587,18 +588,6 @@ class MeshSDF:
         self._events = ev
         self._done = ev["refine"][0]
 
-    @property
-    def timings(self) -> dict:
-        """Kernel time per stage in ms (waits for the build)."""
-        from .cl import profile_ms
-        out = {k: profile_ms(*x) for k, x in self._events.items()}
-        out["total"] = sum(out.values())
-        return out
-
-    def finish(self):
-        """Wait for the device build to complete."""
-        self._done.wait()
-        return self
 
     def _read(self):
         import pyopencl as cl

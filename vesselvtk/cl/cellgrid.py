@@ -15,12 +15,12 @@ Examples
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 __all__ = ["CELL", "CellGrid", "cell_grid", "maxn_option", "row_sizes", "CellLists",
-           "bin_into_cells", "kernel_scalars"]
+           "bin_into_cells", "kernel_scalars", "DeviceBuild"]
 
 CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
 
@@ -64,6 +64,35 @@ def cell_grid(origin, spacing, dims) -> CellGrid:
     return CellGrid(np.asarray(origin, np.float64), h, d, cd, diag, 2.0 * diag,
                     2.0 * diag * (1 + 1e-5) + 1e-4 * diag, -0.5 * h,
                     (np.asarray(cd) * CELL - 0.5) * h)
+
+
+class DeviceBuild:
+    """What a build on the device (SkeletonSDF, MeshSDF) shares: its enqueued stages
+    ``_events`` (name -> events, see :func:`vesselvtk.cl.profile_ms`) and its last event
+    ``_done``."""
+
+    _events: dict
+    _done: Any
+
+    @property
+    def timings(self) -> dict:
+        """Kernel time per stage in ms and their ``total`` (waits for the build)."""
+        from .runtime import profile_ms
+
+        out = {k: profile_ms(*v) for k, v in self._events.items()}
+        out["total"] = sum(out.values())
+        return out
+
+    def finish(self):
+        """Wait for the device build to complete; returns the build."""
+        self._done.wait()
+        return self
+
+    @property
+    def done_event(self):
+        """The event of the build's last kernel: kernels reading this build's buffers on
+        the same device can wait for it instead of the host (``wait_for=[b.done_event]``)."""
+        return self._done
 
 
 def kernel_scalars(sdf) -> tuple:
