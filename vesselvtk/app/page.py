@@ -12,10 +12,11 @@ views, ``<img>`` elements whose ``data-frames`` attribute counts the frames show
 Per-tab state: trame's shared ``state`` is one per server, so what differs between tabs
 lives in the tab. The keys in :data:`CLIENT_KEYS` are trame *client-only* state
 (``state.client_only``): the server gives their first values, each tab then changes its
-own copy and none is sent back. ``window.vv`` holds the tab's view state (a
-:class:`~vesselvtk.app.state.ViewState` as JSON and its URL query), its id and the
-drag-to-frame latencies (ms); every request to the server carries the tab's URL query
-(see :mod:`vesselvtk.app.server`).
+own copy and none is sent back. The JPEG answers go straight to the two ``<img>`` (blob
+URLs; no state, no re-render of the template a frame). ``window.vv`` holds the tab's view
+state (a :class:`~vesselvtk.app.state.ViewState` as JSON and its URL query), its id and
+the drag-to-frame latencies, trigger round trips and answer-to-image times (ms); every
+request to the server carries the tab's URL query (see :mod:`vesselvtk.app.server`).
 
 Examples
 --------
@@ -75,7 +76,7 @@ const vv = window.vv = {
   sent: new Map(), connected: true, errors: [], progressSeen: [], progressLive: [], timings: {},
   options: null, lastStateSeq: 0, roundTrips: [], displays: [], answered: 0, shown3d: 0, shown2d: 0, hello: false};
 const pending = {dx: 0, dy: 0, zoom: 1, events: []};
-let busy = false, frameSeq = 0, urls = {"3d": null, "2d": null};
+let busy = false, frameSeq = 0, statsAt = -1e9, urls = {"3d": null, "2d": null};
 const T = () => window.trame;
 const shown = {};
 function put(values) {  // only what changed: each change re-renders the template
@@ -140,9 +141,13 @@ function answer(ans, seq) {
          vv_mode: s.mode, vv_threshold: s.threshold, vv_thr_lo: o.threshold_range[0],
          vv_thr_hi: o.threshold_range[1], vv_risk: o.risk, vv_tumours: s.tumours,
          vv_path: s.path, vv_has_tumours: o.tumours, vv_has_path: o.path,
-         vv_title: s.file + " (" + o.edges + " edges)",
-         vv_stats: "frame " + (tm.render || 0).toFixed(0) + " ms (trace " +
+         vv_title: s.file + " (" + o.edges + " edges)"});
+    const now = performance.now();  // the timings line at most twice a second
+    if (now - statsAt > 500) {
+      statsAt = now;
+      put({vv_stats: "frame " + (tm.render || 0).toFixed(0) + " ms (trace " +
            (tm.lv_trace || 0).toFixed(0) + " ms), jpeg " + (tm.encode || 0).toFixed(0) + " ms"});
+    }
   }
   // the JPEGs go straight to their <img> (no state, no re-render of the template)
   const frames = ans.frames || {};

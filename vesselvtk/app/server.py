@@ -9,8 +9,9 @@ Promise resolves to the Python function's return value):
   (:meth:`ViewState.to_query <vesselvtk.app.state.ViewState.to_query>`) and the events since
   its last request (``hello``, ``drag`` with dx, dy and zoom summed over the drag steps,
   ``click`` on a view, ``set`` a setting, ``reset``); returns the new state, its URL query,
-  the side panel text, the case's options, the server's timings and the JPEG bytes of the
-  views that changed (``frames: {"3d": bytes, "2d": bytes}``), or ``error``;
+  the side panel text, the case's options, the server's timings (``handle``: ms inside the
+  trigger) and the JPEG bytes of the views that changed (``frames: {"3d": bytes, "2d":
+  bytes}``), and ``error`` where an event was refused (then the tab's view before them);
 * ``vv_upload(tab, file)``: a tree file from the page's file input (trame sends it as
   ``{name, size, type, content}``); the build stages go to the shared state key
   ``vv_progress`` (``{tab, value, text}``: each tab shows only its own), the answer is
