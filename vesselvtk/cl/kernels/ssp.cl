@@ -48,6 +48,14 @@ typedef int i16u __attribute__((ext_vector_type(16), aligned(4)));
 #define PL(b, k, PS) ((b) + 16 + (k) * (PS))
 #define LD(p, i) (*(__global const f16u*)((p) + (i)))
 #define ST(p, i, v) (*(__global float16*)((p) + (i)) = (v))
+/* the tangent frame z (planes 4-6) and y (7-9) of the geometry G at i, 0 where invalid */
+#define ST_FRAME(G_, PS_, i_, valid_) do {                                             \
+    ST(PL(G_, 4, PS_), i_, (valid_) ? zx : 0.0f);                                     \
+    ST(PL(G_, 5, PS_), i_, (valid_) ? zy : 0.0f);                                     \
+    ST(PL(G_, 6, PS_), i_, (valid_) ? zz : 0.0f);                                     \
+    ST(PL(G_, 7, PS_), i_, (valid_) ? yx : 0.0f);                                     \
+    ST(PL(G_, 8, PS_), i_, (valid_) ? yy : 0.0f);                                     \
+    ST(PL(G_, 9, PS_), i_, (valid_) ? yz : 0.0f); } while (0)
 #define LANES ((int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #define F16(v) ((float16)(v))
 
@@ -287,12 +295,7 @@ __kernel void lift(__global const float* nrm, __global const float* guide,
     TANGENT(tx, ty, tz, bx, by, bz, nx, ny, nz);
     CROSS(yx, yy, yz, nx, ny, nz, tx, ty, tz);
 #endif
-    ST(PL(G, 4, PS), i, valid ? zx : 0.0f);
-    ST(PL(G, 5, PS), i, valid ? zy : 0.0f);
-    ST(PL(G, 6, PS), i, valid ? zz : 0.0f);
-    ST(PL(G, 7, PS), i, valid ? yx : 0.0f);
-    ST(PL(G, 8, PS), i, valid ? yy : 0.0f);
-    ST(PL(G, 9, PS), i, valid ? yz : 0.0f);
+    ST_FRAME(G, PS, i, valid);
 }
 
 /* Coarse geometry from the in-image children: c_j = m_j + 1e-3; p = sum c p / sum c;
@@ -370,12 +373,7 @@ __kernel void pull_geom(__global const float* Gf, const int Wf, const int Hf, co
         TANGENT(yx, yy, yz, ux, uy, uz, nx, ny, nz);
     }
 #endif
-    ST(PL(Gc, 4, PSc), o, valid ? zx : 0.0f);
-    ST(PL(Gc, 5, PSc), o, valid ? zy : 0.0f);
-    ST(PL(Gc, 6, PSc), o, valid ? zz : 0.0f);
-    ST(PL(Gc, 7, PSc), o, valid ? yx : 0.0f);
-    ST(PL(Gc, 8, PSc), o, valid ? yy : 0.0f);
-    ST(PL(Gc, 9, PSc), o, valid ? yz : 0.0f);
+    ST_FRAME(Gc, PSc, o, valid);
 }
 
 /* Culling (one work-item 16 columns sx0 .. sx0 + 15 of spans of a level, as the lanes):
