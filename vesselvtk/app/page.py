@@ -37,7 +37,8 @@ CLIENT_KEYS = {
     "vv_file": "sample", "vv_files": ["sample"], "vv_pattern": "stipple",
     "vv_patterns": ["none", "stipple", "hatch", "grid"], "vv_color": "layout",
     "vv_colors": ["layout"], "vv_mode": "radial", "vv_threshold": 15.0, "vv_thr_lo": 0.0,
-    "vv_thr_hi": 60.0, "vv_risk": "surface", "vv_tumours": True, "vv_path": True,
+    "vv_thr_hi": 60.0, "vv_thr_key": "", "vv_risk": "surface", "vv_tumours": True,
+    "vv_path": True,
     "vv_has_tumours": False, "vv_has_path": False,
 }
 
@@ -74,7 +75,8 @@ const vv = window.vv = {
   tab: Math.random().toString(36).slice(2, 10) + Date.now().toString(36),
   state: null, query: location.search.replace(/^\?/, ""), latencies: [], seq: 0,
   sent: new Map(), connected: true, errors: [], progressSeen: [], progressLive: [], timings: {},
-  options: null, lastStateSeq: 0, roundTrips: [], displays: [], answered: 0, shown3d: 0, shown2d: 0, hello: false};
+  options: null, lastStateSeq: 0, roundTrips: [], displays: [], answered: 0, shown3d: 0,
+  shown2d: 0, hello: false};
 const pending = {dx: 0, dy: 0, zoom: 1, events: []};
 let busy = false, frameSeq = 0, statsAt = -1e9, urls = {"3d": null, "2d": null};
 const T = () => window.trame;
@@ -139,7 +141,8 @@ function answer(ans, seq) {
     put({vv_panel: ans.panel, vv_file: s.file, vv_files: o.files, vv_pattern: s.pattern,
          vv_patterns: o.patterns, vv_color: s.color_by, vv_colors: o.color_by,
          vv_mode: s.mode, vv_threshold: s.threshold, vv_thr_lo: o.threshold_range[0],
-         vv_thr_hi: o.threshold_range[1], vv_risk: o.risk, vv_tumours: s.tumours,
+         vv_thr_hi: o.threshold_range[1],
+         vv_thr_key: o.threshold_range.join(":"), vv_risk: o.risk, vv_tumours: s.tumours,
          vv_path: s.path, vv_has_tumours: o.tumours, vv_has_path: o.path,
          vv_title: s.file + " (" + o.edges + " edges)"});
     const now = performance.now();  // the timings line at most twice a second
@@ -164,7 +167,9 @@ function loaded(view, ev) {
   if (view === "3d") {
     vv.shown3d += 1;
     const now = performance.now();
-    for (const [s, t] of vv.sent) { if (s <= frameSeq) { vv.latencies.push(now - t); vv.sent.delete(s); } }
+    for (const [s, t] of vv.sent) {
+      if (s <= frameSeq) { vv.latencies.push(now - t); vv.sent.delete(s); }
+    }
     img.dataset.seq = String(frameSeq);
     img.dataset.frames = String(vv.shown3d);
     vv.displays.push(now - vv.answered);
@@ -213,7 +218,9 @@ async function upload(ev) {
   try {
     const r = await T().trigger("vv_upload", [vv.tab, f]);
     uploading = false;
-    for (const t of (r && r.stages) || []) if (!vv.progressSeen.includes(t)) vv.progressSeen.push(t);
+    for (const t of (r && r.stages) || []) {
+      if (!vv.progressSeen.includes(t)) vv.progressSeen.push(t);
+    }
     progress(null);
     if (!r || !r.ok) showMessage((r && r.error) || ("upload of " + f.name + " failed"));
     else set("file", r.file);
@@ -254,9 +261,9 @@ def build_page(server, size=512):
 
     Examples
     --------
-    >>> from trame.app import get_server                    # doctest: +SKIP
-    >>> layout = build_page(get_server("demo", client_type="vue3"), 256)  # doctest: +SKIP
-    >>> 'id="view3d"' in layout.html                        # doctest: +SKIP
+    >>> from trame.app import get_server
+    >>> layout = build_page(get_server("page-demo", client_type="vue3"), 256)
+    >>> 'id="view3d"' in layout.html and 'id="selection"' in layout.html
     True
     """
     from trame.ui.html import DivLayout
@@ -308,10 +315,11 @@ def build_page(server, size=512):
                 html.Label('Risk threshold: <span id="risk-name">{{ vv_risk }}</span> &lt; '
                            '<span id="threshold-value">{{ Number(vv_threshold).toFixed(1) }}'
                            '</span>', **_for("threshold"))
-                # keyed by the file: a new case re-mounts the slider, so its range is set
-                # before its value
+                # keyed by its range: a new range re-mounts the slider, so the range is set
+                # before the value (which the browser would clip to the old range)
                 html.Input(id="threshold", type="range", step="any", min=("vv_thr_lo",),
-                           max=("vv_thr_hi",), v_model_number="vv_threshold", key=("vv_file",),
+                           max=("vv_thr_hi",), v_model_number="vv_threshold",
+                           key=("vv_thr_key",),
                            change=f"{js}set('threshold', Number($event.target.value))")
                 with html.Div(classes="vv-row", style="margin-top:6px"):
                     with html.Span():

@@ -388,13 +388,27 @@ class VesselApp:
 
     def health(self):
         """``vv_health`` / ``GET /api/health``: ``{"ok": True, "tabs": ..., "frames": ...,
-        "files": [...]}``."""
+        "files": [...]}``.
+
+        Examples
+        --------
+        >>> app = VesselApp(size=128)
+        >>> app.health()["files"]
+        ['sample']
+        >>> app.close()
+        """
         return {"ok": True, "tabs": len(self.tabs), "frames": self.frames,
                 "files": sorted(self.files)}
 
     # -- life ------------------------------------------------------------------------------
     def warm(self):
-        """Open the first case now (before the first tab connects)."""
+        """Open the first case now (before the first tab connects).
+
+        Examples
+        --------
+        >>> app = VesselApp(size=256); app.warm(); sorted(app.cases)   # doctest: +SKIP
+        ['sample']
+        """
         self._pool.submit(self._case, self.default_key).result()
 
     def close(self):
@@ -410,7 +424,13 @@ class VesselApp:
 
     def run(self, host="127.0.0.1", port=8080, *, ready=None):
         """Serve (trame's ``server.start``) until interrupted. ``ready(url)`` is called
-        once the port listens."""
+        once the port listens.
+
+        Examples
+        --------
+        >>> VesselApp().run("127.0.0.1", 8080, ready=print)   # doctest: +SKIP
+        http://127.0.0.1:8080/
+        """
         # trame would read its own options from sys.argv (ours): give it only these
         os.environ["TRAME_ARGS"] = f"--server --host {host} --port {int(port)} --timeout 0"
         # JPEGs do not deflate: no per-message compression of the frames
