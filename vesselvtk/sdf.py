@@ -64,8 +64,8 @@ import weakref
 import numpy as np
 
 from .cl import DeviceMemoryError, get_runtime, gib
-from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, kernel_scalars,
-                          maxn_option, row_sizes)
+from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
+                          kernel_scalars, maxn_option, row_sizes)
 from .geometry import as_points, column_bounds, exact_sdf, segment_boxes, tree_segments
 from .progress import progress
 
@@ -486,23 +486,9 @@ class SkeletonSDF(DeviceBuild):
     def _boxes(self):
         """Per segment the cell range (x0, y0, z0, x1, y1, z1) whose centres lie within T of
         its bounding box, the offsets of its part of the hit arrays and their total size."""
-        o = self.origin
-        lo = self._seg_lo - o - self.list_threshold
-        hi = self._seg_hi - o + self.list_threshold
-        h = self.spacing
-        eps = 1e-3
-        c0 = np.ceil((lo / h - 1.5) / CELL - eps)
-        c1 = np.floor((hi / h - 1.5) / CELL + eps)
-        nc = np.asarray(self.cell_dims)
-        c0 = np.clip(c0, 0, nc - 1).astype(np.int64)
-        c1 = np.clip(c1, -1, nc - 1).astype(np.int64)
-        c1 = np.where(c1 < c0, c0 - 1, c1)
-        ext = np.maximum(c1 - c0 + 1, 0)
-        size = ext[:, 0] * ext[:, 1] * ext[:, 2]
-        hitoff = np.zeros(len(size), np.uint32)
-        np.cumsum(size[:-1], out=hitoff[1:])
-        total = int(size.sum())
-        return np.ascontiguousarray(np.concatenate([c0, c1], 1), np.int32), hitoff, total
+        o, T = self.origin, self.list_threshold
+        return cell_ranges(self._seg_lo - o - T, self._seg_hi - o + T, self.spacing,
+                           self.cell_dims)
 
     @property
     def n_list_entries(self) -> int:

@@ -46,8 +46,8 @@ import functools
 import numpy as np
 
 from .cl import DeviceMemoryError, available_memory
-from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, kernel_scalars,
-                          maxn_option, row_sizes)
+from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
+                          kernel_scalars, maxn_option, row_sizes)
 from .geometry import column_bounds
 
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
@@ -497,20 +497,9 @@ class MeshSDF(DeviceBuild):
         T = self.list_threshold
         lo = np.minimum(np.minimum(a, b), c) - T
         hi = np.maximum(np.maximum(a, b), c) + T
-        h = self.spacing
-        eps = 1e-3
-        c0 = np.ceil((lo / h - 1.5) / CELL - eps)
-        c1 = np.floor((hi / h - 1.5) / CELL + eps)
-        nc = np.asarray(self.cell_dims)
-        c0 = np.clip(c0, 0, nc - 1).astype(np.int64)
-        c1 = np.clip(c1, -1, nc - 1).astype(np.int64)
-        c1 = np.where((c1 < c0) | degenerate[:, None], c0 - 1, c1)  # degenerate: never listed
-        size = np.prod(np.maximum(c1 - c0 + 1, 0), axis=1)
-        hitoff = np.zeros(len(size), np.uint32)
-        np.cumsum(size[:-1], out=hitoff[1:])
-        self._boxes = np.ascontiguousarray(np.concatenate([c0, c1], 1), np.int32)
-        self._hitoff = hitoff
-        self._n_hits = int(size.sum())
+        # degenerate triangles are never listed
+        self._boxes, self._hitoff, self._n_hits = cell_ranges(lo, hi, self.spacing,
+                                                              self.cell_dims, degenerate)
 
     def memory_estimate(self) -> int:
         """Bytes the build needs: the volume, per-cell arrays, hit records and lists."""

@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 __all__ = ["CELL", "CellGrid", "cell_grid", "maxn_option", "row_sizes", "CellLists",
-           "bin_into_cells", "kernel_scalars", "DeviceBuild"]
+           "bin_into_cells", "kernel_scalars", "DeviceBuild", "cell_ranges"]
 
 CELL = 4  # voxels per cell edge (pocl-facts: 4^3 was fastest)
 
@@ -93,6 +93,43 @@ class DeviceBuild:
         """The event of the build's last kernel: kernels reading this build's buffers on
         the same device can wait for it instead of the host (``wait_for=[b.done_event]``)."""
         return self._done
+
+
+def cell_ranges(lo, hi, spacing, cell_dims, skip=None) -> tuple:
+    """The cells whose centres lie in each item's box, for :func:`bin_into_cells`.
+
+    ``lo``, ``hi`` (M, 3): the items' boxes in grid-local coordinates (already grown by
+    the list threshold); ``skip`` (M,) bool: items never listed (an empty range). Returns
+    ``(boxes, hitoff, total)``: the (M, 6) int32 cell ranges ``x0 y0 z0 x1 y1 z1``
+    (inclusive, clipped to the grid; ``x1 < x0`` when empty), each item's offset into the
+    hit arrays (uint32) and their total size.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.cl.cellgrid import cell_ranges
+    >>> boxes, hitoff, total = cell_ranges(np.array([[0.0, 0, 0], [4, 4, 4]]),
+    ...                                    np.array([[9.0, 2, 2], [6, 6, 6]]),
+    ...                                    np.ones(3), (4, 4, 4))
+    >>> boxes.tolist(), hitoff.tolist(), total      # cell centres at 1.5, 5.5, 9.5, ...
+    ([[0, 0, 0, 1, 0, 0], [1, 1, 1, 1, 1, 1]], [0, 2], 3)
+    """
+    h = np.asarray(spacing, np.float64)
+    eps = 1e-3
+    c0 = np.ceil((lo / h - 1.5) / CELL - eps)
+    c1 = np.floor((hi / h - 1.5) / CELL + eps)
+    nc = np.asarray(cell_dims)
+    c0 = np.clip(c0, 0, nc - 1).astype(np.int64)
+    c1 = np.clip(c1, -1, nc - 1).astype(np.int64)
+    empty = c1 < c0
+    if skip is not None:
+        empty = empty | np.asarray(skip, bool)[:, None]
+    c1 = np.where(empty, c0 - 1, c1)
+    ext = np.maximum(c1 - c0 + 1, 0)
+    size = ext[:, 0] * ext[:, 1] * ext[:, 2]
+    hitoff = np.zeros(len(size), np.uint32)
+    np.cumsum(size[:-1], out=hitoff[1:])
+    return np.ascontiguousarray(np.concatenate([c0, c1], 1), np.int32), hitoff, int(size.sum())
 
 
 def kernel_scalars(sdf) -> tuple:
