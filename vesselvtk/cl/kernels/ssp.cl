@@ -298,6 +298,16 @@ __kernel void lift(__global const float* nrm, __global const float* guide,
     ST_FRAME(G, PS, i, valid);
 }
 
+/* pull_geom: the weighted sum c_j P_j of the four children's vectors P (z or y: the
+ * variables P##x0 ... P##z3), each signed to agree with the first child's */
+#define ALIGNED_SUM(P, OX, OY, OZ) do {                                                 \
+    const float16 a1_ = D3(P##x1, P##y1, P##z1, P##x0, P##y0, P##z0) < 0.0f ? -c1 : c1;  \
+    const float16 a2_ = D3(P##x2, P##y2, P##z2, P##x0, P##y0, P##z0) < 0.0f ? -c2 : c2;  \
+    const float16 a3_ = D3(P##x3, P##y3, P##z3, P##x0, P##y0, P##z0) < 0.0f ? -c3 : c3;  \
+    OX = (c0 * P##x0 + a1_ * P##x1) + (a2_ * P##x2 + a3_ * P##x3);                      \
+    OY = (c0 * P##y0 + a1_ * P##y1) + (a2_ * P##y2 + a3_ * P##y3);                      \
+    OZ = (c0 * P##z0 + a1_ * P##z1) + (a2_ * P##z2 + a3_ * P##z3); } while (0)
+
 /* Coarse geometry from the in-image children: c_j = m_j + 1e-3; p = sum c p / sum c;
  * n = normalize(sum c n_j) with n_j = z_j x y_j; z = tangent(sum c sigma_j z_j) with
  * sigma_j = sign <z_j, z_first>; y = n x z (surface lift) or, as z, y = tangent(sum c
@@ -352,24 +362,16 @@ __kernel void pull_geom(__global const float* Gf, const int Wf, const int Hf, co
     nx = nl2 > 1e-20f ? nx * ninv : n0x;
     ny = nl2 > 1e-20f ? ny * ninv : n0y;
     nz = nl2 > 1e-20f ? nz * ninv : n0z;
-    const float16 s1 = D3(zx1, zy1, zz1, zx0, zy0, zz0) < 0.0f ? -c1 : c1;
-    const float16 s2 = D3(zx2, zy2, zz2, zx0, zy0, zz0) < 0.0f ? -c2 : c2;
-    const float16 s3 = D3(zx3, zy3, zz3, zx0, zy0, zz0) < 0.0f ? -c3 : c3;
-    const float16 sx = (c0 * zx0 + s1 * zx1) + (s2 * zx2 + s3 * zx3);
-    const float16 sy = (c0 * zy0 + s1 * zy1) + (s2 * zy2 + s3 * zy3);
-    const float16 sz = (c0 * zz0 + s1 * zz1) + (s2 * zz2 + s3 * zz3);
+    float16 sx, sy, sz;
+    ALIGNED_SUM(z, sx, sy, sz);
     float16 zx, zy, zz, yx, yy, yz;
     TANGENT(zx, zy, zz, sx, sy, sz, nx, ny, nz);
 #ifdef VV_LIFT_SURFACE
     CROSS(yx, yy, yz, nx, ny, nz, zx, zy, zz);
 #else
     {
-        const float16 t1 = D3(yx1, yy1, yz1, yx0, yy0, yz0) < 0.0f ? -c1 : c1;
-        const float16 t2 = D3(yx2, yy2, yz2, yx0, yy0, yz0) < 0.0f ? -c2 : c2;
-        const float16 t3 = D3(yx3, yy3, yz3, yx0, yy0, yz0) < 0.0f ? -c3 : c3;
-        const float16 ux = (c0 * yx0 + t1 * yx1) + (t2 * yx2 + t3 * yx3);
-        const float16 uy = (c0 * yy0 + t1 * yy1) + (t2 * yy2 + t3 * yy3);
-        const float16 uz = (c0 * yz0 + t1 * yz1) + (t2 * yz2 + t3 * yz3);
+        float16 ux, uy, uz;
+        ALIGNED_SUM(y, ux, uy, uz);
         TANGENT(yx, yy, yz, ux, uy, uz, nx, ny, nz);
     }
 #endif
