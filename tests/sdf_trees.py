@@ -55,3 +55,24 @@ def load_swc(path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return vv.read_tree(path)
+
+
+def liver_fill(points, min_tumour_gap):
+    """The sample trees' placement in the liver (vesselvtk.samples): asserts every node is
+    inside the liver and at least ``min_tumour_gap`` mm outside every tumour sphere, and
+    returns the 99th percentile of the distance from random liver points (5 mm inside, away
+    from the tumours) to the nearest node (how well the tree fills the organ)."""
+    from scipy.spatial import cKDTree
+
+    from vesselvtk.samples import liver_sdf, tumour_spheres
+
+    assert (liver_sdf(points) < 0).all()
+    centres, radii = tumour_spheres()
+    d = np.linalg.norm(points[:, None] - centres, axis=-1) - radii
+    assert d.min() > min_tumour_gap
+    rng = np.random.default_rng(5)
+    probe = rng.uniform([-100, -75, -60], [100, 80, 60], size=(20000, 3))
+    probe = probe[liver_sdf(probe) < -5]
+    inside_tumour = (np.linalg.norm(probe[:, None] - centres, axis=-1) < radii + 5).any(axis=1)
+    gap, _ = cKDTree(points).query(probe[~inside_tumour])
+    return float(np.percentile(gap, 99))

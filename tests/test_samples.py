@@ -14,6 +14,7 @@ from vesselvtk import samples  # noqa: E402
 from vesselvtk.samples import (LEAF_RADIUS, MURRAY_EXPONENT, ROOT_RADIUS, SAMPLE_DIR,  # noqa: E402
                                SAMPLE_FILES, liver_scene, liver_sdf, liver_tree, tumour_spheres,
                                write_samples)
+from sdf_trees import liver_fill  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -86,19 +87,8 @@ def test_murray_at_branch_nodes(tree):
 
 
 def test_inside_liver_and_outside_tumours(tree):
-    assert (liver_sdf(tree.points) < 0).all()
-    centres, radii = tumour_spheres()
-    d = np.linalg.norm(tree.points[:, None] - centres, axis=-1) - radii
-    assert d.min() > 3.0
-    # the tree fills the liver: every point of the liver is within 20 mm of a node
-    from scipy.spatial import cKDTree
-
-    rng = np.random.default_rng(5)
-    probe = rng.uniform([-100, -75, -60], [100, 80, 60], size=(20000, 3))
-    probe = probe[liver_sdf(probe) < -5]
-    inside_tumour = (np.linalg.norm(probe[:, None] - centres, axis=-1) < radii + 5).any(axis=1)
-    gap, _ = cKDTree(tree.points).query(probe[~inside_tumour])
-    assert np.percentile(gap, 99) < 20.0
+    # inside the liver, outside the tumours, and the tree fills the liver
+    assert liver_fill(tree.points, min_tumour_gap=3.0) < 20.0
 
 
 def test_liver_bound_size():

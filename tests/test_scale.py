@@ -11,8 +11,8 @@ import pytest
 
 import vesselvtk as vv
 from vesselvtk import samples
-from vesselvtk.samples import (LEAF_RADIUS, MURRAY_EXPONENT, ROOT_RADIUS, large_liver_tree,
-                               liver_sdf, tumour_spheres)
+from vesselvtk.samples import LEAF_RADIUS, MURRAY_EXPONENT, ROOT_RADIUS, large_liver_tree
+from sdf_trees import liver_fill
 
 
 @pytest.fixture(scope="module")
@@ -81,19 +81,8 @@ def test_radii_murray_and_taper(small, big):
 
 
 def test_inside_liver_outside_tumours(big):
-    assert (liver_sdf(big.points) < 0).all()
-    centres, radii = tumour_spheres()
-    d = np.linalg.norm(big.points[:, None] - centres, axis=-1) - radii
-    assert d.min() > 0.5
-    # the tree fills the liver
-    from scipy.spatial import cKDTree
-
-    rng = np.random.default_rng(5)
-    probe = rng.uniform([-100, -75, -60], [100, 80, 60], size=(20000, 3))
-    probe = probe[liver_sdf(probe) < -5]
-    inside_tumour = (np.linalg.norm(probe[:, None] - centres, axis=-1) < radii + 5).any(axis=1)
-    gap, _ = cKDTree(big.points).query(probe[~inside_tumour])
-    assert np.percentile(gap, 99) < 8.0
+    # inside the liver, outside the tumours, and the tree fills the liver
+    assert liver_fill(big.points, min_tumour_gap=0.5) < 8.0
 
 
 def test_cluster_levels_logarithmic():
