@@ -12,7 +12,7 @@ views, ``<img>`` elements whose ``data-frames`` attribute counts the frames show
 Per-tab state: trame's shared ``state`` is one per server, so what differs between tabs
 lives in the tab. The keys in :data:`CLIENT_KEYS` are trame *client-only* state
 (``state.client_only``): the server gives their first values, each tab then changes its
-own copy and none is sent back. The JPEG answers go straight to the two ``<img>`` (blob
+own copy and none is sent back. The JPEG answers go straight to the two ``<img>`` (data
 URLs; no state, no re-render of the template a frame). ``window.vv`` holds the tab's view
 state (a :class:`~vesselvtk.app.state.ViewState` as JSON and its URL query), its id and
 the drag-to-frame latencies, trigger round trips and answer-to-image times (ms); every
@@ -78,7 +78,7 @@ const vv = window.vv = {
   options: null, lastStateSeq: 0, roundTrips: [], displays: [], answered: 0, shown3d: 0,
   shown2d: 0, hello: false};
 const pending = {dx: 0, dy: 0, zoom: 1, events: []};
-let busy = false, frameSeq = 0, statsAt = -1e9, urls = {"3d": null, "2d": null};
+let busy = false, frameSeq = 0, statsAt = -1e9;
 const T = () => window.trame;
 const shown = {};
 function put(values) {  // only what changed: each change re-renders the template
@@ -126,9 +126,6 @@ function pump() {
     .catch((err) => showMessage("request failed: " + (err && err.message || err)))
     .finally(() => { busy = false; pump(); });
 }
-function toBlobUrl(bytes) {
-  return URL.createObjectURL(new Blob([bytes], {type: "image/jpeg"}));
-}
 function answer(ans, seq) {
   if (!ans) return;
   if (ans.error) showMessage(ans.error);
@@ -152,18 +149,18 @@ function answer(ans, seq) {
            (tm.lv_trace || 0).toFixed(0) + " ms), jpeg " + (tm.encode || 0).toFixed(0) + " ms"});
     }
   }
-  // the JPEGs go straight to their <img> (no state, no re-render of the template)
+  // the JPEGs go straight to their <img> as data: URLs (no state, no re-render of the
+  // template; a blob: URL would take each frame through the browser's blob registry once
+  // more, after wslink's client has already received the message as a Blob)
   const frames = ans.frames || {};
   for (const view of ["3d", "2d"]) {
     if (!frames[view]) continue;
     if (view === "3d") { frameSeq = seq; vv.answered = performance.now(); }
-    document.getElementById("view" + view).src = toBlobUrl(frames[view]);
+    document.getElementById("view" + view).src = "data:image/jpeg;base64," + frames[view];
   }
 }
 function loaded(view, ev) {
-  const img = ev.target, url = img.src;
-  if (urls[view] && urls[view] !== url) URL.revokeObjectURL(urls[view]);
-  urls[view] = url;
+  const img = ev.target;
   if (view === "3d") {
     vv.shown3d += 1;
     const now = performance.now();

@@ -10,8 +10,11 @@ Promise resolves to the Python function's return value):
   its last request (``hello``, ``drag`` with dx, dy and zoom summed over the drag steps,
   ``click`` on a view, ``set`` a setting, ``reset``); returns the new state, its URL query,
   the side panel text, the case's options, the server's timings (``handle``: ms inside the
-  trigger) and the JPEG bytes of the views that changed (``frames: {"3d": bytes, "2d":
-  bytes}``), and ``error`` where an event was refused (then the tab's view before them);
+  trigger) and the JPEGs of the views that changed, base64 (``frames: {"3d": str, "2d":
+  str}``, shown as data URLs: JPEG bytes would reach the page as a Blob of wslink's message
+  turned into one more Blob for the image, two trips through the browser's blob registry a
+  frame, 7-20 ms on two busy cores against under 3 ms), and ``error`` where an event was
+  refused (then the tab's view before them);
 * ``vv_upload(tab, file)``: a tree file from the page's file input (trame sends it as
   ``{name, size, type, content}``); the build stages go to the shared state key
   ``vv_progress`` (``{tab, value, text}``: each tab shows only its own), the answer is
@@ -37,6 +40,7 @@ Examples
 from __future__ import annotations
 
 import asyncio
+import base64
 import itertools
 import os
 import re
@@ -283,7 +287,8 @@ class VesselApp:
                    "tumours": bool(case.lv.tumours), "path": case.lv.path is not None}
         return {"state": _state_json(state), "query": state.to_query(),
                 "panel": self._panel(case, state), "options": options,
-                "timings": dict(case.timings), "frames": jpegs}
+                "timings": dict(case.timings),
+                "frames": {v: base64.b64encode(b).decode("ascii") for v, b in jpegs.items()}}
 
     # -- triggers --------------------------------------------------------------------------
     async def _on_frame(self, tab, query, events, seq=0):
