@@ -484,6 +484,18 @@ __kernel void edges(__global const float* G, const int W, const int H, const int
     (ar) += _h * ((qr) * (c) + _qi * (s));                                                  \
     (ai) += _h * (_qi * (c) - (qr) * (s)); }
 
+/* The phases of neighbour J along axis AX (0: x, 1: y) through the edge stored at E
+ * (EA planes: cos, sin of omega_U at 2 AX, 2 AX + 1, of omega_V at 4 + 2 AX, 5 + 2 AX,
+ * the weights A_U, A_V at 8 + AX, 10 + AX, scaled by OK), added to (ur, ui), (vr, vi). */
+#define NEIGHBOUR(FROM, J, E, AX, OK) do {                                              \
+    const float16 mk = MPRIME(LD(gm, (J)));                                            \
+    const float16 aU = LD(PL(EA, 8 + (AX), PS), (E)) * (OK);                           \
+    const float16 aV = LD(PL(EA, 10 + (AX), PS), (E)) * (OK);                          \
+    FROM(ur, ui, LD(s0p, (J)), LD(s1p, (J)), LD(PL(EA, 2 * (AX), PS), (E)),            \
+         LD(PL(EA, 2 * (AX) + 1, PS), (E)), aU, mk);                                  \
+    FROM(vr, vi, LD(s2p, (J)), LD(s3p, (J)), LD(PL(EA, 4 + 2 * (AX), PS), (E)),        \
+         LD(PL(EA, 5 + 2 * (AX), PS), (E)), aV, mk); } while (0)
+
 /* One optimisation step over the 4-neighbourhood. parity < 0: Jacobi over the whole grid,
  * Sin -> Sout. parity 0/1: the red-black half sweep of the pixels with (x + y) & 1 == parity,
  * in place (Sin == Sout): every work-item stores its 16 lanes, the other colour unchanged. */
@@ -507,42 +519,12 @@ __kernel void optimize(__global const float* G, __global const float* EA,
     __global const float* s2p = PL(Sin, 2, PS);
     __global const float* s3p = PL(Sin, 3, PS);
     float16 ur = 0.0f, ui = 0.0f, vr = 0.0f, vi = 0.0f;
-    {   /* right neighbour: sender j of my +x edge (A = 0 at the border) */
-        const float16 mk = MPRIME(LD(gm, i + 1));
-        const float16 aU = LD(PL(EA, 8, PS), i), aV = LD(PL(EA, 10, PS), i);
-        FROM_HIGH(ur, ui, LD(s0p, i + 1), LD(s1p, i + 1), LD(PL(EA, 0, PS), i),
-                  LD(PL(EA, 1, PS), i), aU, mk);
-        FROM_HIGH(vr, vi, LD(s2p, i + 1), LD(s3p, i + 1), LD(PL(EA, 4, PS), i),
-                  LD(PL(EA, 5, PS), i), aV, mk);
-    }
-    if (y + 1 < H) {
-        const int j = i + PW;
-        const float16 mk = MPRIME(LD(gm, j));
-        const float16 aU = LD(PL(EA, 9, PS), i), aV = LD(PL(EA, 11, PS), i);
-        FROM_HIGH(ur, ui, LD(s0p, j), LD(s1p, j), LD(PL(EA, 2, PS), i),
-                  LD(PL(EA, 3, PS), i), aU, mk);
-        FROM_HIGH(vr, vi, LD(s2p, j), LD(s3p, j), LD(PL(EA, 6, PS), i),
-                  LD(PL(EA, 7, PS), i), aV, mk);
-    }
-    {   /* left neighbour: sender i of its +x edge (its A = 0 when it is outside) */
-        const int j = i - 1;
-        const float16 mk = MPRIME(LD(gm, j));
-        const float16 aU = LD(PL(EA, 8, PS), j), aV = LD(PL(EA, 10, PS), j);
-        const float16 ok = xv > 0 ? F16(1.0f) : F16(0.0f);
-        FROM_LOW(ur, ui, LD(s0p, j), LD(s1p, j), LD(PL(EA, 0, PS), j),
-                 LD(PL(EA, 1, PS), j), aU * ok, mk);
-        FROM_LOW(vr, vi, LD(s2p, j), LD(s3p, j), LD(PL(EA, 4, PS), j),
-                 LD(PL(EA, 5, PS), j), aV * ok, mk);
-    }
-    if (y > 0) {
-        const int j = i - PW;
-        const float16 mk = MPRIME(LD(gm, j));
-        const float16 aU = LD(PL(EA, 9, PS), j), aV = LD(PL(EA, 11, PS), j);
-        FROM_LOW(ur, ui, LD(s0p, j), LD(s1p, j), LD(PL(EA, 2, PS), j),
-                 LD(PL(EA, 3, PS), j), aU, mk);
-        FROM_LOW(vr, vi, LD(s2p, j), LD(s3p, j), LD(PL(EA, 6, PS), j),
-                 LD(PL(EA, 7, PS), j), aV, mk);
-    }
+    /* right / up neighbour: the sender j of my +x / +y edge (A = 0 at the border) */
+    NEIGHBOUR(FROM_HIGH, i + 1, i, 0, F16(1.0f));
+    if (y + 1 < H) NEIGHBOUR(FROM_HIGH, i + PW, i, 1, F16(1.0f));
+    /* left / down neighbour: I am the sender of its +x / +y edge (A = 0 when it is outside) */
+    NEIGHBOUR(FROM_LOW, i - 1, i - 1, 0, (xv > 0 ? F16(1.0f) : F16(0.0f)));
+    if (y > 0) NEIGHBOUR(FROM_LOW, i - PW, i - PW, 1, F16(1.0f));
     const float16 o0 = LD(s0p, i), o1 = LD(s1p, i), o2 = LD(s2p, i), o3 = LD(s3p, i);
     float16 n0, n1, n2, n3;
     NORMALIZE_INTO(n0, n1, ur, ui, o0, o1);
