@@ -76,3 +76,11 @@ def liver_fill(points, min_tumour_gap):
     inside_tumour = (np.linalg.norm(probe[:, None] - centres, axis=-1) < radii + 5).any(axis=1)
     gap, _ = cKDTree(points).query(probe[~inside_tumour])
     return float(np.percentile(gap, 99))
+
+
+def assert_deterministic(make, tree):
+    """``make(seed=0)`` gives ``tree`` again, to the bit; ``make(seed=1)`` another tree."""
+    again = make(seed=0)
+    for name in ("points", "radii", "parents"):
+        np.testing.assert_array_equal(getattr(tree, name), getattr(again, name), err_msg=name)
+    assert not np.array_equal(make(seed=1).points, tree.points)

@@ -14,7 +14,7 @@ from vesselvtk import samples  # noqa: E402
 from vesselvtk.samples import (LEAF_RADIUS, MURRAY_EXPONENT, ROOT_RADIUS, SAMPLE_DIR,  # noqa: E402
                                SAMPLE_FILES, liver_scene, liver_sdf, liver_tree, tumour_spheres,
                                write_samples)
-from sdf_trees import liver_fill  # noqa: E402
+from sdf_trees import assert_deterministic, liver_fill  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -47,12 +47,7 @@ def test_counts_and_speed():
 
 
 def test_same_tree_every_time(tree):
-    again = liver_tree(1000)
-    np.testing.assert_array_equal(tree.points, again.points)
-    np.testing.assert_array_equal(tree.radii, again.radii)
-    np.testing.assert_array_equal(tree.parents, again.parents)
-    other = liver_tree(1000, seed=1)
-    assert not np.array_equal(other.points, tree.points)
+    assert_deterministic(lambda seed: liver_tree(1000, seed=seed), tree)
 
 
 def test_binary_and_parents_first(tree):

@@ -12,7 +12,7 @@ import pytest
 import vesselvtk as vv
 from vesselvtk import samples
 from vesselvtk.samples import LEAF_RADIUS, MURRAY_EXPONENT, ROOT_RADIUS, large_liver_tree
-from sdf_trees import liver_fill
+from sdf_trees import assert_deterministic, liver_fill
 
 
 @pytest.fixture(scope="module")
@@ -42,12 +42,7 @@ def test_bad_arguments():
 
 
 def test_deterministic(small):
-    again = large_liver_tree(3000)
-    np.testing.assert_array_equal(small.points, again.points)
-    np.testing.assert_array_equal(small.radii, again.radii)
-    np.testing.assert_array_equal(small.parents, again.parents)
-    other = large_liver_tree(3000, seed=1)
-    assert not np.array_equal(other.points, small.points)
+    assert_deterministic(lambda seed: large_liver_tree(3000, seed=seed), small)
 
 
 def test_parents_first_and_kinds(big):
