@@ -80,15 +80,13 @@ const vv = window.vv = {
 const pending = {dx: 0, dy: 0, zoom: 1, events: []};
 let busy = false, frameSeq = 0, statsAt = -1e9;
 const T = () => window.trame;
-const shown = {};
 function put(values) {  // only what changed: each change re-renders the template
-  const changed = {};
+  const changed = {}, st = T().state;
   let n = 0;
   for (const [k, v] of Object.entries(values)) {
-    const j = JSON.stringify(v);
-    if (shown[k] !== j) { shown[k] = j; changed[k] = v; n += 1; }
+    if (JSON.stringify(st.get(k)) !== JSON.stringify(v)) { changed[k] = v; n += 1; }
   }
-  if (n) T().state.update(changed);
+  if (n) st.update(changed);
 }
 function showMessage(text) {
   put({vv_message: text || ""});

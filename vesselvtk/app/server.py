@@ -393,7 +393,8 @@ class VesselApp:
 
     def health(self):
         """``vv_health`` / ``GET /api/health``: ``{"ok": True, "tabs": ..., "frames": ...,
-        "files": [...]}``.
+        "files": [...]}`` (``tabs``: the tabs that have asked for a frame since the start;
+        ``frames``: the rounds rendered).
 
         Examples
         --------
