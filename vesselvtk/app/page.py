@@ -78,7 +78,7 @@ const vv = window.vv = {
   options: null, lastStateSeq: 0, roundTrips: [], displays: [], answered: 0, shown3d: 0,
   shown2d: 0, hello: false};
 const pending = {dx: 0, dy: 0, zoom: 1, events: []};
-let busy = false, frameSeq = 0, statsAt = -1e9;
+let busy = false, frameSeq = 0, statsText = "", statsTimer = null;
 const T = () => window.trame;
 function put(values) {  // only what changed: each change re-renders the template
   const changed = {}, st = T().state;
@@ -140,11 +140,12 @@ function answer(ans, seq) {
          vv_thr_key: o.threshold_range.join(":"), vv_risk: o.risk, vv_tumours: s.tumours,
          vv_path: s.path, vv_has_tumours: o.tumours, vv_has_path: o.path,
          vv_title: s.file + " (" + o.edges + " edges)"});
-    const now = performance.now();  // the timings line at most twice a second
-    if (now - statsAt > 500) {
-      statsAt = now;
-      put({vv_stats: "frame " + (tm.render || 0).toFixed(0) + " ms (trace " +
-           (tm.lv_trace || 0).toFixed(0) + " ms), jpeg " + (tm.encode || 0).toFixed(0) + " ms"});
+    // the timings line at most twice a second, the last frame's always
+    statsText = "frame " + (tm.render || 0).toFixed(0) + " ms (trace " +
+      (tm.lv_trace || 0).toFixed(0) + " ms), jpeg " + (tm.encode || 0).toFixed(0) + " ms";
+    if (!statsTimer) {
+      put({vv_stats: statsText});
+      statsTimer = setTimeout(() => { statsTimer = null; put({vv_stats: statsText}); }, 500);
     }
   }
   // the JPEGs go straight to their <img> as data: URLs (no state, no re-render of the
