@@ -58,6 +58,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import functools
+import math
 import warnings
 import weakref
 
@@ -94,26 +95,32 @@ def segment_records(a, b, ra, rb, ids, origin):
     ra = np.asarray(ra, np.float64)
     rb = np.asarray(rb, np.float64)
     swap = rb > ra
-    a, b = np.where(swap[:, None], b, a), np.where(swap[:, None], a, b)
-    ra, rb = np.where(swap, rb, ra), np.where(swap, ra, rb)
+    if swap.any():
+        a[swap], b[swap] = b[swap], a[swap].copy()
+        ra, rb = np.maximum(ra, rb), np.minimum(ra, rb)
     d = b - a
-    s = np.sqrt(np.sum(d * d, axis=1))
+    s = np.sqrt(np.einsum("ij,ij->i", d, d))
     rd = ra - rb  # >= 0
     scale = np.maximum(np.abs(a).max(axis=1), 1.0)
     regular = (s > rd) & (s > 1e-12 * scale)
-    s1 = np.where(regular, s, 1.0)
     rec = np.zeros((len(ids), 16), np.float32)
     rec[:, 0:3] = a
-    e = np.where(regular[:, None], d / s1[:, None], np.array([1.0, 0.0, 0.0]))
-    l = np.sqrt(np.maximum(s1 * s1 - rd * rd, 0.0))
-    rec[:, 3:6] = e
-    rec[:, 6] = np.where(regular, s, 0.0)
     rec[:, 7] = ra
-    rec[:, 8] = np.where(regular, rb, ra)
-    rec[:, 9] = np.where(regular, rd / s1, 1.0)
-    rec[:, 10] = np.where(regular, l / s1, 0.0)
-    rec[:, 11] = np.where(regular, l * l, 0.0)
-    rec[:, 12] = np.where(regular, rd * rd, 1.0)
+    if regular.all():  # the common case: no selects
+        l = np.sqrt(s * s - rd * rd)
+        rec[:, 3:6] = d / s[:, None]
+        rec[:, 6], rec[:, 8], rec[:, 9], rec[:, 10] = s, rb, rd / s, l / s
+        rec[:, 11], rec[:, 12] = l * l, rd * rd
+    else:
+        s1 = np.where(regular, s, 1.0)
+        rec[:, 3:6] = np.where(regular[:, None], d / s1[:, None], np.array([1.0, 0.0, 0.0]))
+        l = np.sqrt(np.maximum(s1 * s1 - rd * rd, 0.0))
+        rec[:, 6] = np.where(regular, s, 0.0)
+        rec[:, 8] = np.where(regular, rb, ra)
+        rec[:, 9] = np.where(regular, rd / s1, 1.0)
+        rec[:, 10] = np.where(regular, l / s1, 0.0)
+        rec[:, 11] = np.where(regular, l * l, 0.0)
+        rec[:, 12] = np.where(regular, rd * rd, 1.0)
     rec[:, 15] = np.asarray(ids, np.int32).view(np.float32)
     return rec
 
@@ -389,12 +396,12 @@ class SkeletonSDF(DeviceBuild):
     def memory_estimate(self):
         """Bytes the build needs: the volume (sdf + segment), per-cell arrays, the hit
         records of the binning (upper bound: the cells of every segment's box) and lists."""
-        ncells = int(np.prod(self.cell_dims))
+        ncells = math.prod(self.cell_dims)
         hits = int(self._box_info[2])
-        return 8 * int(np.prod(self.out_dims)) + 30 * ncells + 20 * hits + 72 * self.n_segments
+        return 8 * math.prod(self.out_dims) + 30 * ncells + 20 * hits + 72 * self.n_segments
     def _check_memory(self, device):
         need = self.memory_estimate()
-        nvox = int(np.prod(self.out_dims))
+        nvox = math.prod(self.out_dims)
         what = f"SkeletonSDF with dims {self.out_dims} ({nvox:,} voxels)"
         where = f"{what} needs {gib(need)}"
         if nvox >= 2**31 - 64:

@@ -199,11 +199,12 @@ def available_memory():
     True
     """
     try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
+        with open("/proc/meminfo", "rb") as fh:
+            text = fh.read()
+        k = text.find(b"MemAvailable:")
+        if k >= 0:
+            return int(text[k + 13:text.index(b"kB", k)]) * 1024
+    except (OSError, ValueError):
         pass
     try:
         return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
@@ -461,7 +462,6 @@ class OutputPool:
 
     def acquire(self) -> dict:
         """A set of buffers (name -> pyopencl.Buffer) no earlier result still uses."""
-        import weakref  # noqa: F401  (used by hand_out)
 
         cl = _cl()
         for entry in self._sets:
