@@ -3,6 +3,10 @@ Fig. 11 (both halves): the tumour coloured by its nearest vessel, the carved liv
 
 python docs/gallery/make_clinical_gallery.py [OUT.png] [--fig11-only]
 
+Also (not with ``--fig11-only``) the risk views of Figs. 2 (right), 10 and 12 in the linked
+window, ``views_demo_tumour.png``, ``views_demo_path.png``, ``views_demo_focus.png`` (the
+scenarios of ``vesselvtk demo``; ``make_views_gallery.py`` writes the same three).
+
 Fig. 11 left (``clinical_fig11_transfer.png``): the largest sample tumour coloured by the
 layout colour of its nearest vessel edge (:func:`vesselvtk.transfer`, exact
 closest-segment look-up), beside the nearby vessels in the same colours, and the same
@@ -133,3 +137,12 @@ rgba = composite_meshes(fp.rgba(), depth, cam, meshes)
 matplotlib.image.imsave(out, rgba)
 print(f"wrote {out}: {int(near.sum())} edges with the wall within 15 mm of the tumour "
       f"(nearest {float(np.min(risk['surface'])):.1f} mm)")
+
+# -- Figs. 2 (right), 10, 12: the risk views in the linked window (vesselvtk demo's scenarios)
+from vesselvtk.cli.demo import demo_views  # noqa: E402
+
+for scenario, fig in (("tumour", "Fig. 2 right"), ("path", "Fig. 10"), ("focus", "Fig. 12")):
+    lv = demo_views(scenario, off_screen=True)
+    lv.screenshot(folder / f"views_demo_{scenario}.png")
+    lv.close()
+    print(f"wrote {folder / f'views_demo_{scenario}.png'} ({fig})")
