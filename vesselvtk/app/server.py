@@ -89,8 +89,10 @@ def apply_setting(state: ViewState, key: str, value) -> ViewState:
             return replace(state, threshold=float(value))
         except (TypeError, ValueError):
             raise StateError(f"threshold {value!r} is not a number") from None
-    if key in ("tumours", "path"):
-        return replace(state, **{key: bool(value)})
+    if key == "tumours":
+        return replace(state, tumours=bool(value))
+    if key == "path":
+        return replace(state, path=bool(value))
     raise StateError(f"unknown setting {key!r}")
 
 
