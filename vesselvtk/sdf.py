@@ -345,7 +345,6 @@ class SkeletonSDF(DeviceBuild):
         diag = self.voxel_diagonal
         # small relative margins for float32 rounding in the kernels' tests
         self.list_threshold = (1.5 * diag + self.band) * (1 + 1e-5) + 1e-4 * diag
-        # does the surface reach outside the cell boxes?
         # each segment's surface box (kept for _boxes); does the surface reach outside
         # the cell boxes?
         self._seg_lo, self._seg_hi = segment_boxes(a, b, ra, rb)
