@@ -99,7 +99,8 @@ def quality_uv(g, cam, U, V, away=1):
     interior pixels more than ``away`` px from the field's singularities (:func:`singularities`;
     their number ``sing_*``) and with a period under 3 medians (a vanishing gradient: a fold or
     a near-singularity; one such pixel of 10^4 can double the plain CV). ``dropped_*`` is the
-    fraction of interior pixels that leaves out."""
+    fraction of interior pixels that leaves out; ``cv_trim_*`` the CV without only the pixels
+    whose period exceeds 3 medians, ``trimmed_*`` their fraction."""
     sel = interior(g, cam)[1:-1, 1:-1]
     p = g["position"]
     dpx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2
@@ -131,10 +132,16 @@ def quality_uv(g, cam, U, V, away=1):
         sing = singularities(F, G, g["mask"])
         out["sing_" + name] = int(sing.sum() // 4)
         pall = foot / np.maximum(gn, 1e-12)
-        reg = ok & ~dilate(sing, away)[1:-1, 1:-1] & (pall < 3.0 * np.median(per))
+        short = pall < 3.0 * np.median(per)
+        reg = ok & ~dilate(sing, away)[1:-1, 1:-1] & short
         pr = pall[reg]
         out["dropped_" + name] = float(1.0 - reg.sum() / max(ok.sum(), 1))
         out["cv_reg_" + name] = float(pr.std() / pr.mean())
+        # only the pixels whose local period exceeds 3 medians left out (the gradient
+        # vanishes: the saddles of the phase where branches meet, folds)
+        pt = pall[ok & short]
+        out["trimmed_" + name] = float(1.0 - pt.size / max(ok.sum(), 1))
+        out["cv_trim_" + name] = float(pt.std() / pt.mean())
     return out
 
 

@@ -109,20 +109,28 @@ def test_default_period_is_the_screen_rule(trees):
 def test_default_quality_random_views(trees, name):
     """The issue's standard for U and V with the library's defaults on random views: mean
     angle of grad U to the guide and of grad V to its normal under 10 deg, world-period CV
-    of both under 0.25, the measured period that of the pipeline."""
+    of both under 0.25 where the period is defined (away from the field's singularities,
+    and, alone, without the under 1 % of pixels whose local period exceeds 3 medians),
+    the measured period that of the pipeline."""
     tree = trees[name]
     for view in _views(zlib.crc32(name.encode())):
         per, px, q = default_quality(tree, view)
         print(f"{name}, view az/el/zoom {view[0]:.0f}/{view[1]:.0f}/{view[2]}: period "
               f"{per:.3f} ({px:.1f} px): " + ", ".join(
                   f"{f} {q['angle_' + f]:.1f} deg CV {q['cv_' + f]:.3f} (regular "
-                  f"{q['cv_reg_' + f]:.3f}, {100 * q['dropped_' + f]:.1f} % dropped)"
+                  f"{q['cv_reg_' + f]:.3f}, {100 * q['dropped_' + f]:.1f} % dropped; "
+                  f"{q['cv_trim_' + f]:.3f} without the {100 * q['trimmed_' + f]:.2f} % "
+                  f"over 3 medians)"
                   for f in "UV") + f", {q['pixels']} px")
         assert px >= 8.0 - 1e-6
         assert q["pixels"] > 300
         assert q["angle_U"] < 10.0 and q["angle_V"] < 10.0
         assert q["cv_reg_U"] < 0.25 and q["cv_reg_V"] < 0.25
         assert q["dropped_U"] < 0.1 and q["dropped_V"] < 0.1
+        # the plain CV is that of every pixel; a handful (under 1 %) where the phase's
+        # gradient vanishes (local period over 3 medians, up to ~100) decide it alone
+        assert q["cv_trim_U"] < 0.25 and q["cv_trim_V"] < 0.25
+        assert q["trimmed_U"] < 0.01 and q["trimmed_V"] < 0.01
         assert q["period_U"] == pytest.approx(per, rel=0.15)
         assert q["period_V"] == pytest.approx(per, rel=0.15)
 
