@@ -38,8 +38,8 @@ DEFAULT_CHUNK_PAIRS = 1 << 19
 def column_bounds(x):
     """Per-column minimum and maximum of an (N, k) array, as two (k,) float64 arrays.
 
-    The same as ``x.min(axis=0), x.max(axis=0)``, column by column: numpy's axis-0
-    reductions over rows of three are about 3x slower than three 1-D reductions (the
+    The same as ``x.min(axis=0), x.max(axis=0)`` on a transposed copy: numpy's axis-0
+    reductions over rows of three are about 10x slower than contiguous row reductions (the
     host setup of the SDF builds).
 
     Examples
@@ -50,10 +50,8 @@ def column_bounds(x):
     >>> lo.tolist(), hi.tolist()
     ([0.0, 3.0, -1.0], [2.0, 5.0, 4.0])
     """
-    x = np.asarray(x)
-    cols = [x[:, k] for k in range(x.shape[1])]
-    return (np.array([c.min() for c in cols], np.float64),
-            np.array([c.max() for c in cols], np.float64))
+    xt = np.ascontiguousarray(np.asarray(x, np.float64).T)
+    return xt.min(axis=1), xt.max(axis=1)
 
 
 def segment_boxes(a, b, ra, rb):

@@ -101,7 +101,8 @@ def segment_records(a, b, ra, rb, ids, origin):
     d = b - a
     s = np.sqrt(np.einsum("ij,ij->i", d, d))
     rd = ra - rb  # >= 0
-    scale = np.maximum(np.abs(a).max(axis=1), 1.0)
+    aa = np.abs(a)  # the largest coordinate, column by column (axis-1 reductions are slow)
+    scale = np.maximum(np.maximum(np.maximum(aa[:, 0], aa[:, 1]), aa[:, 2]), 1.0)
     regular = (s > rd) & (s > 1e-12 * scale)
     rec = np.zeros((len(ids), 16), np.float32)
     rec[:, 0:3] = a
