@@ -399,6 +399,7 @@ class SkeletonSDF(DeviceBuild):
         ncells = math.prod(self.cell_dims)
         hits = int(self._box_info[2])
         return 8 * math.prod(self.out_dims) + 30 * ncells + 20 * hits + 72 * self.n_segments
+
     def _check_memory(self, device):
         need = self.memory_estimate()
         nvox = math.prod(self.out_dims)

@@ -69,7 +69,16 @@ def cell_grid(origin, spacing, dims) -> CellGrid:
 class DeviceBuild:
     """What a build on the device (SkeletonSDF, MeshSDF) shares: its enqueued stages
     ``_events`` (name -> events, see :func:`vesselvtk.cl.profile_ms`) and its last event
-    ``_done``."""
+    ``_done``.
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> tree = vv.VesselTree([[0, 0, 0], [10, 0, 0]], [2.0, 1.0], [-1, 0])
+    >>> sdf = vv.SkeletonSDF(tree, resolution=32).finish()
+    >>> sorted(sdf.timings)[-1], sdf.timings["total"] > 0
+    ('upload', True)
+    """
 
     _events: dict
     _done: Any
