@@ -232,8 +232,7 @@ def bench_pipeline(size, frames, n_edges=1000, unculled_twin=False, **fp_kw):
         img = fp.read(FramePipeline.VIEW_ARRAYS)
         view_rb = (time.perf_counter() - t0) * 1e3
         hits.append(float(np.mean(np.asarray(img.point_data["segment"]) >= 0)))
-        total = getattr(fp.tracer, "_total", None)  # kernel "cast": this frame's bin entries
-        entries.append(int(total[0]) if total is not None else 0)
+        entries.append(getattr(fp.tracer, "bin_entries", 0))  # older checkouts: none
         if twin is not None:
             twin.render(cam)
         if f > 0:

@@ -47,7 +47,7 @@ import re
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 from .cases import TREE_SUFFIXES, CaseError, load_case
@@ -287,7 +287,7 @@ class VesselApp:
                    "threshold_range": list(case.threshold_range), "risk": case.risk,
                    "files": sorted(self.files), "edges": case.n_edges,
                    "tumours": bool(case.lv.tumours), "path": case.lv.path is not None}
-        return {"state": _state_json(state), "query": state.to_query(),
+        return {"state": asdict(state), "query": state.to_query(),
                 "panel": self._panel(case, state), "options": options,
                 "timings": dict(case.timings),
                 "frames": {v: base64.b64encode(b).decode("ascii") for v, b in jpegs.items()}}
@@ -458,7 +458,3 @@ class VesselApp:
             self.close()
 
 
-def _state_json(state):
-    return {"file": state.file, "camera": state.camera, "selection": list(state.selection),
-            "pattern": state.pattern, "color_by": state.color_by, "mode": state.mode,
-            "threshold": state.threshold, "tumours": state.tumours, "path": state.path}

@@ -505,6 +505,12 @@ class Tracer:
         from ..cl import profile_ms
         return profile_ms(*self._events)
 
+    @property
+    def bin_entries(self) -> int:
+        """Entries of the last frame's tile bins (kernel ``"cast"``; 0 for the others)."""
+        total = getattr(self, "_total", None)
+        return int(total[0]) if total is not None else 0
+
 
 class CompositeTracer:
     """S3 of a :class:`~vesselvtk.Scene` at the vessel tracer's speed: the vessels by
