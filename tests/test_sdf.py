@@ -461,7 +461,9 @@ def test_fit_memory_coarsens_and_still_traces(monkeypatch):
     from vesselvtk.cl import runtime
     tree = vv.samples.liver_tree(n_edges=300)
     ref = SkeletonSDF(tree, resolution=96)
+    # a machine with 40 MiB available (and so at most that much free)
     monkeypatch.setattr(runtime, "available_memory", lambda: 40 * 2**20)
+    monkeypatch.setattr(runtime, "_free_memory", lambda: 40 * 2**20)
     with pytest.raises(vv.VolumeTooLargeError, match="lower the resolution"):
         SkeletonSDF(tree, resolution=512)
     with pytest.warns(UserWarning, match="twice the spacing instead"):

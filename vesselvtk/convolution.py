@@ -342,12 +342,10 @@ _KERNELS: dict = {}
 
 def _kernel(rt, name):
     """The kernel ``name`` of convolution.cl, built and retrieved once per runtime."""
-    import pyopencl as cl
-
     key = (id(rt), name)
     k = _KERNELS.get(key)
     if k is None:
-        k = _KERNELS[key] = cl.Kernel(rt.program("convolution.cl"), name)
+        k = _KERNELS[key] = rt.new_kernel(rt.program("convolution.cl"), name)
     return k
 
 

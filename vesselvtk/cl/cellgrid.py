@@ -123,22 +123,27 @@ def cell_ranges(lo, hi, spacing, cell_dims, skip=None) -> tuple:
     >>> boxes.tolist(), hitoff.tolist(), total      # cell centres at 1.5, 5.5, 9.5, ...
     ([[0, 0, 0, 1, 0, 0], [1, 1, 1, 1, 1, 1]], [0, 2], 3)
     """
-    h = np.asarray(spacing, np.float64)
+    # on (3, M) rows: numpy's ops over rows of three are slow (the SDF builds' host setup)
+    h = np.asarray(spacing, np.float64)[:, None]
+    top = np.asarray(cell_dims, np.float64)[:, None] - 1.0
     eps = 1e-3
-    c0 = np.ceil((lo / h - 1.5) / CELL - eps)
-    c1 = np.floor((hi / h - 1.5) / CELL + eps)
-    nc = np.asarray(cell_dims)
-    c0 = np.clip(c0, 0, nc - 1).astype(np.int64)
-    c1 = np.clip(c1, -1, nc - 1).astype(np.int64)
-    empty = c1 < c0
+    c0 = np.ceil((np.asarray(lo, np.float64).T / h - 1.5) * (1.0 / CELL) - eps)
+    c1 = np.floor((np.asarray(hi, np.float64).T / h - 1.5) * (1.0 / CELL) + eps)
+    np.minimum(np.maximum(c0, 0.0, out=c0), top, out=c0)
+    np.minimum(np.maximum(c1, -1.0, out=c1), top, out=c1)
+    ext = np.maximum(c1 - c0 + 1.0, 0.0)
+    size = ext[0] * ext[1] * ext[2]
     if skip is not None:
-        empty = empty | np.asarray(skip, bool)[:, None]
-    c1 = np.where(empty, c0 - 1, c1)
-    ext = np.maximum(c1 - c0 + 1, 0)
-    size = ext[:, 0] * ext[:, 1] * ext[:, 2]
+        size[np.asarray(skip, bool)] = 0.0
+    empty = size == 0
+    if empty.any():
+        c1[:, empty] = c0[:, empty] - 1.0
+    boxes = np.empty((len(size), 6), np.int32)
+    boxes[:, :3], boxes[:, 3:] = c0.T, c1.T
+    size = size.astype(np.int64)
     hitoff = np.zeros(len(size), np.uint32)
     np.cumsum(size[:-1], out=hitoff[1:])
-    return np.ascontiguousarray(np.concatenate([c0, c1], 1), np.int32), hitoff, int(size.sum())
+    return boxes, hitoff, int(size.sum())
 
 
 def kernel_scalars(sdf) -> tuple:

@@ -57,7 +57,7 @@ class DeviceShade:
 
         self.rt = runtime
         self.size = (int(size[0]), int(size[1]))
-        self._k = cl.Kernel(runtime.program("frame.cl"), "shade")
+        self._k = runtime.new_kernel(runtime.program("frame.cl"), "shade")
         ctx, mf = runtime.context, cl.mem_flags
         w, h = self.size
         self.rgba_buffer = cl.Buffer(ctx, mf.READ_WRITE, 4 * w * h)
@@ -369,11 +369,11 @@ class FramePipeline:
         self.line_width, self.cross_below, self.min_cell = line_width, cross_below, min_cell
         self.silhouette = float(silhouette)
         prg = self.rt.program("frame.cl")
-        self._kprep = cl.Kernel(prg, "bg_prep")
-        self._kout = cl.Kernel(prg, "frame_out")
+        self._kprep = self.rt.new_kernel(prg, "bg_prep")
+        self._kout = self.rt.new_kernel(prg, "frame_out")
         self._out_pools: dict = {}   # read(): an OutputPool per set of array names
         self._ktex = None            # composite_textures(): built on first use
-        self._kunp = cl.Kernel(prg, "bg_unproject")
+        self._kunp = self.rt.new_kernel(prg, "bg_unproject")
         ctx, mf = self.rt.context, cl.mem_flags
         n = w * h
 

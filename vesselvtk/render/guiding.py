@@ -406,8 +406,8 @@ class GuidingField:
         defs += f"#define ROTATE {int(orientation == 'contour')}\n#define ISO {float(iso)!r}f\n"
         defs += f"#define EPS {float(eps)!r}f\n" + self._extra_defs
         prg = self.rt.build(defs + kernel_source("guiding.cl"))
-        self._init = cl.Kernel(prg, "guide_init")
-        self._eigen = cl.Kernel(prg, "guide_eigen")
+        self._init = self.rt.new_kernel(prg, "guide_init")
+        self._eigen = self.rt.new_kernel(prg, "guide_eigen")
         self._pullpush = None
         mf = cl.mem_flags
         n = w * h
@@ -417,11 +417,11 @@ class GuidingField:
         self.events = []
         self._last = None
         if self.impl == "fused":
-            self._k_init = cl.Kernel(prg, "gp_init_pull")
-            self._k_pull = cl.Kernel(prg, "gp_pull")
-            self._k_push = cl.Kernel(prg, "gp_push")
-            self._k_tiny = cl.Kernel(prg, "gp_tiny")
-            self._k_final = cl.Kernel(prg, "gp_push_eigen")
+            self._k_init = self.rt.new_kernel(prg, "gp_init_pull")
+            self._k_pull = self.rt.new_kernel(prg, "gp_pull")
+            self._k_push = self.rt.new_kernel(prg, "gp_push")
+            self._k_tiny = self.rt.new_kernel(prg, "gp_tiny")
+            self._k_final = self.rt.new_kernel(prg, "gp_push_eigen")
             self._ha, self._hb = (np.float32(v) for v in PUSH_1D[push])
             self._kb = np.int32(integer_k(self.k))
             # levels >= 1 in one buffer: 7 planes (w, A, B, C, px, py, pz) per level, rows

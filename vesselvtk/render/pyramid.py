@@ -321,13 +321,13 @@ class PullPush:
                         f"__builtin_powf((x), {self.k!r}f) : 0.0f; }}\n")
         self._src = "".join(defs) + kernel_source("pullpush.cl")
         prg = self.rt.build(self._src)
-        self._pull = cl.Kernel(prg, "pull")
-        self._push = cl.Kernel(prg, "push")
+        self._pull = self.rt.new_kernel(prg, "pull")
+        self._push = self.rt.new_kernel(prg, "push")
         # explicit float16 kernels for scalar images (rows a multiple of 16 or 32 wide)
         self._vec = self.channels == 1 and self.npos == 0 and bool(self._kb)
         if self._vec:
-            self._pull16 = cl.Kernel(prg, "pull16")
-            self._push16 = cl.Kernel(prg, "push16")
+            self._pull16 = self.rt.new_kernel(prg, "pull16")
+            self._push16 = self.rt.new_kernel(prg, "push16")
         mf = cl.mem_flags
         ctx = self.rt.context
         f4 = np.dtype(np.float32).itemsize
@@ -354,9 +354,8 @@ class PullPush:
             raise ValueError("float64 input buffers need a scalar image with a width that is "
                              "a multiple of 32 on a device with cl_khr_fp64")
         if getattr(self, "_k64", None) is None:
-            import pyopencl as cl
             prg = self.rt.build("#define VV_IN_DOUBLE\n" + self._src)
-            self._k64 = (cl.Kernel(prg, "pull16"), cl.Kernel(prg, "push16"))
+            self._k64 = (self.rt.new_kernel(prg, "pull16"), self.rt.new_kernel(prg, "push16"))
         return self._k64
 
     def run(self, values, weights, out_values=None, out_weights=None, positions=None,

@@ -295,7 +295,7 @@ class ScreenSpaceParameterization:
         self.rt = runtime or get_runtime()
         self.queue = self.rt.queue
         prg = self.rt.program("ssp.cl", ("-DVV_LIFT_SURFACE",) if lift == "surface" else ())
-        self._k = {name: _Tagged(cl.Kernel(prg, name), name, self) for name in
+        self._k = {name: _Tagged(self.rt.new_kernel(prg, name), name, self) for name in
                    ("load_inputs", "lift", "pull_geom", "edges", "optimize", "push",
                     "reproject", "pull_phase", "init_top", "finish", "span_active")}
         self._prg = prg
@@ -640,8 +640,6 @@ class ScreenSpaceParameterization:
     def _rb_kernels(self, lv):
         """The two red-black kernels of a level with their arguments set once (pyopencl's
         per-call argument setting is most of the wall time of the many small launches)."""
-        import pyopencl as cl
-
         key = (lv, self._cur_buf if lv == 0 else 0)
         ks = self._rb.get(key)
         if ks is None:
@@ -651,9 +649,9 @@ class ScreenSpaceParameterization:
             args = (self._G[lv], self._EA[lv], self._S[lv], np.int32(ww), np.int32(hh),
                     np.int32(self.pitch[lv]), np.int32(self.pstride[lv]), np.int32(band),
                     np.float32(self.background_weight), *self._cull(lv))
-            main = cl.Kernel(self._prg, "optimize_rb")
+            main = self.rt.new_kernel(self._prg, "optimize_rb")
             main.set_args(*args)
-            edge = cl.Kernel(self._prg, "optimize_rb_edge")
+            edge = self.rt.new_kernel(self._prg, "optimize_rb_edge")
             edge.set_args(*args)
             ks = self._rb[key] = (main, (nb,), edge, (self.pitch[lv] // 32, 2 * nb))
         return ks
