@@ -381,7 +381,7 @@ def test_scan_variants_agree(small_tree, monkeypatch):
     expect = np.concatenate([[0], np.cumsum(counts.get())[:-1]])
     assert np.array_equal(serial.get(), expect) and np.array_equal(generic.get(), expect)
     b = SkeletonSDF(small_tree, resolution=32)
-    assert np.array_equal(a._offsets_array.get(), b._offsets_array.get())
+    assert np.array_equal(a._cells.offsets_array(), b._cells.offsets_array())
     assert np.array_equal(np.asarray(a.volume["sdf"]), np.asarray(b.volume["sdf"]))
 
 

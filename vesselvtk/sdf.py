@@ -242,9 +242,10 @@ class SkeletonSDF(DeviceBuild):
                    reference_image)
         self.extent = self._extent(extent)
         self._box_info = self._boxes()
+        self.runtime = get_runtime(device)
         while True:
             try:
-                self._check_memory(device)
+                self._check_memory()
                 break
             except VolumeTooLargeError as err:
                 if not fit_memory or extent is not None or max(self.dims) < 16:
@@ -257,7 +258,6 @@ class SkeletonSDF(DeviceBuild):
                 self._grid(tree, a, b, ra, rb, None, None, bb, 2.0 * float(max(self.spacing)),
                            0.0, None)
                 self._box_info = self._boxes()
-        self.runtime = get_runtime(device)
         self._volume = None
         bar.update(2)
         self._build(segment_records(a, b, ra, rb, ids, self.origin), a, b, ra, rb)
@@ -400,7 +400,7 @@ class SkeletonSDF(DeviceBuild):
         hits = int(self._box_info[2])
         return 8 * math.prod(self.out_dims) + 30 * ncells + 20 * hits + 72 * self.n_segments
 
-    def _check_memory(self, device):
+    def _check_memory(self):
         need = self.memory_estimate()
         nvox = math.prod(self.out_dims)
         what = f"SkeletonSDF with dims {self.out_dims} ({nvox:,} voxels)"
@@ -411,7 +411,7 @@ class SkeletonSDF(DeviceBuild):
             raise VolumeTooLargeError(f"{where}: the segments' boxes cover more than 2^32 cells")
         if max(self.cell_dims) > 1024:
             raise VolumeTooLargeError(f"{where}: at most {CELL * 1024} voxels per axis")
-        get_runtime(device).check_memory(what, need, 4 * nvox, error=VolumeTooLargeError,
+        self.runtime.check_memory(what, need, 4 * nvox, error=VolumeTooLargeError,
                                          hint="lower the resolution or increase the spacing")
 
     # -- device build ----------------------------------------------------------------------
@@ -460,16 +460,15 @@ class SkeletonSDF(DeviceBuild):
         ev.update(cells.events)
         offsets, core = cells.offsets, cells.core
         self._cells = cells
-        self.cell_offsets_buf = offsets.data
-        self._offsets_array = offsets
+        self.cell_offsets_buf = offsets
         self.cell_lists_buf, self.cell_listd_buf = cells.lists, cells.listd
-        e1 = K('edt_x')(q, *row_sizes(ncy, ncz), core, offsets.data, self.cell_lists_buf,
+        e1 = K('edt_x')(q, *row_sizes(ncy, ncz), core, offsets, self.cell_lists_buf,
                         self.cell_listd_buf, np.int32(ncx), np.int32(ncy), np.int32(ncz),
                         cw[0], g, idx, self.segments_buf, self.cell_segment_buf)
         e2 = K('edt_y')(q, *row_sizes(ncx, ncz), g, idx, np.int32(ncx), np.int32(ncy),
                        np.int32(ncz), cw[1])
         e3 = K('edt_z')(q, *row_sizes(ncx, ncy), g, idx, np.int32(ncx), np.int32(ncy),
-                       np.int32(ncz), cw[2], offsets.data, hx, hy, hz, T, RB,
+                       np.int32(ncz), cw[2], offsets, hx, hy, hz, T, RB,
                        np.int32(self._outside),
                        self.cell_bound_buf, self.cell_segment_buf)
         ev["edt"] = [e1, e2, e3]
@@ -479,7 +478,7 @@ class SkeletonSDF(DeviceBuild):
         lx = min(tx, 16)
         gsize = (-(-tx // lx) * lx, -(-(ey0 + eny - oy) // 4), enz)
         ev["refine"] = [K('refine')(
-            q, gsize, (lx, 1, 1), self.segments_buf, offsets.data, self.cell_lists_buf,
+            q, gsize, (lx, 1, 1), self.segments_buf, offsets, self.cell_lists_buf,
             self.cell_bound_buf, self.cell_segment_buf, np.int32(nx), np.int32(ny),
             np.int32(nz), np.int32(ncx), np.int32(ncy), hx, hy, hz, self.sdf_buf,
             self.segment_buf, *(np.int32(v) for v in (ox, oy, ez0, ex0, ey0, ez0,

@@ -540,8 +540,7 @@ class MeshSDF(DeviceBuild):
         ev.update(cells.events)
         offsets, core, listd = cells.offsets, cells.core, cells.listd
         self.n_list_entries = n_lists = cells.n_entries
-        self.cell_offsets_buf = offsets.data
-        self._offsets_array = offsets
+        self.cell_offsets_buf = offsets
         self.cell_lists_buf = cells.lists
         sign0 = 1
         if n_lists == 0:  # no cell near the surface: one sign for the whole grid
@@ -553,7 +552,7 @@ class MeshSDF(DeviceBuild):
         self.cell_sign_buf = cl.Buffer(ctx, mf.READ_WRITE, ncells)
         self.cell_bound_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncells)
 
-        e1 = K("edt_x")(q, *row_sizes(ncy, ncz), core, offsets.data, self.cell_lists_buf, listd,
+        e1 = K("edt_x")(q, *row_sizes(ncy, ncz), core, offsets, self.cell_lists_buf, listd,
                         self.triangles_buf, self.pseudonormals_buf, np.int32(ncx), np.int32(ncy),
                         np.int32(ncz), hx, hy, hz, g, idx, self.cell_sign_buf)
         e2 = K("edt_y")(q, *row_sizes(ncx, ncz), g, idx, self.cell_sign_buf, np.int32(ncx),
@@ -570,7 +569,7 @@ class MeshSDF(DeviceBuild):
         else:
             self.sdf_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * nvox)
         ev["refine"] = [K("refine")(
-            q, (ncx, ncy, nz), None, self.triangles_buf, self.pseudonormals_buf, offsets.data,
+            q, (ncx, ncy, nz), None, self.triangles_buf, self.pseudonormals_buf, offsets,
             self.cell_lists_buf, self.cell_bound_buf, self.cell_sign_buf, np.int32(nx),
             np.int32(ny), np.int32(nz), np.int32(ncx), np.int32(ncy), hx, hy, hz,
             np.float32(self.sign_margin), self.sdf_buf)]

@@ -179,14 +179,15 @@ def row_sizes(*n):
 
 
 class CellLists:
-    """The binning's result on the device: ``offsets`` (pyopencl uint32 array, ncells + 1;
-    cell ``c`` lists ``lists[offsets[c]:offsets[c + 1]]``), ``lists`` (item indices) and
+    """The binning's result on the device: ``offsets`` (uint32 buffer, ncells + 1; cell
+    ``c`` lists ``lists[offsets[c]:offsets[c + 1]]``), ``lists`` (item indices) and
     ``listd`` (their distances at the cell centre), ``core`` (uchar per cell: an item within
     RB of the centre), the events of the stages, and :attr:`n_entries`."""
 
-    def __init__(self, offsets, lists, listd, core, events, ncells):
+    def __init__(self, queue, offsets, lists, listd, core, events, ncells):
         self.offsets, self.lists, self.listd, self.core = offsets, lists, listd, core
         self.events = events
+        self._queue = queue
         self._ncells = ncells
         self._n_entries = None
 
@@ -198,10 +199,18 @@ class CellLists:
             import pyopencl as cl
 
             total = np.empty(1, np.uint32)
-            cl.enqueue_copy(self.offsets.queue, total, self.offsets.data,
-                            src_offset=4 * self._ncells, wait_for=[self.events["scan"][0][1]])
+            cl.enqueue_copy(self._queue, total, self.offsets, src_offset=4 * self._ncells,
+                            wait_for=[self.events["scan"][0][1]])
             self._n_entries = int(total[0])
         return self._n_entries
+
+    def offsets_array(self) -> np.ndarray:
+        """The offsets read back (``ncells + 1`` uint32), for tests and inspection."""
+        import pyopencl as cl
+
+        out = np.empty(self._ncells + 1, np.uint32)
+        cl.enqueue_copy(self._queue, out, self.offsets, wait_for=[self.events["scan"][0][1]])
+        return out
 
 
 def bin_into_cells(runtime, program, items, n_items, boxes, hitoff, n_hits, cell_dims,
@@ -212,7 +221,6 @@ def bin_into_cells(runtime, program, items, n_items, boxes, hitoff, n_hits, cell
     the host's box pass. Enqueues ``bin_count``, the scan and ``bin_fill`` without waiting:
     the lists take the hits' capacity (every hit is one entry), so nothing is read back."""
     import pyopencl as cl
-    import pyopencl.array as cla
 
     ctx, q = runtime.context, runtime.queue
     mf = cl.mem_flags
@@ -224,24 +232,24 @@ def bin_into_cells(runtime, program, items, n_items, boxes, hitoff, n_hits, cell
     cap = max(int(n_hits), 1)
     hitcell, hitslot, hitd = (cl.Buffer(ctx, mf.READ_WRITE, 4 * cap) for _ in range(3))
     nhits = cl.Buffer(ctx, mf.READ_WRITE, 4 * max(n_items, 1))
-    counts = cla.empty(q, ncells + 1, np.uint32)
+    counts = cl.Buffer(ctx, mf.READ_WRITE, 4 * (ncells + 1))
     core = cl.Buffer(ctx, mf.READ_WRITE, max(ncells, 1))
-    offsets = cla.empty(q, ncells + 1, np.uint32)
+    offsets = cl.Buffer(ctx, mf.READ_WRITE, 4 * (ncells + 1))
     lists = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
     listd = cl.Buffer(ctx, mf.READ_WRITE, 4 * cap)
     k_count, k_fill = runtime.kernel(program, "bin_count"), runtime.kernel(program, "bin_fill")
     # everything allocated: the enqueues follow back to back (on a CPU device the host
     # thread shares the cores with the kernels it has enqueued)
     ev = {"upload": [cl.enqueue_fill_buffer(q, core, np.uint8(0), 0, ncells),
-                     cl.enqueue_fill_buffer(q, counts.data, np.uint32(0), 0, 4 * (ncells + 1))]}
+                     cl.enqueue_fill_buffer(q, counts, np.uint32(0), 0, 4 * (ncells + 1))]}
     g16 = (-(-n_items // 16) * 16,)
     ev["bin_count"] = [k_count(
         q, g16, (16,), items, np.int32(n_items), boxes_buf, hitoff_buf, np.int32(ncx),
-        np.int32(ncy), hx, hy, hz, np.float32(T), np.float32(RB), counts.data, core,
+        np.int32(ncy), hx, hy, hz, np.float32(T), np.float32(RB), counts, core,
         hitcell, hitslot, hitd, nhits)]
     scan_ev = runtime.exclusive_scan(counts, offsets, ncells + 1)
     ev["scan"] = [(ev["bin_count"][0], scan_ev)]
     ev["bin_fill"] = [k_fill(
         q, g16, (16,), np.int32(n_items), hitoff_buf, nhits, hitcell, hitslot, hitd,
-        offsets.data, lists, listd)]
-    return CellLists(offsets, lists, listd, core, ev, ncells)
+        offsets, lists, listd)]
+    return CellLists(q, offsets, lists, listd, core, ev, ncells)

@@ -30,6 +30,7 @@ _NO_PLATFORM = ("no OpenCL platform found. Install the portable CPU driver with 
 
 _lock = threading.Lock()
 _runtimes: dict = {}
+_by_spec: dict = {}   # get_runtime's (device argument, $VESSELVTK_DEVICE) -> Runtime
 _INCLUDE = re.compile(r'^[ \t]*#[ \t]*include[ \t]*"([^"]+)"[ \t]*$', re.M)
 
 
@@ -276,6 +277,7 @@ class Runtime:
         self._scan = None
         self._programs: dict = {}
         self._kernels: dict = {}
+        self._named: dict = {}   # program(): (file name, options, portable) -> program
         self._plock = threading.Lock()
 
     @property
@@ -364,7 +366,11 @@ class Runtime:
 
     def program(self, name, options=()):
         """Build (once per process) ``kernels/<name>`` with ``options`` (e.g. ``-DN=4``)."""
-        return self.build(kernel_source(name), options)
+        key = (name, tuple(options), os.environ.get("VESSELVTK_CL_PORTABLE", ""))
+        prg = self._named.get(key)
+        if prg is None:
+            prg = self._named[key] = self.build(kernel_source(name), options)
+        return prg
 
     def check_memory(self, what: str, total: int, largest: int = 0,
                      error: type = DeviceMemoryError, hint: str = "") -> None:
@@ -399,7 +405,8 @@ class Runtime:
 
     def exclusive_scan(self, counts, offsets, n):
         """Enqueue the exclusive prefix sum of the first ``n`` entries of ``counts`` into
-        ``offsets`` (``pyopencl.array`` of uint32 on this queue); returns the event.
+        ``offsets`` (uint32 ``pyopencl.array`` arrays on this queue, or buffers); returns
+        the event.
 
         ``pyopencl.scan`` on a GPU; on a CPU device one work-item (``kernels/scan.cl``),
         which beats pyopencl.scan's three launches for the cell and tile counts here
@@ -429,9 +436,15 @@ class Runtime:
                         input_expr="cnt[i]", scan_expr="a+b", neutral="0",
                         output_statement="out[i] = prev_item;")
         if self._scan:
+            import pyopencl.array as cla
+
+            counts, offsets = (x if isinstance(x, cla.Array) else
+                               cla.Array(self.queue, n, np.uint32, data=x)
+                               for x in (counts, offsets))
             return self._scan(counts, offsets, size=n, queue=self.queue)
         return self.kernel(self.program("scan.cl"), "serial_scan")(
-            self.queue, (1,), (1,), counts.data, offsets.data, np.int32(n))
+            self.queue, (1,), (1,), getattr(counts, "data", counts),
+            getattr(offsets, "data", offsets), np.int32(n))
 
 
 def get_runtime(device=None):
@@ -450,6 +463,11 @@ def get_runtime(device=None):
     >>> rt is get_runtime()          # one per process and device
     True
     """
+    spec = (device, os.environ.get(ENV_DEVICE)) if device is None or isinstance(device, str) \
+        else None
+    rt = _by_spec.get(spec) if spec is not None else None
+    if rt is not None:  # the common call: no device scan
+        return rt
     item = _select(device)
     key = item[:2]
     with _lock:
@@ -457,6 +475,8 @@ def get_runtime(device=None):
         if rt is None:
             rt = Runtime(item)
             _runtimes[key] = rt
+        if spec is not None:
+            _by_spec[spec] = rt
     return rt
 
 
