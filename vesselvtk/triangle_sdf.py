@@ -152,9 +152,9 @@ def _checked_triangles(mesh, what="mesh"):
         raise MeshError(f"{what} has inconsistent orientation: {n_bad} edges are traversed "
                         f"twice in the same direction (flipped triangles; try "
                         f".compute_normals(auto_orient_normals=True))")
-    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-    vol = float(np.sum(np.einsum("ij,ij->i", a, np.cross(b, c)))) / 6.0
-    scale = float(np.ptp(v, axis=0).max()) or 1.0
+    a, b, c = _corners(v, faces)
+    vol = float(np.sum(_dot(a, _cross(b, c)))) / 6.0
+    scale = _extent(v)
     if abs(vol) <= 1e-12 * scale ** 3:
         raise MeshError(f"{what} encloses no volume")
     if vol < 0:  # flipped: the half-edges ab, bc, ca become ac, cb, ba
@@ -172,19 +172,51 @@ def _edges(faces, n_vertices):
     return he, inv, counts
 
 
-def _pseudonormals(v, faces, inv=None):
+def _corners(v, faces):
+    """The corners a, b, c of triangles ``faces`` as (3, m) rows (x, y, z): numpy's ops
+    over rows of three are slow (the host setup of MeshSDF)."""
+    vt = np.ascontiguousarray(v.T)
+    return vt[:, faces[:, 0]], vt[:, faces[:, 1]], vt[:, faces[:, 2]]
+
+
+def _cross(x, y):
+    """Cross products of (3, m) rows, as ``np.cross`` computes them (bit for bit)."""
+    return np.stack([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2],
+                     x[0] * y[1] - x[1] * y[0]])
+
+
+def _dot(x, y):
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+
+def _extent(v):
+    """The largest extent of the points ``v`` (1 for a single point)."""
+    lo, hi = column_bounds(v)
+    return float((hi - lo).max()) or 1.0
+
+
+def _face_normals(v, faces):
+    """Unit face normals (m, 3) float64 of triangles ``faces`` and their "degenerate" flag
+    (zero area: normal 0)."""
+    a, b, c = _corners(v, faces)
+    n = _cross(b - a, c - a)
+    area2 = np.sqrt(_dot(n, n))
+    scale = _extent(v)
+    degenerate = area2 <= 1e-14 * scale * scale
+    n *= np.where(degenerate, 0.0, 1.0) / np.where(degenerate, 1.0, area2)
+    return np.ascontiguousarray(n.T), degenerate
+
+
+def _pseudonormals(v, faces, inv=None, normals=None):
     """Per triangle (m, 7, 3) float64: face normal, edge ab, bc, ca pseudonormals (sums of
     the two faces' normals), vertex a, b, c pseudonormals (angle-weighted), and the
     per-triangle "degenerate" flag (zero area). ``inv``: the undirected edge of each
-    half-edge (from :func:`_edges`), computed when not given."""
+    half-edge (from :func:`_edges`), computed when not given; ``normals``: the
+    :func:`_face_normals` when already computed."""
     P = v[faces]                                          # (m, 3 corners, 3)
     e1 = np.roll(P, -1, axis=1) - P                       # corner k to corner k + 1
     e2 = np.roll(P, -2, axis=1) - P                       # corner k to corner k + 2
-    n = np.cross(e1[:, 0], e2[:, 0])
-    area2 = np.sqrt(np.einsum("ij,ij->i", n, n))
-    scale = float(np.ptp(v, axis=0).max()) or 1.0
-    degenerate = area2 <= 1e-14 * scale * scale
-    n *= (np.where(degenerate, 0.0, 1.0) / np.where(degenerate, 1.0, area2))[:, None]
+    n, degenerate = _face_normals(v, faces) if normals is None else normals
     out = np.empty((len(faces), 7, 3))
     out[:, 0] = n
     # edges: the sum of the normals of the two faces sharing it
@@ -412,14 +444,16 @@ class MeshSDF(DeviceBuild):
         v, faces, inv = _checked_triangles(mesh)
         self.n_triangles = len(faces)
         self._grid(v, like, resolution, spacing, bounds, padding)
-        pn, degenerate = _pseudonormals(v, faces, inv)
-        self._prepare(v, faces, pn, degenerate)
+        normals = _face_normals(v, faces)
+        self._prepare(v, faces, *normals)
         self._check_memory()
         from .cl import get_runtime
         self.runtime = get_runtime(device)
         self._volume = None
         self._v, self._faces = v, faces
-        self._build()
+        # the pseudonormals (only the distance transform and refine read them) are computed
+        # while the device bins the triangles
+        self._build(lambda: _pseudonormals(v, faces, inv, normals)[0])
 
     # -- grid ------------------------------------------------------------------------------
     def _grid(self, v, like, resolution, spacing, bounds, padding):
@@ -475,28 +509,27 @@ class MeshSDF(DeviceBuild):
         hi = self.origin + (np.asarray(self.dims) - 1) * self.spacing
         return tuple(float(x) for pair in zip(self.origin, hi) for x in pair)
 
-    def _prepare(self, v, faces, pn, degenerate):
-        """Triangle records (float32, local coordinates), pseudonormals and the cell boxes."""
-        loc = v - self.origin
-        a, b, c = loc[faces[:, 0]], loc[faces[:, 1]], loc[faces[:, 2]]
-        n = pn[:, 0]
+    def _prepare(self, v, faces, n, degenerate):
+        """Triangle records (float32, local coordinates) and the cell boxes, from the unit
+        face normals ``n`` (computed on (3, m) rows: numpy's ops over rows of three are
+        slow)."""
+        loc = np.ascontiguousarray((v - self.origin).T)
+        a, b, c = loc[:, faces[:, 0]], loc[:, faces[:, 1]], loc[:, faces[:, 2]]
+        nt = np.ascontiguousarray(n.T)
         ba, cb, ac = b - a, c - b, a - c
-        rec = np.zeros((len(faces), 32), np.float64)
-        rec[:, 0:3], rec[:, 3:6], rec[:, 6:9], rec[:, 9:12] = a, ba, ac, n
-        rec[:, 12:15] = np.cross(ba, n)
-        rec[:, 16:19], rec[:, 19:22], rec[:, 22:25] = cb, np.cross(cb, n), np.cross(ac, n)
+        rec = np.zeros((32, len(faces)), np.float64)
+        rec[0:3], rec[3:6], rec[6:9], rec[9:12] = a, ba, ac, nt
+        rec[12:15] = _cross(ba, nt)
+        rec[16:19], rec[19:22], rec[22:25] = cb, _cross(cb, nt), _cross(ac, nt)
         with np.errstate(divide="ignore"):
             for k, e in enumerate((ba, cb, ac)):
-                ee = (e * e).sum(1)
-                rec[:, 25 + k] = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
-        self._records = rec.astype(np.float32)
+                ee = _dot(e, e)
+                rec[25 + k] = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
+        self._records = np.ascontiguousarray(rec.T, np.float32)
         self._records[:, 15] = np.arange(len(faces), dtype=np.int32).view(np.float32)
-        pnf = np.zeros((len(faces), 24), np.float32)
-        pnf[:, :21] = pn.reshape(-1, 21)
-        self._pn = pnf
         T = self.list_threshold
-        lo = np.minimum(np.minimum(a, b), c) - T
-        hi = np.maximum(np.maximum(a, b), c) + T
+        lo = (np.minimum(np.minimum(a, b), c) - T).T
+        hi = (np.maximum(np.maximum(a, b), c) + T).T
         # degenerate triangles are never listed
         self._boxes, self._hitoff, self._n_hits = cell_ranges(lo, hi, self.spacing,
                                                               self.cell_dims, degenerate)
@@ -521,7 +554,9 @@ class MeshSDF(DeviceBuild):
         if max(self.cell_dims) > 1024:
             raise MeshVolumeTooLargeError(f"{where}: at most {CELL * 1024} voxels per axis")
 
-    def _build(self):
+    def _build(self, pseudonormals):
+        """Enqueue the build; ``pseudonormals()`` gives the (m, 7, 3) pseudonormals, called
+        once the binning is enqueued."""
         import pyopencl as cl
 
         rt = self.runtime
@@ -534,9 +569,11 @@ class MeshSDF(DeviceBuild):
         ntri = self.n_triangles
         ev = {}
         self.triangles_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._records)
-        self.pseudonormals_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=self._pn)
         cells = bin_into_cells(rt, prg, self.triangles_buf, ntri, self._boxes, self._hitoff,
                                self._n_hits, self.cell_dims, self.spacing, T, RB)
+        pnf = np.zeros((ntri, 24), np.float32)
+        pnf[:, :21] = pseudonormals().reshape(-1, 21)
+        self.pseudonormals_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=pnf)
         ev.update(cells.events)
         offsets, core, listd = cells.offsets, cells.core, cells.listd
         self.n_list_entries = n_lists = cells.n_entries
