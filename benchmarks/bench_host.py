@@ -4,7 +4,8 @@ the device time of its kernels, at the sizes the other benchmarks use.
     python benchmarks/bench_host.py [--repeat 7] [--baseline DIR]
 
 Rows: ``vv.pull_push`` at 1024^2 (float64 input, as numpy users pass it), ``vv.trace`` of the
-6000-edge sample at 512^2, ``SkeletonSDF`` of the 1000-edge sample at 128^3, and
+6000-edge sample at 512^2, ``SkeletonSDF`` of the 1000-edge sample at 128^3, ``vv.mesh_sdf``
+of the sample liver (5998 triangles) at 128 voxels along its longest axis, and
 ``FramePipeline.render`` of the 1000-edge sample at 512^2. Kernel time is event-profiled
 (``kernel_ms`` / ``timings``); the target is wall <= 1.5 x kernels. ``--baseline DIR`` runs
 the same measurements on an older checkout (``PYTHONPATH=DIR``, in a subprocess, same run)
@@ -70,6 +71,16 @@ def measure(repeat):
         last["sdf"] = vv.SkeletonSDF(small, resolution=128)
         last["sdf"].finish()
     rows["SkeletonSDF 1000 edges 128^3"] = timed(build, lambda: last["sdf"].timings["total"])
+
+    import pyvista as pv
+    from vesselvtk.samples import sample_path
+    from vesselvtk.triangle_sdf import MeshSDF
+    liver = pv.read(sample_path("liver_surface.vtp"))
+
+    def mesh_build():  # vv.mesh_sdf's body, keeping the build for its timings
+        last["mesh"] = MeshSDF(liver, resolution=128)
+        last["mesh"].volume
+    rows["mesh_sdf liver 128^3"] = timed(mesh_build, lambda: last["mesh"].timings["total"])
 
     sdf1 = vv.SkeletonSDF(small, resolution=128)
     fp = vv.FramePipeline(sdf1, size=(512, 512))

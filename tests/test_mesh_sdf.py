@@ -197,6 +197,33 @@ def test_empty_and_non_manifold_meshes_are_refused():
         vv.mesh_sdf(pv.ImageData(dimensions=(3, 3, 3)))
 
 
+def test_edge_shared_by_four_triangles_is_refused():
+    # two closed tetrahedra sharing one edge (0-1): every edge count even, that one 4
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1],
+                    [0, -1, 0], [0, 0, -1]], float)
+    tet = [(0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2)]
+    other = [(0, 1, 4), (0, 5, 1), (1, 5, 4), (0, 4, 5)]
+    with pytest.raises(MeshError, match=r"not manifold: 1 edges are shared by more than two"):
+        vv.mesh_sdf(pv.PolyData(pts, faces=_faces(tet + other)), resolution=16)
+
+
+@pytest.mark.parametrize("flip", [False, True])
+def test_half_edge_twins(flip):
+    from vesselvtk.triangle_sdf import _checked_triangles
+
+    ball = pv.Icosphere(radius=5.0, nsub=2)
+    f = ball.faces.reshape(-1, 4).copy()
+    if flip:  # inward: the faces come back flipped, their twins renumbered
+        f[:, [2, 3]] = f[:, [3, 2]]
+    surf = _checked_triangles(pv.PolyData(ball.points, faces=f.ravel()))
+    start = surf.faces.ravel()
+    end = np.roll(surf.faces, -1, axis=1).ravel()
+    tw = surf.twin
+    assert np.all(tw != np.arange(len(tw))) and np.array_equal(tw[tw], np.arange(len(tw)))
+    assert np.array_equal(start[tw], end) and np.array_equal(end[tw], start)
+    assert np.array_equal(surf.corners, surf.v[surf.faces].transpose(1, 2, 0))
+
+
 def test_too_large_volume_refused_before_allocating():
     ball = pv.Icosphere(radius=5.0, nsub=1)
     with pytest.raises(MeshVolumeTooLargeError, match="voxels"):

@@ -42,6 +42,7 @@ True
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import numpy as np
 
@@ -103,13 +104,23 @@ def mesh_triangles(mesh, *, what="mesh"):
     >>> v.shape, f.shape
     ((8, 3), (12, 3))
     """
-    v, faces, _ = _checked_triangles(mesh, what)
-    return v, faces
+    surf = _checked_triangles(mesh, what)
+    return surf.v, surf.faces
 
 
-def _checked_triangles(mesh, what="mesh"):
-    """:func:`mesh_triangles` and the undirected edge of each half-edge of the returned
-    faces (``inv`` of :func:`_edges`, for :func:`_pseudonormals`)."""
+class _Surface(NamedTuple):
+    """A checked mesh (:func:`_checked_triangles`): its vertices (n, 3) and outward faces
+    (m, 3), the opposite half-edge of each half-edge (:func:`_twins`), the corners a, b, c
+    of the faces as (3, 3, m) rows (corner, axis, face) and the mesh's largest extent."""
+    v: np.ndarray
+    faces: np.ndarray
+    twin: np.ndarray
+    corners: np.ndarray
+    extent: float
+
+
+def _checked_triangles(mesh, what="mesh") -> _Surface:
+    """:func:`mesh_triangles` with what the SDF builds take of it (a :class:`_Surface`)."""
     import pyvista as pv
 
     if not isinstance(mesh, pv.DataSet):
@@ -121,15 +132,17 @@ def _checked_triangles(mesh, what="mesh"):
     if not isinstance(mesh, pv.PolyData):
         raise MeshError(f"{what}: expected a triangle surface (pyvista.PolyData), got "
                         f"{type(mesh).__name__}; use .extract_surface()")
-    if mesh.n_points == 0 or mesh.faces.size == 0:
+    if mesh.n_points == 0 or mesh.GetNumberOfPolys() == 0:
         raise MeshError(f"{what} is empty: no triangles ({mesh.n_points} points, "
                         f"{mesh.n_cells} cells)")
     if not mesh.is_all_triangles:
         mesh = mesh.triangulate()
-    faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 4)
-    if np.any(faces[:, 0] != 3):
+    try:  # the polygons' connectivity as (m, 3), without pyvista's legacy face array
+        faces = np.asarray(mesh.regular_faces, dtype=np.int64)
+    except ValueError:
+        faces = np.empty((0, 0), np.int64)
+    if faces.ndim != 2 or faces.shape[1] != 3:
         raise MeshError(f"{what}: triangulation left non-triangle faces")
-    faces = faces[:, 1:]
     rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     faces = faces[~rep]
     if len(faces) == 0:
@@ -137,46 +150,78 @@ def _checked_triangles(mesh, what="mesh"):
     v = np.asarray(mesh.points, dtype=np.float64)
     if not np.all(np.isfinite(v)):
         raise MeshError(f"{what}: {int((~np.isfinite(v)).any(1).sum())} points are not finite")
-    he, inv, counts = _edges(faces, len(v))
-    n_open = int(np.sum(counts == 1))
-    n_nonmanifold = int(np.sum(counts > 2))
-    if n_open:
-        raise MeshError(f"{what} is not closed: {n_open} open edges (used by one triangle); "
-                        f"a closed surface is needed (try .fill_holes() or .clean())")
-    if n_nonmanifold:
-        raise MeshError(f"{what} is not manifold: {n_nonmanifold} edges are shared by more "
-                        f"than two triangles")
-    forward = np.bincount(inv, weights=(he[:, 0] < he[:, 1]).astype(np.float64))
-    n_bad = int(np.sum(forward != 1))
-    if n_bad:
-        raise MeshError(f"{what} has inconsistent orientation: {n_bad} edges are traversed "
-                        f"twice in the same direction (flipped triangles; try "
-                        f".compute_normals(auto_orient_normals=True))")
-    a, b, c = _corners(v, faces)
+    twin = _twins(faces, len(v))
+    if twin is None:
+        raise _edge_defects(faces, len(v), what)
+    corners = _corners(v, faces)
+    a, b, c = corners
     vol = float(np.sum(_dot(a, _cross(b, c)))) / 6.0
     scale = _extent(v)
     if abs(vol) <= 1e-12 * scale ** 3:
         raise MeshError(f"{what} encloses no volume")
-    if vol < 0:  # flipped: the half-edges ab, bc, ca become ac, cb, ba
+    if vol < 0:  # flipped: half-edge k of a triangle (ab, bc, ca) becomes 2 - k (ac, cb, ba)
         faces = faces[:, [0, 2, 1]]
-        inv = inv.reshape(-1, 3)[:, ::-1].ravel()
-    return v, np.ascontiguousarray(faces), inv
+        flip = np.arange(len(twin))
+        flip += 2 - 2 * (flip % 3)
+        twin = twin[flip]
+        twin += 2 - 2 * (twin % 3)
+        corners = corners[[0, 2, 1]]
+    return _Surface(v, np.ascontiguousarray(faces), twin, corners, scale)
 
 
-def _edges(faces, n_vertices):
-    """The half-edges (3m, 2) of triangles ``faces`` (ab, bc, ca of each), the index of
-    each one's undirected edge, and how many half-edges each edge has."""
+def _twins(faces, n_vertices):
+    """The opposite half-edge of each half-edge of triangles ``faces`` (half-edge ``3 t + k``
+    is ab, bc, ca of triangle t for k = 0, 1, 2), or None unless the faces form a closed,
+    consistently oriented manifold (every edge used once in each direction; then
+    :func:`_edge_defects` says what is wrong). One sort of (edge, half-edge) keys."""
+    m3 = 3 * len(faces)
+    a = faces.ravel()
+    b = faces[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b) * (n_vertices + 1) + np.maximum(a, b)
+    if m3 % 2:
+        return None
+    if (n_vertices + 1) ** 2 * m3 < 2 ** 62:   # the half-edge in the key's low digits
+        s = np.sort(key * m3 + np.arange(m3))
+        k = s // m3
+        order = s - k * m3
+    else:
+        order = np.argsort(key)
+        k = key[order]
+    if not (np.array_equal(k[0::2], k[1::2]) and np.all(k[2::2] != k[1:-1:2])):
+        return None                            # an edge not used exactly twice
+    h0, h1 = order[0::2], order[1::2]
+    if not np.array_equal(a[h0], b[h1]):       # an edge used twice in the same direction
+        return None
+    twin = np.empty(m3, np.int64)
+    twin[h0], twin[h1] = h1, h0
+    return twin
+
+
+def _edge_defects(faces, n_vertices, what):
+    """The :class:`MeshError` of faces that :func:`_twins` refused: open, non-manifold or
+    inconsistently oriented edges, with their counts."""
     he = np.stack([faces, np.roll(faces, -1, axis=1)], axis=-1).reshape(-1, 2)
     key = np.minimum(he[:, 0], he[:, 1]) * (n_vertices + 1) + np.maximum(he[:, 0], he[:, 1])
     _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
-    return he, inv, counts
+    n_open = int(np.sum(counts == 1))
+    if n_open:
+        return MeshError(f"{what} is not closed: {n_open} open edges (used by one triangle); "
+                         f"a closed surface is needed (try .fill_holes() or .clean())")
+    n_nonmanifold = int(np.sum(counts > 2))
+    if n_nonmanifold:
+        return MeshError(f"{what} is not manifold: {n_nonmanifold} edges are shared by more "
+                         f"than two triangles")
+    forward = np.bincount(inv, weights=(he[:, 0] < he[:, 1]).astype(np.float64))
+    return MeshError(f"{what} has inconsistent orientation: {int(np.sum(forward != 1))} edges "
+                     f"are traversed twice in the same direction (flipped triangles; try "
+                     f".compute_normals(auto_orient_normals=True))")
 
 
 def _corners(v, faces):
-    """The corners a, b, c of triangles ``faces`` as (3, m) rows (x, y, z): numpy's ops
-    over rows of three are slow (the host setup of MeshSDF)."""
-    vt = np.ascontiguousarray(v.T)
-    return vt[:, faces[:, 0]], vt[:, faces[:, 1]], vt[:, faces[:, 2]]
+    """The corners a, b, c of triangles ``faces`` as (3, 3, m) rows (corner, axis, face):
+    numpy's ops over rows of three are slow (the host setup of MeshSDF), and ``np.take``
+    gathers 4x faster than fancy indexing."""
+    return np.take(np.ascontiguousarray(v.T), faces.T, axis=1).transpose(1, 0, 2)
 
 
 def _cross(x, y):
@@ -195,46 +240,41 @@ def _extent(v):
     return float((hi - lo).max()) or 1.0
 
 
-def _face_normals(v, faces):
-    """Unit face normals (m, 3) float64 of triangles ``faces`` and their "degenerate" flag
+def _face_normals(surf):
+    """Unit face normals (m, 3) float64 of a :class:`_Surface` and their "degenerate" flag
     (zero area: normal 0)."""
-    a, b, c = _corners(v, faces)
+    a, b, c = surf.corners
     n = _cross(b - a, c - a)
     area2 = np.sqrt(_dot(n, n))
-    scale = _extent(v)
-    degenerate = area2 <= 1e-14 * scale * scale
+    degenerate = area2 <= 1e-14 * surf.extent * surf.extent
     n *= np.where(degenerate, 0.0, 1.0) / np.where(degenerate, 1.0, area2)
     return np.ascontiguousarray(n.T), degenerate
 
 
-def _pseudonormals(v, faces, inv=None, normals=None):
+def _pseudonormals(surf, normals=None):
     """Per triangle (m, 7, 3) float64: face normal, edge ab, bc, ca pseudonormals (sums of
     the two faces' normals), vertex a, b, c pseudonormals (angle-weighted), and the
-    per-triangle "degenerate" flag (zero area). ``inv``: the undirected edge of each
-    half-edge (from :func:`_edges`), computed when not given; ``normals``: the
+    per-triangle "degenerate" flag (zero area), of a :class:`_Surface`; ``normals``: its
     :func:`_face_normals` when already computed."""
-    P = v[faces]                                          # (m, 3 corners, 3)
-    e1 = np.roll(P, -1, axis=1) - P                       # corner k to corner k + 1
-    e2 = np.roll(P, -2, axis=1) - P                       # corner k to corner k + 2
-    n, degenerate = _face_normals(v, faces) if normals is None else normals
-    out = np.empty((len(faces), 7, 3))
+    n, degenerate = _face_normals(surf) if normals is None else normals
+    m = len(n)
+    out = np.empty((m, 7, 3))
     out[:, 0] = n
     # edges: the sum of the normals of the two faces sharing it
-    if inv is None:
-        _, inv, _ = _edges(faces, len(v))
-    ne = int(inv.max()) + 1
     rep = np.repeat(n, 3, axis=0)
-    for k in range(3):
-        out[:, 1:4, k] = np.bincount(inv, weights=rep[:, k], minlength=ne)[inv].reshape(-1, 3)
+    out[:, 1:4] = (rep + np.take(rep, surf.twin, axis=0)).reshape(-1, 3, 3)
     # vertices: angle-weighted sums of the incident face normals (the corner angles)
-    l12 = np.sqrt(np.einsum("ijk,ijk->ij", e1, e1) * np.einsum("ijk,ijk->ij", e2, e2))
-    cosang = np.einsum("ijk,ijk->ij", e1, e2) / np.maximum(l12, 1e-300)
-    ang = np.arccos(np.clip(cosang, -1.0, 1.0))           # (m, 3)
-    corner_vertex = faces.ravel()
-    w = ang.ravel()
+    P = surf.corners
+    ang = np.empty((m, 3))
     for k in range(3):
-        vsum = np.bincount(corner_vertex, weights=w * rep[:, k], minlength=len(v))
-        out[:, 4:7, k] = vsum[faces]
+        e1, e2 = P[(k + 1) % 3] - P[k], P[(k + 2) % 3] - P[k]
+        l12 = np.sqrt(_dot(e1, e1) * _dot(e2, e2))
+        ang[:, k] = _dot(e1, e2) / np.maximum(l12, 1e-300)
+    np.arccos(np.clip(ang, -1.0, 1.0, out=ang), out=ang)
+    corner_vertex, w = surf.faces.ravel(), ang.ravel()
+    vsum = np.stack([np.bincount(corner_vertex, weights=w * rep[:, k], minlength=len(surf.v))
+                     for k in range(3)], axis=1)
+    out[:, 4:7] = np.take(vsum, surf.faces, axis=0)
     return out, degenerate
 
 
@@ -316,8 +356,9 @@ def mesh_sdf_reference(mesh, points, *, chunk=_CHUNK_PAIRS, return_triangle=Fals
     >>> mesh_sdf_reference(cube, [[0, 0, 0], [3, 0, 0], [2, 2, 1]]).round(6).tolist()
     [-1.0, 2.0, 1.414214]
     """
-    v, faces, inv = _checked_triangles(mesh)
-    pn, degenerate = _pseudonormals(v, faces, inv)
+    surf = _checked_triangles(mesh)
+    v, faces = surf.v, surf.faces
+    pn, degenerate = _pseudonormals(surf)
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     keep = np.flatnonzero(~degenerate)
     f = faces[keep]
@@ -441,19 +482,19 @@ class MeshSDF(DeviceBuild):
 
     def __init__(self, mesh, *, like=None, resolution=128, spacing=None, bounds=None,
                  padding=None, device=None):
-        v, faces, inv = _checked_triangles(mesh)
-        self.n_triangles = len(faces)
-        self._grid(v, like, resolution, spacing, bounds, padding)
-        normals = _face_normals(v, faces)
-        self._prepare(v, faces, *normals)
+        surf = _checked_triangles(mesh)
+        self.n_triangles = len(surf.faces)
+        self._grid(surf.v, like, resolution, spacing, bounds, padding)
+        normals = _face_normals(surf)
+        self._prepare(surf.corners, *normals)
         self._check_memory()
         from .cl import get_runtime
         self.runtime = get_runtime(device)
         self._volume = None
-        self._v, self._faces = v, faces
+        self._v, self._faces = surf.v, surf.faces
         # the pseudonormals (only the distance transform and refine read them) are computed
         # while the device bins the triangles
-        self._build(lambda: _pseudonormals(v, faces, inv, normals)[0])
+        self._build(lambda: _pseudonormals(surf, normals)[0])
 
     # -- grid ------------------------------------------------------------------------------
     def _grid(self, v, like, resolution, spacing, bounds, padding):
@@ -509,15 +550,14 @@ class MeshSDF(DeviceBuild):
         hi = self.origin + (np.asarray(self.dims) - 1) * self.spacing
         return tuple(float(x) for pair in zip(self.origin, hi) for x in pair)
 
-    def _prepare(self, v, faces, n, degenerate):
-        """Triangle records (float32, local coordinates) and the cell boxes, from the unit
-        face normals ``n`` (computed on (3, m) rows: numpy's ops over rows of three are
-        slow)."""
-        loc = np.ascontiguousarray((v - self.origin).T)
-        a, b, c = loc[:, faces[:, 0]], loc[:, faces[:, 1]], loc[:, faces[:, 2]]
+    def _prepare(self, corners, n, degenerate):
+        """Triangle records (float32, local coordinates) and the cell boxes, from the
+        corners (3, 3, m) and the unit face normals ``n`` (on (3, m) rows: numpy's ops over
+        rows of three are slow)."""
+        a, b, c = corners - self.origin[:, None]
         nt = np.ascontiguousarray(n.T)
         ba, cb, ac = b - a, c - b, a - c
-        rec = np.zeros((32, len(faces)), np.float64)
+        rec = np.zeros((32, len(n)), np.float64)
         rec[0:3], rec[3:6], rec[6:9], rec[9:12] = a, ba, ac, nt
         rec[12:15] = _cross(ba, nt)
         rec[16:19], rec[19:22], rec[22:25] = cb, _cross(cb, nt), _cross(ac, nt)
@@ -526,7 +566,7 @@ class MeshSDF(DeviceBuild):
                 ee = _dot(e, e)
                 rec[25 + k] = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
         self._records = np.ascontiguousarray(rec.T, np.float32)
-        self._records[:, 15] = np.arange(len(faces), dtype=np.int32).view(np.float32)
+        self._records[:, 15] = np.arange(len(n), dtype=np.int32).view(np.float32)
         T = self.list_threshold
         lo = (np.minimum(np.minimum(a, b), c) - T).T
         hi = (np.maximum(np.maximum(a, b), c) + T).T
