@@ -412,7 +412,7 @@ class SkeletonSDF(DeviceBuild):
         if max(self.cell_dims) > 1024:
             raise VolumeTooLargeError(f"{where}: at most {CELL * 1024} voxels per axis")
         self.runtime.check_memory(what, need, 4 * nvox, error=VolumeTooLargeError,
-                                         hint="lower the resolution or increase the spacing")
+                                  hint="lower the resolution or increase the spacing")
 
     # -- device build ----------------------------------------------------------------------
     @property

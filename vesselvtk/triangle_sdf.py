@@ -653,7 +653,6 @@ class MeshSDF(DeviceBuild):
         self._events = ev
         self._done = ev["refine"][0]
 
-
     def _read(self):
         import pyopencl as cl
         q = self.runtime.queue
