@@ -100,7 +100,13 @@ def quality_uv(g, cam, U, V, away=1):
     their number ``sing_*``) and with a period under 3 medians (a vanishing gradient: a fold or
     a near-singularity; one such pixel of 10^4 can double the plain CV). ``dropped_*`` is the
     fraction of interior pixels that leaves out; ``cv_trim_*`` the CV without only the pixels
-    whose period exceeds 3 medians, ``trimmed_*`` their fraction."""
+    whose period exceeds 3 medians, ``trimmed_*`` their fraction.
+
+    Why the plain CV is not bounded: the surface around a bifurcation is a pair of pants
+    (Euler characteristic -1), grad U crosses its boundary circles and grad V is tangent to
+    them, so each field has zeros there whose indices sum to -1 (Poincare-Hopf): a saddle on
+    the crotch. Near a zero the period grows like 1 / r and its square integrates to a
+    logarithm, so the pixels nearest the visible saddles decide the plain CV."""
     sel = interior(g, cam)[1:-1, 1:-1]
     p = g["position"]
     dpx = (p[1:-1, 2:] - p[1:-1, :-2]) / 2
