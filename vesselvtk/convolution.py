@@ -264,23 +264,26 @@ def _bin(a, b, rc, origin, h, dims):
     Returns ``cells`` (K, 4) int32 (cx, cy, cz, list start), ``counts`` (K,) int32 and the
     concatenated ``lists`` (int32 segment indices), cells ordered by z, y, x.
     """
-    ncell = np.asarray(dims) // CELL
+    # on (3, N) rows: numpy's ops over rows of three are slow
+    ncell = (np.asarray(dims) // CELL)[:, None]
+    hh = np.asarray(h, np.float64)[:, None]
     rv = 1.5 * float(np.sqrt(np.sum(h ** 2)))
     thr = rc + rv
-    la = a - origin
-    lb = b - origin
-    lo = np.minimum(la, lb) - thr[:, None]
-    hi = np.maximum(la, lb) + thr[:, None]
+    la = np.ascontiguousarray((a - origin).T)
+    lb = np.ascontiguousarray((b - origin).T)
+    lo = np.minimum(la, lb) - thr
+    hi = np.maximum(la, lb) + thr
     # cell centre of cell c along an axis: (4c + 1.5) h
-    c0 = np.clip(np.ceil((lo / h - 1.5) / CELL), 0, ncell - 1).astype(np.int64)
-    c1 = np.clip(np.floor((hi / h - 1.5) / CELL), 0, ncell - 1).astype(np.int64)
+    f0 = np.ceil((lo / hh - 1.5) / CELL)
+    f1 = np.floor((hi / hh - 1.5) / CELL)
+    c0 = np.clip(f0, 0, ncell - 1).astype(np.int64)
+    c1 = np.clip(f1, 0, ncell - 1).astype(np.int64)
     size = np.maximum(c1 - c0 + 1, 0)
-    size[(np.floor((hi / h - 1.5) / CELL) < 0).any(axis=1)] = 0
-    size[(np.ceil((lo / h - 1.5) / CELL) > ncell - 1).any(axis=1)] = 0
-    cnt = size.prod(axis=1)
+    size[:, (f1 < 0).any(axis=0) | (f0 > ncell - 1).any(axis=0)] = 0
+    cnt = size[0] * size[1] * size[2]
+    dvs = lb - la
     seg_all, cell_all = [], []
     # process in chunks to bound memory
-    order = np.arange(len(cnt))
     budget = 1 << 22
     i = 0
     csum = np.cumsum(cnt)
@@ -288,33 +291,31 @@ def _bin(a, b, rc, origin, h, dims):
         base = csum[i - 1] if i else 0
         j = int(np.searchsorted(csum, base + budget, side="right"))
         j = max(j, i + 1)
-        sl = order[i:j]
-        n_sl = cnt[sl]
-        seg = np.repeat(sl, n_sl)
+        n_sl = cnt[i:j]
+        seg = np.repeat(np.arange(i, j), n_sl)
         k = np.arange(len(seg)) - np.repeat(np.cumsum(n_sl) - n_sl, n_sl)
-        sx, sy = size[seg, 0], size[seg, 1]
-        ix = c0[seg, 0] + k % sx
-        iy = c0[seg, 1] + (k // sx) % sy
-        iz = c0[seg, 2] + k // (sx * sy)
-        cen = (np.stack([ix, iy, iz], axis=1) * CELL + 1.5) * h
-        w = cen - la[seg]
-        dv = lb[seg] - la[seg]
-        L2 = np.maximum(np.sum(dv * dv, axis=1), 1e-300)
-        tt = np.clip(np.sum(w * dv, axis=1) / L2, 0.0, 1.0)
-        q = w - tt[:, None] * dv
-        dist = np.sqrt(np.sum(q * q, axis=1))
+        sx, sy = size[0, seg], size[1, seg]
+        ix = c0[0, seg] + k % sx
+        iy = c0[1, seg] + (k // sx) % sy
+        iz = c0[2, seg] + k // (sx * sy)
+        w = [(c * CELL + 1.5) * hh[d, 0] - la[d, seg] for d, c in enumerate((ix, iy, iz))]
+        dv = [dvs[d, seg] for d in range(3)]
+        L2 = np.maximum(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2], 1e-300)
+        tt = np.clip((w[0] * dv[0] + w[1] * dv[1] + w[2] * dv[2]) / L2, 0.0, 1.0)
+        q = [w[d] - tt * dv[d] for d in range(3)]
+        dist = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
         ok = dist <= thr[seg] * (1 + 1e-6)
         seg_all.append(seg[ok].astype(np.int32))
-        cell_all.append((ix[ok] + ncell[0] * (iy[ok] + ncell[1] * iz[ok])).astype(np.int64))
+        cell_all.append(ix[ok] + ncell[0, 0] * (iy[ok] + ncell[1, 0] * iz[ok]))
         i = j
     seg = np.concatenate(seg_all) if seg_all else np.zeros(0, np.int32)
     cid = np.concatenate(cell_all) if cell_all else np.zeros(0, np.int64)
     o = np.argsort(cid, kind="stable")
     seg, cid = seg[o], cid[o]
     ucell, start, counts = np.unique(cid, return_index=True, return_counts=True)
-    cx = ucell % ncell[0]
-    cy = (ucell // ncell[0]) % ncell[1]
-    cz = ucell // (ncell[0] * ncell[1])
+    cx = ucell % ncell[0, 0]
+    cy = (ucell // ncell[0, 0]) % ncell[1, 0]
+    cz = ucell // (ncell[0, 0] * ncell[1, 0])
     cells = np.stack([cx, cy, cz, start], axis=1).astype(np.int32)
     return cells, counts.astype(np.int32), seg.astype(np.int32)
 

@@ -125,20 +125,29 @@ def _pair_distance(w, d, s, ra, rb):
 
     ``w`` = point - a (..., 3); ``d`` = b - a (..., 3); ``s`` = |d|; radii ``ra``, ``rb``.
     """
+    return _pair_distance_xyz([w[..., k] for k in range(3)], [d[..., k] for k in range(3)],
+                              s, ra, rb)
+
+
+def _pair_distance_xyz(w, d, s, ra, rb):
+    """:func:`_pair_distance` of ``w`` and ``d`` given as their three coordinate arrays
+    (numpy's reductions over rows of three are slow); the same values bit for bit."""
     rd = ra - rb
     regular = s > np.abs(rd)
     s_safe = np.where(regular, s, 1.0)
-    e = d / s_safe[..., None]
-    x = np.sum(w * e, axis=-1)
-    ww = np.sum(w * w, axis=-1)
+    e = [dk / s_safe for dk in d]
+    x = w[0] * e[0] + w[1] * e[1] + w[2] * e[2]
+    ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
     # radial term as |w x e|^2 (no cancellation near the axis)
-    c = np.cross(w, e)
-    rho = np.sqrt(np.sum(c * c, axis=-1))
+    c0 = w[1] * e[2] - w[2] * e[1]
+    c1 = w[2] * e[0] - w[0] * e[2]
+    c2 = w[0] * e[1] - w[1] * e[0]
+    rho = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
     l = np.sqrt(np.maximum(s_safe * s_safe - rd * rd, 0.0))
     u = (l * x - rd * rho) / s_safe
     dist_a = np.sqrt(ww) - ra
-    wb = w - d
-    dist_b = np.sqrt(np.sum(wb * wb, axis=-1)) - rb
+    wb = [w[k] - d[k] for k in range(3)]
+    dist_b = np.sqrt(wb[0] * wb[0] + wb[1] * wb[1] + wb[2] * wb[2]) - rb
     side = (rd * x + l * rho) / s_safe - ra
     reg = np.where(u < 0.0, dist_a, np.where(u > l, dist_b, side))
     # degenerate: the larger sphere
@@ -395,7 +404,8 @@ def union_distance(tree, points, *, margin: float | None = None,
     pc = np.clip(np.floor((q - plo) / cell).astype(np.int64), 0, ncell - 1)
     pcid = pc[:, 0] + ncell[0] * (pc[:, 1] + ncell[1] * pc[:, 2])
     pcount = stop[pcid] - start[pcid]
-    # pairs in chunks of points
+    # pairs in chunks of points, gathered per coordinate
+    qt, at, dvt = (np.ascontiguousarray(x.T) for x in (q, a, dv))
     cum = np.cumsum(pcount)
     i = 0
     while i < n_p:
@@ -408,7 +418,9 @@ def union_distance(tree, points, *, margin: float | None = None,
             pr = np.repeat(idx, cnt_i)
             off = np.arange(tot) - np.repeat(np.cumsum(cnt_i) - cnt_i, cnt_i)
             er = e_rep[start[pcid[pr]] + off]
-            vals = _pair_distance(q[pr] - a[er], dv[er], s[er], ra[er], rb[er])
+            vals = _pair_distance_xyz([qt[k].take(pr) - at[k].take(er) for k in range(3)],
+                                      [dvt[k].take(er) for k in range(3)], s[er], ra[er],
+                                      rb[er])
             # per point minimum (lowest edge id on ties, as exact_sdf); pairs are grouped
             # by point, in point order
             heads = np.cumsum(cnt_i) - cnt_i
