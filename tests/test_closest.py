@@ -108,8 +108,20 @@ def test_empty_and_bad_input():
     sdf = vv.SkeletonSDF(tree, resolution=32)
     ids, d = sdf.closest_segment(np.zeros((0, 3)))
     assert ids.shape == d.shape == (0,) and ids.dtype == np.int64 and d.dtype == np.float64
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"must have shape \(M, 3\), got \(4, 2\)"):
         sdf.closest_segment(np.zeros((4, 2)))
+    bad = np.zeros((5, 3))
+    bad[3, 1] = np.nan
+    bad[4, 0] = np.inf
+    for call in (sdf.closest_segment, sdf.distance, lambda p: exact_sdf(tree, p)):
+        with pytest.raises(ValueError, match=r"2 of 5 are not finite \(the first is row 3"):
+            call(bad)
+    import pyvista as pv
+    cloud = pv.PolyData(bad)
+    with pytest.raises(ValueError, match="transfer: the mesh's points: 2 of 5 are not finite"):
+        vv.transfer(cloud, sdf)
+    with pytest.raises(TypeError, match="transfer: expected a mesh .* got int"):
+        vv.transfer(42, sdf)
 
 
 def test_large_batch_device_grouping_and_reuse():

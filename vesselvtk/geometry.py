@@ -102,21 +102,30 @@ def tree_segments(tree):
     return points[par], points[ids], radii[par], radii[ids], ids
 
 
-def as_points(points) -> np.ndarray:
+def as_points(points, what: str = "points") -> np.ndarray:
     """``points`` as an (M, 3) float64 array (one point may be given as (3,)); a clear
-    ``ValueError`` for any other shape.
+    ``ValueError`` for any other shape and for coordinates that are not finite (naming the
+    first such row).
 
     Examples
     --------
     >>> from vesselvtk.geometry import as_points
     >>> as_points([1, 2, 3]).shape
     (1, 3)
+    >>> as_points([[0, 0, 0], [1, float("nan"), 0]])
+    Traceback (most recent call last):
+    ...
+    ValueError: points: 1 of 2 are not finite (the first is row 1: [1.0, nan, 0.0])
     """
     p = np.asarray(points, dtype=np.float64)
     if p.ndim == 1:
         p = p.reshape(1, 3)
     if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"points must have shape (M, 3), got {p.shape}")
+        raise ValueError(f"{what} must have shape (M, 3), got {p.shape}")
+    if not np.isfinite(p).all():
+        bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
+        raise ValueError(f"{what}: {len(bad)} of {len(p)} are not finite (the first is row "
+                         f"{bad[0]}: {p[bad[0]].tolist()})")
     return p
 
 

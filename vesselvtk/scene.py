@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from .camera import as_camera, default_camera
-from .geometry import exact_sdf
+from .geometry import as_points, exact_sdf
 from .triangle_sdf import MeshSDF, mesh_sdf
 from .sdf import SkeletonSDF
 
@@ -1063,8 +1063,13 @@ def transfer(mesh, tree, values=None, *, name=None, resolution=128):
     import pyvista as pv
 
     if not isinstance(mesh, pv.DataSet):
-        mesh = pv.wrap(mesh)
-    pts = np.asarray(mesh.points, np.float64)
+        try:
+            mesh = pv.wrap(mesh)
+        except Exception as err:  # noqa: BLE001 - pyvista raises several types
+            raise TypeError(f"transfer: expected a mesh (pyvista.DataSet or a VTK data set), "
+                            f"got {type(mesh).__name__}") from err
+    pts = as_points(np.asarray(mesh.points, np.float64).reshape(-1, 3),
+                    "transfer: the mesh's points")
     if isinstance(tree, SkeletonSDF):
         sdf = tree
     else:
