@@ -35,6 +35,7 @@ import numpy as np
 
 from .camera import as_camera, default_camera
 from .geometry import as_points, exact_sdf
+from .io import as_dataset
 from .triangle_sdf import MeshSDF, mesh_sdf
 from .sdf import SkeletonSDF
 
@@ -1060,14 +1061,7 @@ def transfer(mesh, tree, values=None, *, name=None, resolution=128):
     >>> out.point_data["segment"].tolist(), out.point_data["radius"].round(2).tolist()
     ([1, 2], [1.5, 0.75])
     """
-    import pyvista as pv
-
-    if not isinstance(mesh, pv.DataSet):
-        try:
-            mesh = pv.wrap(mesh)
-        except Exception as err:  # noqa: BLE001 - pyvista raises several types
-            raise TypeError(f"transfer: expected a mesh (pyvista.DataSet or a VTK data set), "
-                            f"got {type(mesh).__name__}") from err
+    mesh = as_dataset(mesh, "transfer", "a mesh (pyvista.DataSet or a VTK data set)")
     pts = as_points(np.asarray(mesh.points, np.float64).reshape(-1, 3),
                     "transfer: the mesh's points")
     if isinstance(tree, SkeletonSDF):

@@ -50,6 +50,7 @@ from .cl import DeviceMemoryError, available_memory
 from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
                           kernel_scalars, maxn_option, row_sizes)
 from .geometry import column_bounds
+from .io import as_dataset
 
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
            "mesh_triangles", "winding_number"]
@@ -123,12 +124,7 @@ def _checked_triangles(mesh, what="mesh") -> _Surface:
     """:func:`mesh_triangles` with what the SDF builds take of it (a :class:`_Surface`)."""
     import pyvista as pv
 
-    if not isinstance(mesh, pv.DataSet):
-        try:
-            mesh = pv.wrap(mesh)
-        except Exception as err:  # noqa: BLE001 - pyvista raises several types
-            raise MeshError(f"{what}: expected a triangle mesh (pyvista.PolyData), got "
-                            f"{type(mesh).__name__}") from err
+    mesh = as_dataset(mesh, what, "a triangle mesh (pyvista.PolyData)", MeshError)
     if not isinstance(mesh, pv.PolyData):
         raise MeshError(f"{what}: expected a triangle surface (pyvista.PolyData), got "
                         f"{type(mesh).__name__}; use .extract_surface()")

@@ -47,6 +47,36 @@ READ_SUFFIXES = (".swc", ".vtp", ".vtk", ".tre", ".json")
 WRITE_SUFFIXES = (".swc", ".vtp", ".vtk", ".json")
 
 
+def as_dataset(obj, what: str, expected: str, error: type = TypeError, kind=None):
+    """``obj`` as a pyvista data set: itself, or ``pyvista.wrap`` of VTK data (or of a
+    points array). Anything else raises ``error`` with "<what>: expected <expected>, got
+    <type>"; ``kind`` (a pyvista class, e.g. ``pyvista.PolyData``) narrows what is accepted.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.io import as_dataset
+    >>> as_dataset(np.zeros((2, 3)), "cloud", "points").n_points
+    2
+    >>> as_dataset(42, "surface", "a mesh")
+    Traceback (most recent call last):
+    ...
+    TypeError: surface: expected a mesh, got int
+    """
+    import pyvista as pv
+
+    kind = kind or pv.DataSet
+    if isinstance(obj, kind):
+        return obj
+    try:
+        wrapped = pv.wrap(obj)
+    except Exception:  # noqa: BLE001 - pyvista raises several types for what it cannot wrap
+        wrapped = None
+    if not isinstance(wrapped, kind):
+        raise error(f"{what}: expected {expected}, got {type(obj).__name__}")
+    return wrapped
+
+
 def _suffix(path, allowed, verb):
     suffix = Path(path).suffix.lower()
     if suffix not in allowed:

@@ -62,6 +62,7 @@ from collections import deque
 import numpy as np
 
 from ..errors import TreeError
+from . import as_dataset
 
 __all__ = ["tree_from_polydata", "RADIUS_NAMES", "line_cells"]
 
@@ -95,16 +96,8 @@ def line_cells(poly) -> list:
 def _wrap(poly):
     import pyvista as pv
 
-    if isinstance(poly, pv.PolyData):
-        return poly
-    try:
-        wrapped = pv.wrap(poly)
-    except Exception:  # noqa: BLE001 - anything that is not VTK data
-        wrapped = None
-    if not isinstance(wrapped, pv.PolyData):
-        raise TreeError(f"expected a pyvista.PolyData or vtkPolyData with line cells, "
-                        f"got {type(poly).__name__}")
-    return wrapped
+    return as_dataset(poly, "centerlines", "a pyvista.PolyData or vtkPolyData with line cells",
+                      TreeError, pv.PolyData)
 
 
 def _find_radius(poly, name, cells, source):
