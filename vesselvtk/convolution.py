@@ -66,6 +66,7 @@ import time
 
 import numpy as np
 
+from .cl import nd_range
 from .geometry import label_points, tree_segments
 from .progress import progress
 
@@ -375,8 +376,8 @@ def convolution_field_cl(tree, points, *, iso=0.5, cutoff=1e-3, radius="branch",
     bufs = [cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(x))
             for x in (rec, q[:, 0].copy(), q[:, 1].copy(), q[:, 2].copy())]
     out = cl.Buffer(ctx, mf.WRITE_ONLY, m * 4)
-    _kernel(rt, "conv_points")(rt.queue, (m // 16,), None, bufs[0], np.int32(len(rec)), bufs[1], bufs[2],
-                    bufs[3], out)
+    _kernel(rt, "conv_points")(rt.queue, *nd_range((m // 16,)), bufs[0], np.int32(len(rec)),
+                               bufs[1], bufs[2], bufs[3], out, np.int32(m // 16))
     res = np.empty(m, np.float32)
     cl.enqueue_copy(rt.queue, res, out)
     return res[:n].astype(np.float64)
@@ -438,7 +439,7 @@ def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=
     ev_fill = cl.enqueue_fill_buffer(q, field_buf, np.float32(0), 0, nvox * 4)
     ev_k = None
     if len(cells):
-        ev_k = _kernel(rt, "conv_field")(q, (4 * len(cells),), None, upload(rec), upload(cells),
+        ev_k = _kernel(rt, "conv_field")(q, *nd_range((4 * len(cells),)), upload(rec), upload(cells),
                               upload(counts), upload(lists), np.int32(len(cells)),
                               np.int32(dims[0]), np.int32(dims[1]),
                               *(np.float32(v) for v in h), field_buf, wait_for=[ev_fill])

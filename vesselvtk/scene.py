@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from .camera import as_camera, default_camera
+from .cl import nd_range
 from .geometry import as_points, exact_sdf
 from .io import as_dataset
 from .triangle_sdf import MeshSDF, mesh_sdf
@@ -597,7 +598,7 @@ class Scene:
         bufs = {k: cl.Buffer(ctx, mf.WRITE_ONLY, 4 * c * n) for k, _, c in names}
         eps = self.hit_eps if eps is None else float(eps)
         ev = rt.kernel(prg, "trace_scene")(
-            q, (n,), None, *self._field_args(), rbuf, np.int32(n), np.float32(eps),
+            q, *nd_range((n,)), *self._field_args(), rbuf, np.int32(n), np.float32(eps),
             np.int32(max_steps), *(bufs[k] for k, _, _ in names), wait_for=[sdf.done_event])
         a = {}
         for k, dt, c in names:
@@ -895,7 +896,7 @@ class SceneTracer:
         w, h = self.size
         b = self.buffers
         self.last_event = self._kernel(
-            q, (w, h), None, *self._args, np.int32(w), np.int32(h), self._cam_buf,
+            q, *nd_range((w, h)), *self._args, np.int32(w), np.int32(h), self._cam_buf,
             np.float32(self.eps), np.int32(self.max_steps), b["depth"],
             *(b[k] for k in ("t", "position", "normal", "segment", "dmin", "dmin_t",
                              "contour_dmin", "contour_t", "steps")),

@@ -64,7 +64,7 @@ import weakref
 
 import numpy as np
 
-from .cl import DeviceMemoryError, get_runtime, gib
+from .cl import DeviceMemoryError, get_runtime, gib, nd_range
 from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
                           kernel_scalars, maxn_option, row_sizes)
 from .geometry import as_points, column_bounds, exact_sdf, segment_boxes, tree_segments
@@ -612,7 +612,7 @@ class SkeletonSDF(DeviceBuild):
             sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * m)
             cbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * m)
             ncx, ncy, ncz = self.cell_dims
-            self.runtime.kernel(self.program, 'query')(q, (m,), None, pbuf, np.int32(m), self.segments_buf,
+            self.runtime.kernel(self.program, 'query')(q, *nd_range((m,)), pbuf, np.int32(m), self.segments_buf,
                                self.cell_offsets_buf, self.cell_lists_buf, np.int32(ncx),
                                np.int32(ncy), np.int32(ncz),
                                *(np.float32(v) for v in self.spacing),
@@ -656,7 +656,7 @@ class SkeletonSDF(DeviceBuild):
             dbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
             sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 64 * nb)
             rt.kernel(self.program, "query_brute")(
-                q, (nb,), None, *bufs, np.int32(nb), self.segments_buf,
+                q, *nd_range((nb,)), *bufs, np.int32(nb), self.segments_buf,
                 np.int32(self.n_segments), dbuf, sbuf)
             d32 = np.empty(nb * 16, np.float32)
             s32 = np.empty(nb * 16, np.int32)
@@ -817,10 +817,10 @@ class SkeletonSDF(DeviceBuild):
         counts = cla.empty(q, ncells + 1, np.uint32)
         ev = [cl.enqueue_fill_buffer(q, counts.data, np.uint32(0), 0, 4 * (ncells + 1))]
         ev.append(rt.kernel(prg, "closest_dmin")(
-            q, gsize, None, *common, want, self.cell_segment_buf, st["index"], *cells, *h32,
+            q, *nd_range(gsize), *common, want, self.cell_segment_buf, st["index"], *cells, *h32,
             st["pad"], cell_l, wait_for=[self._done]))
         ev.append(rt.kernel(prg, "closest_count")(
-            q, gsize, None, *common, want, *cells, *h32, cell_l, counts.data))
+            q, *nd_range(gsize), *common, want, *cells, *h32, cell_l, counts.data))
         offsets = cla.empty(q, ncells + 1, np.uint32)
         scan = rt.exclusive_scan(counts, offsets, ncells + 1)
         ev.append((ev[-1], scan))
@@ -829,9 +829,9 @@ class SkeletonSDF(DeviceBuild):
         n_entries = int(total[0])
         entries = cl.Buffer(ctx, mf.READ_WRITE, 8 * max(n_entries, 1))
         ev.append(rt.kernel(prg, "closest_fill")(
-            q, gsize, None, *common, want, *cells, *h32, cell_l, offsets.data, entries))
+            q, *nd_range(gsize), *common, want, *cells, *h32, cell_l, offsets.data, entries))
         ev.append(rt.kernel(prg, "closest_sort")(
-            q, (-(-ncells // 64) * 64,), None, offsets.data, np.int32(ncells), entries))
+            q, *nd_range((-(-ncells // 64) * 64,)), offsets.data, np.int32(ncells), entries))
         ev.append(cl.enqueue_copy(q, st["built"], want))
         st.update(cell_l=cell_l, offsets=offsets, entries=entries, n_entries=n_entries)
         st["build_events"].extend(ev)
@@ -934,38 +934,38 @@ class SkeletonSDF(DeviceBuild):
         ev["fill"].append(cl.enqueue_fill_buffer(q, sc["cnt"], np.uint32(0), 0,
                                                  4 * nch * ncells))
         ev["bin"] = [k("closest_locate")(
-            q, g16, None, pbuf, tbuf, np.int32(nfull), np.int32(m), *org, *h32, *cells,
+            q, *nd_range(g16), pbuf, tbuf, np.int32(nfull), np.int32(m), *org, *h32, *cells,
             np.float32(st["lim"]),
             sc["lx"], sc["ly"], sc["lz"], sc["lc"], sc["far"], wait_for=[self._done])]
         ev["rank"] = [k("closest_rank")(q, (nch,), (1,), sc["lc"], np.int32(m),
                                         np.int32(chunk), np.int32(ncells), sc["cnt"],
                                         sc["slot"])]
-        ev["pad"] = [k("closest_prefix")(q, gc, None, sc["cnt"], np.int32(nch),
+        ev["pad"] = [k("closest_prefix")(q, *nd_range(gc), sc["cnt"], np.int32(nch),
                                          np.int32(ncells), sc["counts"].data,
                                          sc["padded"].data)]
         scan = rt.exclusive_scan(sc["padded"], sc["poff"], ncells + 1)
         ev["scan"] = [(ev["pad"][0], scan)]
         ev["scatter"] = [k("closest_place")(
-            q, (-(-m // 64) * 64,), None, sc["lx"], sc["ly"], sc["lz"], sc["lc"],
+            q, *nd_range((-(-m // 64) * 64,)), sc["lx"], sc["ly"], sc["lz"], sc["lc"],
             sc["slot"], np.int32(m), np.int32(chunk), np.int32(ncells), sc["cnt"],
             sc["poff"].data, sc["sorted"])]
-        ev["blocks"] = [k("closest_blocks")(q, gc, None, sc["poff"].data, np.int32(ncells),
+        ev["blocks"] = [k("closest_blocks")(q, *nd_range(gc), sc["poff"].data, np.int32(ncells),
                                             sc["bcell"])]
         # every cell holding points needs its list: (re)build them where some lack one
         ev["fill"].append(cl.enqueue_fill_buffer(q, st["missing"], np.int32(0), 0, 4))
-        ev["missing"] = [k("closest_missing")(q, gc, None, sc["counts"].data, st["built"],
+        ev["missing"] = [k("closest_missing")(q, *nd_range(gc), sc["counts"].data, st["built"],
                                               np.int32(ncells), st["want"], st["missing"])]
         missing = np.zeros(1, np.int32)
         cl.enqueue_copy(q, missing, st["missing"], wait_for=ev["missing"])
         if missing[0]:
             self._closest_lists(st)
         ev["query"] = [k("closest_query")(
-            q, (sc["cap"] // 16,), None, sc["sorted"], sc["bcell"],
+            q, *nd_range((sc["cap"] // 16,)), sc["sorted"], sc["bcell"],
             sc["counts"].data, sc["poff"].data, np.int32(ncells), np.int32(ncx), np.int32(ncy),
             *h32, st["eps"], st["entries"], st["offsets"].data, st["cell_l"], *st["common"][:3],
             np.int32(st["common"][3]), np.int32(st["common"][4]), sc["result"])]
         ev["gather"] = [k("closest_gather")(
-            q, (-(-m // 64) * 64,), None, sc["slot"], sc["result"], np.int32(m), dbuf, sbuf)]
+            q, *nd_range((-(-m // 64) * 64,)), sc["slot"], sc["result"], np.int32(m), dbuf, sbuf)]
         st["events"] = ev
         far = np.zeros(1, np.int32)
         cl.enqueue_copy(q, far, sc["far"], wait_for=ev["gather"])

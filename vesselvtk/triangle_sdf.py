@@ -46,7 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .cl import DeviceMemoryError, available_memory
+from .cl import DeviceMemoryError, available_memory, nd_range
 from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
                           kernel_scalars, maxn_option, row_sizes)
 from .geometry import column_bounds
@@ -642,7 +642,7 @@ class MeshSDF(DeviceBuild):
         else:
             self.sdf_buf = cl.Buffer(ctx, mf.READ_WRITE, 4 * nvox)
         ev["refine"] = [K("refine")(
-            q, (ncx, ncy, nz), None, self.triangles_buf, self.pseudonormals_buf, offsets,
+            q, *nd_range((ncx, ncy, nz)), self.triangles_buf, self.pseudonormals_buf, offsets,
             self.cell_lists_buf, self.cell_bound_buf, self.cell_sign_buf, np.int32(nx),
             np.int32(ny), np.int32(nz), np.int32(ncx), np.int32(ncy), hx, hy, hz,
             np.float32(self.sign_margin), self.sdf_buf)]

@@ -14,8 +14,8 @@ Examples
 
 from .runtime import (DeviceMemoryError, KernelBuildError, OutputPool, Runtime,
                       available_memory, get_runtime, gib, kernel_source, list_devices,
-                      profile_ms, read_buffers)
+                      nd_range, profile_ms, read_buffers)
 
 __all__ = ["KernelBuildError", "DeviceMemoryError", "Runtime", "get_runtime", "kernel_source",
            "list_devices", "profile_ms", "available_memory", "gib", "OutputPool",
-           "read_buffers"]
+           "read_buffers", "nd_range"]

@@ -19,6 +19,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .runtime import nd_range
+
 __all__ = ["CELL", "CellGrid", "cell_grid", "maxn_option", "row_sizes", "CellLists",
            "bin_into_cells", "kernel_scalars", "DeviceBuild", "cell_ranges"]
 
@@ -174,8 +176,7 @@ def maxn_option(cell_dims) -> str:
 def row_sizes(*n):
     """Global and local work sizes of a row kernel over ``n`` rows: explicit small
     work-groups of 16 (1.5x faster than PoCL's choice for these loop kernels)."""
-    loc = (16,) + (1,) * (len(n) - 1)
-    return tuple(-(-a // b) * b for a, b in zip(n, loc)), loc
+    return nd_range(n, (16,) + (1,) * (len(n) - 1))
 
 
 class CellLists:

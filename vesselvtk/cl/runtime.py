@@ -255,6 +255,33 @@ def profile_ms(*events):
     return total * 1e-6
 
 
+#: The work-group shape of every launch by its number of dimensions (see :func:`nd_range`).
+LOCAL_SIZE = {1: (256,), 2: (64, 4), 3: (16, 4, 1)}
+
+
+def nd_range(global_size, local_size=None):
+    """``(global, local)`` sizes of a launch: one fixed work-group shape for each number of
+    dimensions (:data:`LOCAL_SIZE`, or ``local_size``), the global size rounded up to a
+    multiple of it. The kernel must return for the ids past its real extent.
+
+    Why fixed: PoCL compiles a kernel anew for each work-group shape it runs, and with no
+    local size it picks one that divides the global size, so each new image or level size
+    cost seconds of compiles on its first frame (14-16 s for a frame at a new size), and an
+    odd size got work-groups of one row of odd width (801 x 599 ran 1.7x slower a pixel than
+    640 x 480). With one shape, each kernel compiles once (and PoCL's disk cache keeps it).
+
+    Examples
+    --------
+    >>> from vesselvtk.cl.runtime import nd_range
+    >>> nd_range((801, 599))
+    ((832, 600), (64, 4))
+    >>> nd_range((1000,))
+    ((1024,), (256,))
+    """
+    local = tuple(local_size or LOCAL_SIZE[len(global_size)])
+    return tuple(-(-int(g) // l) * l for g, l in zip(global_size, local)), local
+
+
 class Runtime:
     """One OpenCL context, profiling queue and program cache for one device.
 

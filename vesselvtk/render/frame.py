@@ -18,6 +18,7 @@ guide of a tube is its projected axis).
 from __future__ import annotations
 
 from ..camera import as_camera
+from ..cl import nd_range
 from .trace import check_image_size
 
 import numpy as np
@@ -130,7 +131,7 @@ class DeviceShade:
         cs[0]["y"], cs[0]["z"] = shadow_m, shadow_a if depth_shadows else 0.0
         cs[0]["w"] = shadow_strength
         d = self._dummy
-        return self._k(self.rt.queue, (w, h), None, g["segment"], g["normal"], g["dmin"],
+        return self._k(self.rt.queue, *nd_range((w, h)), g["segment"], g["normal"], g["dmin"],
                        g["dmin_t"], tracer.camera_buffer, self._col, np.int32(self._ncol),
                        where if where is not None else d, uv if uv is not None else d,
                        guide if guide is not None else d, np.int32(w), np.int32(h), ph[0],
@@ -474,8 +475,8 @@ class FramePipeline:
         self.tracer.run(cam)
         ev["S3 trace"] = list(self.tracer.events)
         # S4 background depth, positions, normals
-        e = [self._kprep(q, (w * h,), None, tb["depth"], tb["segment"], b["full_depth"],
-                         b["weight"], b["mask"])]
+        e = [self._kprep(q, *nd_range((-(-w * h // 16),)), tb["depth"], tb["segment"], b["full_depth"],
+                         b["weight"], b["mask"], i32(w * h))]
         e += self.bg.run(b["full_depth"], b["weight"], wait=False)
         tr = np.eye(4)
         tr[:3, 3] = self.origin
@@ -487,7 +488,7 @@ class FramePipeline:
         eye = np.zeros(1, cl.cltypes.float4)
         ex = np.asarray(cam.position, float) - self.origin
         eye[0]["x"], eye[0]["y"], eye[0]["z"] = ex
-        e.append(self._kunp(q, (-(-w // 16), h), None, b["full_depth"], tb["segment"],
+        e.append(self._kunp(q, *nd_range((-(-w // 16), h)), b["full_depth"], tb["segment"],
                             tb["position"], tb["normal"], i32(w), i32(h), ivp16[0], eye[0],
                             b["position"], b["normal"]))
         ev["S4 background"] = e
@@ -556,7 +557,7 @@ class FramePipeline:
         flags = sum(1 << self.ARRAYS.index(a) for a in names)
         any_out = next(iter(out.values()))
         o = self.origin.astype(np.float32)
-        ev = self._kout(self.queue, (n,), None, np.int32(n), np.int32(flags), *o,
+        ev = self._kout(self.queue, *nd_range((n,)), np.int32(n), np.int32(flags), *o,
                         b["full_depth"], b["position"], b["normal"], tb["segment"],
                         self.guide.field, self.ssp.uv_buffer, b["rgba"],
                         *(out.get(a, any_out) for a in self.ARRAYS))
@@ -599,7 +600,7 @@ class FramePipeline:
                                                   ("packed", np.uint8, (h, w, 4))])
         out = self._tex_pool.acquire()
         tb, b = self.tracer.buffers, self.buffers
-        ev = self._ktex(self.queue, (w * h,), None, np.int32(w * h), tb["segment"],
+        ev = self._ktex(self.queue, *nd_range((w * h,)), np.int32(w * h), tb["segment"],
                         b["full_depth"], tb["depth"], b["rgba"], out["segment"], out["depth"],
                         out["color"], out["packed"])
         return self._tex_pool.hand_out(out, wait_for=[ev])

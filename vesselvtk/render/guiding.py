@@ -85,6 +85,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import Camera, as_camera
+from ..cl import nd_range
 
 __all__ = ["GuidingField", "contour_pixels", "full_positions", "guiding_field",
            "guiding_field_reference"]
@@ -514,10 +515,10 @@ class GuidingField:
         if self.impl == "fused":
             evs = self._run_fused(depth, normal, position, mask, pz, rows, vr, thr2)
         else:
-            evs = [self._init(q, (w, h), None, depth, normal, position, mask, i32(w), i32(h),
+            evs = [self._init(q, *nd_range((w, h)), depth, normal, position, mask, i32(w), i32(h),
                               pz, *rows, vr, thr2, f4(self.w_f), self.tensor, self.weight)]
             evs += self.pullpush.run(self.tensor, self.weight, positions=position, wait=False)
-            evs.append(self._eigen(q, (w, h), None, self.tensor, i32(w), i32(h), self.field))
+            evs.append(self._eigen(q, *nd_range((w, h)), self.tensor, i32(w), i32(h), self.field))
         if wait:
             q.finish()
         self.events = evs
@@ -527,7 +528,7 @@ class GuidingField:
         w, h = self.size
         i32 = np.int32
         m1 = self._meta_np[1]
-        return self._k_final(self.queue, (w // 16, h), None, self._levels, i32(m1[1]),
+        return self._k_final(self.queue, *nd_range((w // 16, h)), self._levels, i32(m1[1]),
                              i32(m1[2]), i32(m1[3]), i32(m1[4]), self._t01, self._flag,
                              position, i32(w),
                              i32(h), np.float32(self.w_f), self._ha, self._hb, self._kb,
@@ -541,19 +542,19 @@ class GuidingField:
         i32 = np.int32
         m = self._meta_np
         nl = len(self.shapes)
-        evs = [self._k_init(q, (w // 32, m[1][3]), None, depth, normal, position, mask,
+        evs = [self._k_init(q, *nd_range((w // 32, m[1][3])), depth, normal, position, mask,
                             i32(w), i32(h), pz, *rows, vr, thr2, np.float32(self.w_f),
                             self._t01, self._flag, self._levels, i32(m[1][1]),
                             i32(m[1][4]))]
         for lv in range(1, self._l0):
             wc, hc = m[lv + 1][2], m[lv + 1][3]
-            evs.append(self._k_pull(q, (-(-wc // 16), hc), None, self._levels, self._meta,
+            evs.append(self._k_pull(q, *nd_range((-(-wc // 16), hc)), self._levels, self._meta,
                                     i32(lv)))
         evs.append(self._k_tiny(q, (1,), (1,), self._levels, self._meta, i32(self._l0),
                                 i32(nl), self._ha, self._hb, self._kb))
         for lv in range(self._l0 - 1, 0, -1):
             wf, hf = m[lv][2], m[lv][3]
-            evs.append(self._k_push(q, (-(-wf // 16), hf), None, self._levels, self._meta,
+            evs.append(self._k_push(q, *nd_range((-(-wf // 16), hf)), self._levels, self._meta,
                                     i32(lv), self._ha, self._hb, self._kb))
         self._last = position
         evs.append(self._final(position, 0))

@@ -76,6 +76,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..cl import nd_range
+
 __all__ = ["PullPush", "pull_push", "pull_push_reference", "pyramid_shapes", "PUSH_1D", "integer_k"]
 
 # the 1D weights (near, far coarse pixel) of the push filters: bi-quadratic B-spline, box
@@ -403,10 +405,10 @@ class PullPush:
             hc, wc = self.shapes[lv + 1]
             if self._vec and wf % 32 == 0:
                 k16 = pull0 if lv == 0 else self._pull16
-                evs.append(k16(q, (wc // 16, hc), None, g[lv], w[lv], i32(wf),
+                evs.append(k16(q, *nd_range((wc // 16, hc)), g[lv], w[lv], i32(wf),
                                         i32(hf), g[lv + 1], w[lv + 1], i32(wc), self._mean))
                 continue
-            evs.append(self._pull(q, (wc, hc), None, g[lv], w[lv], p[lv], i32(wf), i32(hf),
+            evs.append(self._pull(q, *nd_range((wc, hc)), g[lv], w[lv], p[lv], i32(wf), i32(hf),
                                   g[lv + 1], w[lv + 1], p[lv + 1], i32(wc), self._mean))
         for lv in range(n - 2, -1, -1):
             hf, wf = self.shapes[lv]
@@ -415,12 +417,12 @@ class PullPush:
             wo = out_weights if lv == 0 else w[lv]
             if self._vec and wf % 16 == 0:
                 k16 = push0 if lv == 0 else self._push16
-                evs.append(k16(q, (wf // 16, hf), None, g[lv + 1], w[lv + 1],
-                                        i32(wc), i32(hc), g[lv], w[lv], go, wo, i32(wf),
+                evs.append(k16(q, *nd_range((wf // 16, hf)), g[lv + 1], w[lv + 1],
+                                        i32(wc), i32(hc), g[lv], w[lv], go, wo, i32(wf), i32(hf),
                                         self._ha, self._hb, self._kb))
                 continue
-            evs.append(self._push(q, (wf, hf), None, g[lv + 1], w[lv + 1], p[lv + 1],
-                                  i32(wc), i32(hc), g[lv], w[lv], p[lv], go, wo, i32(wf),
+            evs.append(self._push(q, *nd_range((wf, hf)), g[lv + 1], w[lv + 1], p[lv + 1],
+                                  i32(wc), i32(hc), g[lv], w[lv], p[lv], go, wo, i32(wf), i32(hf),
                                   self._ha, self._hb, self._kb))
         if n == 1:  # a 1x1 image: nothing to reconstruct, but honour the output buffers
             import pyopencl as cl

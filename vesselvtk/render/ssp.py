@@ -57,6 +57,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import Camera
+from ..cl import nd_range
 from .pyramid import pyramid_shapes
 from .ssp_reference import (LIFTS, SCHEDULES, check_parameters, coherent_iteration_counts,
                             level_iterations, ssp_energy)
@@ -571,20 +572,20 @@ class ScreenSpaceParameterization:
                                             i32(self.cull_radii[lv]), self._act[lv],
                                             i32(lv == 0)))
 
-        evs.append(k["load_inputs"](q, g0, None, pos, msk, *a0, self._G[0], self._fl,
+        evs.append(k["load_inputs"](q, *nd_range(g0), pos, msk, *a0, self._G[0], self._fl,
                                     i32(nc > 0)))
         activity(0)
-        evs.append(k["lift"](q, g0, None, nrm, gd, *a0, self._G[0]))
+        evs.append(k["lift"](q, *nd_range(g0), nrm, gd, *a0, self._G[0]))
         for lv in range(1, self.nlevels):
             af, _ = self._lv(lv - 1)
             ac, gc = self._lv(lv)
-            evs.append(k["pull_geom"](q, gc, None, self._G[lv - 1], *af, self._G[lv],
+            evs.append(k["pull_geom"](q, *nd_range(gc), self._G[lv - 1], *af, self._G[lv],
                                       ac[0], ac[2], ac[3], self._fl, i32(lv < nc)))
             activity(lv)
         top = self.nlevels - 1
         for lv in range(top if top > 0 else 1):
             a, g = self._lv(lv)
-            evs.append(k["edges"](q, g, None, self._G[lv], *a, self._EA[lv], NU, EPS, MBG,
+            evs.append(k["edges"](q, *nd_range(g), self._G[lv], *a, self._EA[lv], NU, EPS, MBG,
                                   *self._cull(lv)))
         coherent = prev_vp is not None and top > 0
         if coherent:
@@ -593,23 +594,23 @@ class ScreenSpaceParameterization:
             vp16 = np.zeros(1, cl.cltypes.float16)
             for c in range(16):
                 vp16[0][f"s{c}"] = vp[c]
-            evs.append(k["reproject"](q, g0, None, self._G[0], self._G0[prv], self._S0[prv],
+            evs.append(k["reproject"](q, *nd_range(g0), self._G[0], self._G0[prv], self._S0[prv],
                                       *a0, vp16[0], np.float32(self.reproject_tol ** 2),
                                       self._R[0], NU, EPS, MBG, *self._cull(0)))
             for lv in range(1, lp + 1):
                 af, _ = self._lv(lv - 1)
                 ac, gc = self._lv(lv)
-                evs.append(k["pull_phase"](q, gc, None, self._G[lv - 1], self._R[lv - 1], *af,
+                evs.append(k["pull_phase"](q, *nd_range(gc), self._G[lv - 1], self._R[lv - 1], *af,
                                            self._G[lv], self._R[lv], ac[0], ac[2], ac[3],
                                            NU, EPS, MBG, *self._cull(lv)))
         at, gt = self._lv(top)
-        evs.append(k["init_top"](q, gt, None, self._S[top], at[0], at[2], at[3]))
+        evs.append(k["init_top"](q, *nd_range(gt), self._S[top], *at))
         Scur = list(self._S)
         for lv in range(top - 1, -1, -1):
             a, g = self._lv(lv)
             ac, _ = self._lv(lv + 1)
             use = coherent and lv == lp
-            evs.append(k["push"](q, g, None, self._G[lv + 1], Scur[lv + 1], *ac, self._G[lv],
+            evs.append(k["push"](q, *nd_range(g), self._G[lv + 1], Scur[lv + 1], *ac, self._G[lv],
                                  self._S[lv], *a, self._R[lv], i32(use), NU, EPS, MBG,
                                  *self._cull(lv)))
             n_it = self.iterations
@@ -620,8 +621,8 @@ class ScreenSpaceParameterization:
             Scur[0] = self._optimize(0, evs, self.iterations)
         if Scur[0] is not self._S[0]:
             evs.append(cl.enqueue_copy(q, self._S[0], Scur[0]))
-        evs.append(k["finish"](q, g0, None, self._G[0], self._S[0], self._R[0], i32(coherent),
-                               a0[0], a0[2], a0[3], self._uvbuf, *self._cull(0)))
+        evs.append(k["finish"](q, *nd_range(g0), self._G[0], self._S[0], self._R[0], i32(coherent),
+                               *a0, self._uvbuf, *self._cull(0)))
         if static and prev_vp is not None:
             import pyopencl.array as cla
             nf = 4 * self.pstride[0] + 32
@@ -668,14 +669,14 @@ class ScreenSpaceParameterization:
                 ev = cl.enqueue_nd_range_kernel(q, main, gm, (1,))
                 self._tags.append(("optimize", ev))
                 evs.append(ev)
-                ev = cl.enqueue_nd_range_kernel(q, edge, ge, None)
+                ev = cl.enqueue_nd_range_kernel(q, edge, *nd_range(ge))
                 self._tags.append(("optimize", ev))
                 evs.append(ev)
             return s
         NU, EPS, MBG = self._scalars()
         opt = self._k["optimize"]
         for _ in range(iterations):
-            evs.append(opt(q, g, None, self._G[lv], self._EA[lv], s, s2, *a, np.int32(-1),
+            evs.append(opt(q, *nd_range(g), self._G[lv], self._EA[lv], s, s2, *a, np.int32(-1),
                            NU, EPS, MBG, *self._cull(lv)))
             s, s2 = s2, s
         return s

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..camera import Camera, as_camera, camera_coefficients
-from ..cl import OutputPool
+from ..cl import OutputPool, nd_range
 
 if TYPE_CHECKING:  # annotations only
     import pyvista as pv
@@ -92,7 +92,7 @@ class FineGrid:
         cnt = cl.Buffer(ctx, mf.READ_WRITE, 4 * nf)
         dmb = cl.Buffer(ctx, mf.READ_WRITE, 4 * nf)
         gs = (-(-nf // 64) * 64,)
-        rt.kernel(prg, "fine_count")(q, gs, None, *common, cnt, dmb)
+        rt.kernel(prg, "fine_count")(q, *nd_range(gs), *common, cnt, dmb)
         counts = np.empty(nf, np.uint32)
         dmin = np.empty(nf, np.float32)
         cl.enqueue_copy(q, counts, cnt)
@@ -105,7 +105,7 @@ class FineGrid:
         self.lengths = counts
         self.offsets_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=off)
         self.lists_buf = cl.Buffer(ctx, mf.READ_WRITE, 8 * max(self.n_entries, 1))
-        rt.kernel(prg, "fine_fill")(q, gs, None, *common, self.offsets_buf, self.lists_buf)
+        rt.kernel(prg, "fine_fill")(q, *nd_range(gs), *common, self.offsets_buf, self.lists_buf)
         q.finish()
 
     def _bound(self, sdf, dmin, diag):
@@ -398,13 +398,13 @@ class Tracer:
             else:
                 fill = cl.enqueue_fill_buffer(q, self._tile_t, np.float32(_BIG_F32), 0,
                                               self._tile_t.size)
-                ev = [self._cull(q, gseg, None, *cargs, self._tile_t, wait_for=[cu, fill])]
+                ev = [self._cull(q, *nd_range(gseg), *cargs, self._tile_t, wait_for=[cu, fill])]
                 targs = [self._tile_t]
-            self.last_event = self._kernel(q, gsize, None, *args, *targs,
+            self.last_event = self._kernel(q, *nd_range(gsize), *args, *targs,
                                            wait_for=[up, ev[-1]])
             self._events = (*ev, self.last_event)
             return self.last_event
-        self.last_event = self._kernel(q, gsize, None, *args, wait_for=[up])
+        self.last_event = self._kernel(q, *nd_range(gsize), *args, wait_for=[up])
         self._events = (self.last_event,)
         return self.last_event
 
@@ -415,7 +415,7 @@ class Tracer:
 
         cnt, off = self._bin_count, self._bin_offsets
         z = cl.enqueue_fill_buffer(q, cnt.data, np.uint32(0), 0, cnt.nbytes)
-        e1 = self._kcount(q, gseg, None, *cargs, cnt.data, wait_for=[after, z])
+        e1 = self._kcount(q, *nd_range(gseg), *cargs, cnt.data, wait_for=[after, z])
         e2 = self.sdf.runtime.exclusive_scan(cnt, off, self._ntiles + 1)
         cl.enqueue_copy(q, self._total, off.data, src_offset=4 * self._ntiles,
                         wait_for=[e2])  # blocking: the size of the bins
@@ -428,7 +428,7 @@ class Tracer:
             self._bins_len = max(int(total * 1.25), 1024)
             self._bins = cl.Buffer(self.runtime.context, cl.mem_flags.READ_WRITE,
                                    4 * self._bins_len)
-        e3 = self._kfill(q, gseg, None, *cargs, off.data, cnt.data, self._bins, wait_for=[e2])
+        e3 = self._kfill(q, *nd_range(gseg), *cargs, off.data, cnt.data, self._bins, wait_for=[e2])
         return [e1, e2, e3]
 
     def read(self, names=None) -> dict:
@@ -475,7 +475,7 @@ class Tracer:
         b = self.buffers
         org = np.asarray(self.sdf.origin, np.float64)
         scal = np.float64 if self._fp64 else np.float32
-        ev = self._kfinish(q, (w, h), None, np.int32(w), np.int32(h), self._cam_buf,
+        ev = self._kfinish(q, *nd_range((w, h)), np.int32(w), np.int32(h), self._cam_buf,
                            np.float32(1e37), *(scal(v) for v in (org if self._fp64 else (0, 0, 0))),
                            b["segment"], b["depth"], b["t"], b["position"],
                            b["dmin"], b["dmin_t"], b["contour_dmin"], b["contour_t"],
@@ -582,7 +582,7 @@ class CompositeTracer:
             b, s = self.buffers, self.solids.buffers
             names = ("depth", "t", "position", "normal", "segment", "dmin", "dmin_t",
                      "contour_dmin", "contour_t")
-            ev = self._combine(self.runtime.queue, (w * h,), None, np.int32(w * h),
+            ev = self._combine(self.runtime.queue, *nd_range((w * h,)), np.int32(w * h),
                                *(b[k] for k in names), *(s[k] for k in names),
                                wait_for=[ev, es])
             evs += [es, ev]

@@ -129,9 +129,10 @@ __kernel void conv_field(__global const float16* segs,
  * brute force over all segments (no cut-off lists). */
 __kernel void conv_points(__global const float16* segs, const int nseg,
                           __global const float16* px, __global const float16* py,
-                          __global const float16* pz, __global float16* out)
+                          __global const float16* pz, __global float16* out, const int nb)
 {
     const int i = get_global_id(0);
+    if (i >= nb) return;
     const float16 x = px[i], y = py[i], z = pz[i];
     float16 acc = 0.0f;
     for (int k = 0; k < nseg; ++k) {

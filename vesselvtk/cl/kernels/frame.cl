@@ -22,13 +22,25 @@
  * (segment >= 0): a Scene's other parts are background to the parameterization, with their
  * true positions and normals (bg_unproject), and never carry the pattern. */
 __kernel void bg_prep(__global const float* depth, __global const int* seg,
-                      __global float* g, __global float* w, __global float* mask)
+                      __global float* g, __global float* w, __global float* mask, const int n)
 {
-    const int i = get_global_id(0);
-    const int hit = seg[i] != -1;
-    g[i] = hit ? depth[i] : 0.0f;
-    w[i] = hit ? 1.0f : 0.0f;
-    mask[i] = seg[i] >= 0 ? 1.0f : 0.0f;
+    const int i0 = 16 * get_global_id(0);   /* 16 pixels an item (n = W H in all) */
+    if (i0 >= n) return;
+    if (i0 + 16 <= n) {
+        const int16 s = *(__global const int16*)(seg + i0);
+        const int16 hit = s != (int16)(-1);
+        *(__global float16*)(g + i0) = hit ? *(__global const float16*)(depth + i0)
+                                           : (float16)(0.0f);
+        *(__global float16*)(w + i0) = hit ? (float16)(1.0f) : (float16)(0.0f);
+        *(__global float16*)(mask + i0) = s >= (int16)(0) ? (float16)(1.0f) : (float16)(0.0f);
+        return;
+    }
+    for (int i = i0; i < n; ++i) {
+        const int hit = seg[i] != -1;
+        g[i] = hit ? depth[i] : 0.0f;
+        w[i] = hit ? 1.0f : 0.0f;
+        mask[i] = seg[i] >= 0 ? 1.0f : 0.0f;
+    }
 }
 
 /* (x, y) pixel and z-buffer depth -> local position through IVP (row-major inverse VP). */
@@ -89,7 +101,7 @@ __kernel void bg_unproject(__global const float* full, __global const int* seg,
                            __global float* pos, __global float* nrm)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
-    if (x0 >= W) return;
+    if (x0 >= W || y >= H) return;
     if (x0 == 0 || x0 + 17 > W) {   /* the row's ends: per pixel */
         const int x1 = x0 + 16 < W ? x0 + 16 : W;
         for (int x = x0; x < x1; ++x) BG_PIXEL(x, y)
@@ -170,6 +182,7 @@ __kernel void shade(__global const int* seg, __global const float* nrm,
                     __global uchar4* out)
 {
     const int x = get_global_id(0), y = get_global_id(1);
+    if (x >= W || y >= H) return;
     const int i = x + W * y;
     const int s = seg[i];
     const float X = 2.0f * ((float)x + 0.5f) / (float)W - 1.0f;

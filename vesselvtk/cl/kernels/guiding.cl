@@ -44,6 +44,7 @@ __kernel void guide_init(__global const float* depth, __global const float* norm
                          __global float* tensor, __global float* weight)
 {
     const int x = get_global_id(0), y = get_global_id(1);
+    if (x >= W || y >= H) return;
     const int xl = x > 0 ? x - 1 : 0, xr = x + 1 < W ? x + 1 : W - 1;
     const int yb = y > 0 ? y - 1 : 0, yt = y + 1 < H ? y + 1 : H - 1;
     const int rb = W * yb, rc = W * y, rt = W * yt;
@@ -101,6 +102,7 @@ __kernel void guide_eigen(__global const float* tensor, const int W, const int H
                           __global float* field)
 {
     const int x = get_global_id(0), y = get_global_id(1);
+    if (x >= W || y >= H) return;
     const int i = x + W * y;
     /* branch-free: every neighbour is read (clamped index), the first anisotropic one is
      * chosen by ternaries (order: self, x-1, x+1, y-1, y+1) */
@@ -296,6 +298,7 @@ __kernel void gp_pull(__global float* base, __global const int* meta, const int 
     __global const int* c = f + 8;
     const int Sf = f[1], Wf = f[2], Hf = f[3], Nf = f[4];
     const int Sc = c[1], Wc = c[2], Nc = c[4];
+    if (X >= Wc || Y >= c[3]) return;
     __global float* F = base + f[0];
     __global float* G = base + c[0];
     GP_PULL(F, Sf, Wf, Hf, Nf, G, Sc, Wc, Nc, X, Y)
@@ -309,6 +312,7 @@ __kernel void gp_push(__global float* base, __global const int* meta, const int 
     __global const int* c = f + 8;
     const int Sf = f[1], Nf = f[4];
     const int Sc = c[1], Wc = c[2], Hc = c[3], Nc = c[4];
+    if (x >= f[2] || y >= f[3]) return;
     __global float* F = base + f[0];
     __global const float* G = base + c[0];
     GP_PUSH(G, Sc, Wc, Hc, Nc, F, Sf, Nf, x, y)
@@ -402,6 +406,7 @@ __kernel void gp_init_pull(__global const float* depth, __global const float* no
 {
     const int X = 16 * get_global_id(0), Y = get_global_id(1);
     const int x0 = 2 * X, y0 = 2 * Y, hy = y0 + 1 < H;
+    if (x0 >= W || y0 >= H) return;
     const int y1 = hy ? y0 + 1 : y0;
     const int ya = y0 > 0 ? y0 - 1 : 0, yd = y1 + 1 < H ? y1 + 1 : y1;
     const int xl = x0 > 0 ? x0 - 1 : 0, xr = x0 + 32 < W ? x0 + 32 : W - 1;
@@ -438,7 +443,7 @@ __kernel void gp_init_pull(__global const float* depth, __global const float* no
         GP_TENSOR(pOc0, pOc1, pOc2, nO0, nO1, nO2, cOc, tOc0, tOc1, tOc2, wOc)
     }
     /* level 0 kept as t0 (-1 where w = 0) and t1, only where this item has contours */
-    flag[get_global_id(1) * get_global_size(0) + get_global_id(0)] = anyc;
+    flag[Y * (W >> 5) + get_global_id(0)] = anyc;
     if (anyc) {
         const int N0 = W * H;
         __global float* q = t01 + W * y0 + x0;
@@ -514,6 +519,7 @@ __kernel void gp_push_eigen(__global const float* G, const int Sc, const int Wc,
                             __global float* tensor, __global float* weight)
 {
     const int x = 16 * get_global_id(0), y = get_global_id(1);
+    if (x >= W || y >= H) return;
     const int i = x + W * y;
     GP_PUSH_SETUP(x, y, Wc, Hc)
     {

@@ -32,6 +32,7 @@ __kernel void pull(__global const float* gf, __global const float* wf,
 {
     const int X = get_global_id(0), Y = get_global_id(1);
     const int x0 = 2 * X, y0 = 2 * Y;
+    if (X >= Wc || y0 >= Hf) return;
     const int hx = x0 + 1 < Wf, hy = y0 + 1 < Hf;
     const int x1 = hx ? x0 + 1 : x0, y1 = hy ? y0 + 1 : y0;
     const int i00 = x0 + Wf * y0, i01 = x1 + Wf * y0, i10 = x0 + Wf * y1, i11 = x1 + Wf * y1;
@@ -67,10 +68,11 @@ __kernel void push(__global const float* gc, __global const float* wc,
                    __global const float* pc, const int Wc, const int Hc,
                    __global const float* gf, __global const float* wf,
                    __global const float* pf,
-                   __global float* go, __global float* wo, const int Wf,
+                   __global float* go, __global float* wo, const int Wf, const int Hf,
                    const float ha, const float hb, const int kbits)
 {
     const int x = get_global_id(0), y = get_global_id(1);
+    if (x >= Wf || y >= Hf) return;
     const int P = x >> 1, Q = y >> 1;
     int nx = (x & 1) ? P + 1 : P - 1;
     int ny = (y & 1) ? Q + 1 : Q - 1;
@@ -170,6 +172,7 @@ __kernel void pull16(__global const IN_T* gf, __global const IN_T* wf, const int
 {
     const int X = 16 * get_global_id(0), Y = get_global_id(1);
     const int y0 = 2 * Y, hy = y0 + 1 < Hf;
+    if (X >= Wc || y0 >= Hf) return;
     const int y1 = hy ? y0 + 1 : y0;
     __global const IN_T* g0 = gf + Wf * y0 + 2 * X;
     __global const IN_T* g1 = gf + Wf * y1 + 2 * X;
@@ -206,10 +209,11 @@ __kernel void pull16(__global const IN_T* gf, __global const IN_T* wf, const int
 
 __kernel void push16(__global const float* gc, __global const float* wc, const int Wc,
                      const int Hc, __global const IN_T* gf, __global const IN_T* wf,
-                     __global float* go, __global float* wo, const int Wf,
+                     __global float* go, __global float* wo, const int Wf, const int Hf,
                      const float ha, const float hb, const int kbits)
 {
     const int x = 16 * get_global_id(0), y = get_global_id(1);
+    if (x >= Wf || y >= Hf) return;
     const int m = x >> 1, Q = y >> 1;
     int ny = (y & 1) ? Q + 1 : Q - 1;
     const int iny = ny >= 0 && ny < Hc;

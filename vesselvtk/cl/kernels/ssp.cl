@@ -200,6 +200,7 @@ __kernel void load_inputs(__global const float* pos, __global const float* mask,
                           __global float* G, __global int* FL, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= PW || y >= H) return;   /* past the level (nd_range's rounding) */
     const int i = x0 + PW * y;
     const int16 cols = x0 + LANES;
     if (x0 + 16 <= W) {
@@ -231,6 +232,7 @@ __kernel void lift(__global const float* nrm, __global const float* guide,
                    const int W, const int H, const int PW, const int PS, __global float* G)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= PW || y >= H) return;   /* past the level (nd_range's rounding) */
     const int i = x0 + PW * y;
     const int16 xv = x0 + LANES;
     const int16 valid = xv < W;
@@ -323,6 +325,7 @@ __kernel void pull_geom(__global const float* Gf, const int Wf, const int Hf, co
                         const int PSc, __global int* FL, const int CULL)
 {
     const int X0 = 16 * get_global_id(0), Yc = get_global_id(1);
+    if (X0 >= PWc || 2 * Yc >= Hf) return;
     const int o = X0 + PWc * Yc;
     const int16 Xv = X0 + LANES;
     const int16 valid = Xv < Wc;
@@ -421,6 +424,7 @@ __kernel void edges(__global const float* G, const int W, const int H, const int
                     const float MBG, __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= PW || y >= H) return;   /* past the level (nd_range's rounding) */
     const int i = x0 + PW * y;
     if (!SPAN_ACTIVE(x0, y)) return;
     if (CULL) {
@@ -506,6 +510,7 @@ __kernel void optimize(__global const float* G, __global const float* EA,
                        __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= PW || y >= H) return;   /* past the level (nd_range's rounding) */
     const int i = x0 + PW * y;
     if (!SPAN_ACTIVE(x0, y)) {   /* culled: the phases unchanged (0 at level 0) */
         #pragma unroll
@@ -632,6 +637,7 @@ __kernel void optimize_rb_edge(__global const float* G, __global const float* EA
                                __global const int* ACT, const int CULL)
 {
     const int x0 = 32 * get_global_id(0), k = get_global_id(1);
+    if (x0 >= PW || k >= 2 * ((H + B - 1) / B)) return;
     int y = B * (k >> 1) + ((k & 1) ? B - 1 : 0);
     y = y < H ? y : H - 1;
     if (!RB_ACTIVE(x0, y)) return;
@@ -664,6 +670,7 @@ __kernel void push(__global const float* Gc, __global const float* Sc, const int
                    __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= PW || y >= H) return;   /* past the level (nd_range's rounding) */
     const int i = x0 + PW * y;
     if (!SPAN_ACTIVE(x0, y)) {   /* culled; level 0 (CULL = 2): psi = 0, "no phase" */
         if (CULL > 1 && SPAN_WAS(x0, y)) {   /* (else the buffer holds 0 already) */
@@ -726,6 +733,7 @@ __kernel void reproject(__global const float* G, __global const float* Gp,
                         __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= PW || y >= H) return;   /* past the level (nd_range's rounding) */
     const int i = x0 + PW * y;
     if (!SPAN_ACTIVE(x0, y)) { ST(PL(R, 4, PS), i, F16(0.0f)); return; }
     const int16 xv = x0 + LANES;
@@ -814,6 +822,7 @@ __kernel void pull_phase(__global const float* Gf, __global const float* Rf, con
                          __global const int* ACT, const int CULL)
 {
     const int X0 = 16 * get_global_id(0), Yc = get_global_id(1);
+    if (X0 >= PWc || 2 * Yc >= Hf) return;
     const int o = X0 + PWc * Yc;
     if (CULL && !(ACT[(X0 >> 4) + NA_OF(PWc) * Yc] & 1)) {
         ST(PL(Rc, 4, PSc), o, F16(0.0f));
@@ -865,9 +874,10 @@ __kernel void pull_phase(__global const float* Gf, __global const float* Rf, con
 }
 
 /* Fill the phases of a level with psi = 1 (the top level: w = 1, u = v = 0). */
-__kernel void init_top(__global float* S, const int W, const int PW, const int PS)
+__kernel void init_top(__global float* S, const int W, const int H, const int PW, const int PS)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= PW || y >= H) return;   /* past the level (nd_range's rounding) */
     const int i = x0 + PW * y;
     const int16 valid = x0 + LANES < W;
     ST(PL(S, 0, PS), i, valid ? F16(1.0f) : F16(0.0f));
@@ -880,10 +890,11 @@ __kernel void init_top(__global float* S, const int W, const int PW, const int P
  * (copied into S too, for the next frame); U, V = fract(arg / 2 pi + 1/2) in [0, 1), written
  * as (H, W, 2) interleaved with pitch W. */
 __kernel void finish(__global const float* G, __global float* S, __global const float* R,
-                     const int use_prior, const int W, const int PW, const int PS,
-                     __global float* UV, __global const int* ACT, const int CULL)
+                     const int use_prior, const int W, const int H, const int PW,
+                     const int PS, __global float* UV, __global const int* ACT, const int CULL)
 {
     const int x0 = 16 * get_global_id(0), y = get_global_id(1);
+    if (x0 >= PW || y >= H) return;   /* past the level (nd_range's rounding) */
     const int i = x0 + PW * y;
     const int16 xv = x0 + LANES;
     float16 u = 0.5f, v = 0.5f;   /* culled span: psi = 0 stays, U = V = 1/2 */
