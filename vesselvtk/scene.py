@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from .camera import as_camera, default_camera
-from .cl import nd_range
+from .cl.runtime import UNEVEN_LOCAL_SIZE, nd_range
 from .geometry import as_points, exact_sdf
 from .io import as_dataset
 from .triangle_sdf import MeshSDF, mesh_sdf
@@ -896,7 +896,8 @@ class SceneTracer:
         w, h = self.size
         b = self.buffers
         self.last_event = self._kernel(
-            q, *nd_range((w, h)), *self._args, np.int32(w), np.int32(h), self._cam_buf,
+            q, *nd_range((w, h), UNEVEN_LOCAL_SIZE), *self._args, np.int32(w), np.int32(h),
+            self._cam_buf,
             np.float32(self.eps), np.int32(self.max_steps), b["depth"],
             *(b[k] for k in ("t", "position", "normal", "segment", "dmin", "dmin_t",
                              "contour_dmin", "contour_t", "steps")),

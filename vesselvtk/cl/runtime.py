@@ -256,7 +256,11 @@ def profile_ms(*events):
 
 
 #: The work-group shape of every launch by its number of dimensions (see :func:`nd_range`).
-LOCAL_SIZE = {1: (256,), 2: (64, 4), 3: (16, 4, 1)}
+LOCAL_SIZE = {1: (256,), 2: (64, 4), 3: (16, 4, 4)}
+#: A smaller 2D shape for kernels whose items differ much in cost: the tracers, where a tile
+#: on a vessel costs many times one on the background and larger groups left a core idle
+#: (S3 at 1000 x 700: 8.0 ms at 16 x 4, 11-12 ms at 64 x 4).
+UNEVEN_LOCAL_SIZE = (16, 4)
 
 
 def nd_range(global_size, local_size=None):

@@ -35,11 +35,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..camera import Camera, as_camera, camera_coefficients
-from ..cl import OutputPool, nd_range
+from ..cl.runtime import UNEVEN_LOCAL_SIZE, OutputPool, nd_range
 
 if TYPE_CHECKING:  # annotations only
     import pyvista as pv
-
 
 __all__ = ["Tracer", "CompositeTracer", "trace", "check_image_size"]
 # camera_coefficients lives in vesselvtk.camera (the scene tracer needs it); importable here too
@@ -400,11 +399,11 @@ class Tracer:
                                               self._tile_t.size)
                 ev = [self._cull(q, *nd_range(gseg), *cargs, self._tile_t, wait_for=[cu, fill])]
                 targs = [self._tile_t]
-            self.last_event = self._kernel(q, *nd_range(gsize), *args, *targs,
+            self.last_event = self._kernel(q, *nd_range(gsize, UNEVEN_LOCAL_SIZE), *args, *targs,
                                            wait_for=[up, ev[-1]])
             self._events = (*ev, self.last_event)
             return self.last_event
-        self.last_event = self._kernel(q, *nd_range(gsize), *args, wait_for=[up])
+        self.last_event = self._kernel(q, *nd_range(gsize, UNEVEN_LOCAL_SIZE), *args, wait_for=[up])
         self._events = (self.last_event,)
         return self.last_event
 
