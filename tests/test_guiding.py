@@ -156,7 +156,7 @@ def test_isotropic_fallback_kernel():
     np.testing.assert_allclose(f[2, 0], (1.0, 0.0), atol=1e-6)
 
 
-@pytest.mark.parametrize("w", [16, 32])  # generic and fused paths
+@pytest.mark.parametrize("w", [16, 32])  # a partial span and a full one (fused path)
 def test_empty_image_gives_default_direction(w):
     cam = Camera(position=(0, 0, 30), focal_point=(0, 0, 0), size=(w, 8))
     depth = np.ones((8, w))
@@ -167,10 +167,16 @@ def test_empty_image_gives_default_direction(w):
 
 
 # ---------------------------------------------------------------------------------------
-# fused planar path (impl="fused", widths that are multiples of 32) against the generic one
+# fused planar path (impl="fused") against the generic one, at widths that are multiples of
+# 32 and at widths whose last span is partial (odd, a multiple of 16 only, under 32)
 # ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("shape,opts", [
     ((96, 64), {}),
+    ((100, 64), {}),                                    # the last 32-span has 4 columns
+    ((97, 61), dict(push="bspline", k=3.0)),            # odd width and height
+    ((48, 33), dict(orientation="normal")),             # a multiple of 16, not of 32
+    ((21, 40), dict(mask="segment")),                   # one partial span a row
+    ((1000, 70), {}),
     ((128, 75), dict(push="bspline", k=3.0)),           # odd height, B-spline, k > 1
     ((64, 161), dict(orientation="normal", t=0.1)),    # taller than wide, odd height
     ((192, 96), dict(mask="segment", w_f=0.5)),         # int32 segment ids as the mask

@@ -55,7 +55,7 @@ def sdf():
 
 
 @pytest.mark.parametrize("sizes", [((801, 599), (333, 777)), ((512, 512), (640, 480))],
-                         ids=["odd widths", "widths of 32s (fused guiding)"])
+                         ids=["odd widths (partial spans)", "widths of 32s"])
 def test_frame_shapes_do_not_depend_on_the_size(launches, sdf, sizes):
     from vesselvtk.camera import orbit_camera
     from vesselvtk.render.frame import FramePipeline
@@ -69,8 +69,7 @@ def test_frame_shapes_do_not_depend_on_the_size(launches, sdf, sizes):
     a, b = (shapes_of(launches, lambda s=s: frame(s)) for s in sizes)
     assert a == b
     names = {name for name, _ in a}
-    assert {"trace_tile", "shade", "guide_eigen" if sizes[0][0] % 32 else "gp_push_eigen",
-            "push", "finish", "bg_unproject"} <= names
+    assert {"trace_tile", "shade", "gp_push_eigen", "push", "finish", "bg_unproject"} <= names
 
 
 def test_scene_frame_and_queries_shapes_do_not_depend_on_the_size(launches, sdf):

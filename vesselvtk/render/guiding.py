@@ -65,8 +65,10 @@ oracle of the tests).
 
 The OpenCL class has two paths with the same results (float32 rounding apart):
 
-* ``impl="fused"`` (the default wherever the width is a multiple of 32 and ``k`` an integer):
-  planar (structure-of-arrays) levels, 16 pixels of a row per ``float16``. The tensor build
+* ``impl="fused"`` (the default wherever ``k`` is an integer; any size): planar
+  (structure-of-arrays) levels, 16 pixels of a row per ``float16``; the last span of a row
+  whose width is not a multiple of 32 gathers its pixels one by one (clamped to the row, as
+  ``guide_init``'s border) and stores only the columns in the image. The tensor build
   is fused into the first pull (level 0 is never stored as a tensor: two planes ``a^2/l2``,
   ``ab/l2`` where a 2x32 block has contour pixels, nothing elsewhere), the push into level 0
   is fused with the eigenvector (isotropic pixels recompute their neighbours' tensors, rare),
@@ -341,8 +343,8 @@ class GuidingField:
     iso : float, default: 1e-4
         Relative anisotropy below which a pixel takes a neighbour's vector.
     impl : {"auto", "fused", "generic"}, default: "auto"
-        "fused" (needs a width that is a multiple of 32 and an integer ``k`` in 1..4095) or
-        "generic" (any size and ``k``); "auto" takes "fused" where it applies. See the module
+        "fused" (needs an integer ``k`` in 1..4095) or "generic" (any ``k``); both take
+        any size; "auto" takes "fused" where it applies. See the module
         documentation. The chosen path is :attr:`impl`.
     tiny : int, default: 64
         Fused path: levels of at most ``tiny`` x ``tiny`` pixels run in one launch.
@@ -395,10 +397,9 @@ class GuidingField:
         self.orientation, self.mask_kind = orientation, mask
         self.rt = runtime or get_runtime()
         self.queue = self.rt.queue
-        fusable = w % 32 == 0 and integer_k(self.k) > 0
+        fusable = integer_k(self.k) > 0
         if impl == "fused" and not fusable:
-            raise ValueError("impl='fused' needs a width that is a multiple of 32 and an "
-                             "integer k in 1..4095")
+            raise ValueError(f"impl='fused' needs an integer k in 1..4095, got k={self.k!r}")
         self.impl = "fused" if (impl == "auto" and fusable) else ("generic" if impl == "auto"
                                                                   else impl)
         defs = ("#define MASK_T int\n#define MASK16 int16\n#define FG(m) ((m) >= 0)\n"
@@ -442,7 +443,7 @@ class GuidingField:
             cl.enqueue_fill_buffer(self.queue, self._levels, np.float32(0), 0, 4 * off)
             self._t01 = cl.Buffer(self.rt.context, mf.READ_WRITE, 8 * n)
             self._flag = cl.Buffer(self.rt.context, mf.READ_WRITE,
-                                   4 * (w // 32) * self.shapes[1][0])
+                                   4 * -(-w // 32) * self.shapes[1][0])
             nl = len(self.shapes)
             self._l0 = next((lv for lv in range(1, nl) if self.shapes[lv][0] <= tiny
                              and self.shapes[lv][1] <= tiny), nl - 1)
@@ -528,7 +529,7 @@ class GuidingField:
         w, h = self.size
         i32 = np.int32
         m1 = self._meta_np[1]
-        return self._k_final(self.queue, *nd_range((w // 16, h)), self._levels, i32(m1[1]),
+        return self._k_final(self.queue, *nd_range((-(-w // 16), h)), self._levels, i32(m1[1]),
                              i32(m1[2]), i32(m1[3]), i32(m1[4]), self._t01, self._flag,
                              position, i32(w),
                              i32(h), np.float32(self.w_f), self._ha, self._hb, self._kb,
@@ -542,7 +543,7 @@ class GuidingField:
         i32 = np.int32
         m = self._meta_np
         nl = len(self.shapes)
-        evs = [self._k_init(q, *nd_range((w // 32, m[1][3])), depth, normal, position, mask,
+        evs = [self._k_init(q, *nd_range((-(-w // 32), m[1][3])), depth, normal, position, mask,
                             i32(w), i32(h), pz, *rows, vr, thr2, np.float32(self.w_f),
                             self._t01, self._flag, self._levels, i32(m[1][1]),
                             i32(m[1][4]))]

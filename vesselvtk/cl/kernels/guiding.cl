@@ -148,7 +148,10 @@ __kernel void guide_eigen(__global const float* tensor, const int W, const int H
  * Levels l >= 1 live in one buffer: level l at offset off_l, 7 planes (0 weight, 1-3 tensor
  * A B C, 4-6 mean position) of N_l floats each, rows of pitch S_l = roundup(W_l, 32). Lanes
  * past W_l are padding: they are written with finite values (zero weight) and never used
- * unmasked, the buffer is zero-filled once. Needs W_0 % 32 == 0 and an integer k.
+ * unmasked, the buffer is zero-filled once. Needs an integer k. Any width: the last span of
+ * a row whose width is not a multiple of 32 (gp_init_pull) or 16 (gp_push_eigen) is partial
+ * ("part"): it gathers its pixels one by one, columns past W - 1 reading column W - 1 (the
+ * border rule of guide_init), masks their contours and stores only the columns < W.
  * Compile-time: EPS (factor) in addition to the settings above; MASK16 the 16-lane mask type.
  * ===================================================================================== */
 #define GP_L16 ((int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
@@ -347,16 +350,39 @@ __kernel void gp_tiny(__global float* base, __global const int* meta, const int 
 }
 
 /* ---- level 0: contour tensors fused with the first pull ---- */
+/* level-0 rows are W floats apart: aligned to 64 bytes only where W % 16 == 0, so the
+ * level-0 images are read and written through vector types aligned to their element */
+typedef float gp_f16u __attribute__((ext_vector_type(16), aligned(4)));
+typedef MASK_T gp_m16u __attribute__((ext_vector_type(16), aligned(4)));
+#define GP_LDU(p) (*(__global const gp_f16u*)(p))
+#define GP_STU(p) (*(__global gp_f16u*)(p))
+#define GP_COL(c) ((c) < W ? (c) : W - 1)   /* a partial span's column, clamped */
+#define GP_NS ((W + 31) >> 5)               /* flag ints a row: one a 32-column span */
+/* the 32 pixels (E, O interleaved) of a partial span from column x0 into row, columns < W */
+#define GP_ST_PART(row, e, o) { \
+    float pe_[16] __attribute__((aligned(64))), po_[16] __attribute__((aligned(64))); \
+    *(float16*)pe_ = (e); *(float16*)po_ = (o); \
+    for (int p_ = 0; p_ < 32 && x0 + p_ < W; ++p_) \
+        (row)[x0 + p_] = (p_ & 1) ? po_[p_ >> 1] : pe_[p_ >> 1]; }
 #define GP_LIN(d, fg) ((fg) ? -(pz.y - (2.0f * (d) - 1.0f) * pz.w) / \
                               ((2.0f * (d) - 1.0f) * pz.z - pz.x) : (float16)BIG)
 /* linear depth of row r: even lanes E, odd lanes O (fine columns x0 + 2 l (+ 1)), and the
  * replicated-border neighbours left of x0 (L) and right of x0 + 31 (R) */
 #define GP_ZROW(r, E, O, L, R) { \
     const int o_ = W * (r); \
-    const float16 da_ = GP_LD(depth + o_ + x0), db_ = GP_LD(depth + o_ + x0 + 16); \
-    const MASK16 ma_ = *(__global const MASK16*)(mask + o_ + x0); \
-    const MASK16 mb_ = *(__global const MASK16*)(mask + o_ + x0 + 16); \
-    const float16 za_ = GP_LIN(da_, FG(ma_)), zb_ = GP_LIN(db_, FG(mb_)); \
+    float16 za_, zb_; \
+    if (part) { \
+        float zp_[32] __attribute__((aligned(64))); \
+        for (int p_ = 0; p_ < 32; ++p_) { \
+            const int k_ = o_ + GP_COL(x0 + p_); \
+            const MASK_T mp_ = mask[k_]; \
+            zp_[p_] = LIN(depth[k_], FG(mp_)); } \
+        za_ = *(float16*)zp_; zb_ = *(float16*)(zp_ + 16); \
+    } else { \
+        const float16 da_ = GP_LDU(depth + o_ + x0), db_ = GP_LDU(depth + o_ + x0 + 16); \
+        const MASK16 ma_ = *(__global const gp_m16u*)(mask + o_ + x0); \
+        const MASK16 mb_ = *(__global const gp_m16u*)(mask + o_ + x0 + 16); \
+        za_ = GP_LIN(da_, FG(ma_)); zb_ = GP_LIN(db_, FG(mb_)); } \
     E = GP_EVEN(za_, zb_); O = GP_ODD(za_, zb_); \
     MASK_T m_; float d_; \
     m_ = mask[o_ + xl]; d_ = depth[o_ + xl]; L = LIN(d_, FG(m_)); \
@@ -368,9 +394,19 @@ __kernel void gp_tiny(__global float* base, __global const int* meta, const int 
     out = ((c11) < 0.5f * BIG) & (gx_ * gx_ + gy_ * gy_ > thr2); }
 /* position / normal channels of the 32 fine pixels of row r: even (E*) and odd (O*) lanes */
 #define GP_TRIPLES(buf, r, E0, E1, E2, O0, O1, O2) { \
-    __global const float* q_ = (buf) + 3 * (W * (r) + x0); \
-    const float16 A_ = GP_LD(q_), B_ = GP_LD(q_ + 16), C_ = GP_LD(q_ + 32); \
-    const float16 D_ = GP_LD(q_ + 48), E_ = GP_LD(q_ + 64), F_ = GP_LD(q_ + 80); \
+    float16 A_, B_, C_, D_, E_, F_; \
+    if (part) { \
+        float t_[96] __attribute__((aligned(64))); \
+        for (int p_ = 0; p_ < 32; ++p_) { \
+            const int k_ = 3 * (W * (r) + GP_COL(x0 + p_)); \
+            t_[3 * p_] = (buf)[k_]; t_[3 * p_ + 1] = (buf)[k_ + 1]; \
+            t_[3 * p_ + 2] = (buf)[k_ + 2]; } \
+        A_ = *(float16*)t_; B_ = *(float16*)(t_ + 16); C_ = *(float16*)(t_ + 32); \
+        D_ = *(float16*)(t_ + 48); E_ = *(float16*)(t_ + 64); F_ = *(float16*)(t_ + 80); \
+    } else { \
+        __global const float* q_ = (buf) + 3 * (W * (r) + x0); \
+        A_ = GP_LDU(q_); B_ = GP_LDU(q_ + 16); C_ = GP_LDU(q_ + 32); \
+        D_ = GP_LDU(q_ + 48); E_ = GP_LDU(q_ + 64); F_ = GP_LDU(q_ + 80); } \
     float16 lo_, hi_; \
     lo_ = GP_CH0(A_, B_, C_); hi_ = GP_CH0(D_, E_, F_); E0 = GP_EVEN(lo_, hi_); O0 = GP_ODD(lo_, hi_); \
     lo_ = GP_CH1(A_, B_, C_); hi_ = GP_CH1(D_, E_, F_); E1 = GP_EVEN(lo_, hi_); O1 = GP_ODD(lo_, hi_); \
@@ -410,6 +446,7 @@ __kernel void gp_init_pull(__global const float* depth, __global const float* no
     const int y1 = hy ? y0 + 1 : y0;
     const int ya = y0 > 0 ? y0 - 1 : 0, yd = y1 + 1 < H ? y1 + 1 : y1;
     const int xl = x0 > 0 ? x0 - 1 : 0, xr = x0 + 32 < W ? x0 + 32 : W - 1;
+    const int part = x0 + 32 > W;   /* the last span of a row, partial */
     int16 cEb, cOb, cEc, cOc;   /* contour lanes of rows y0 (b) and y1 (c) */
     {
         float16 Ea, Oa, Eb, Ob, Ec, Oc, Ed, Od;
@@ -420,6 +457,10 @@ __kernel void gp_init_pull(__global const float* depth, __global const float* no
         GP_SOBEL(Ea, Oa, GP_SL(Ea, Ra), Eb, Ob, GP_SL(Eb, Rb), Ec, Oc, GP_SL(Ec, Rc), cOb)
         GP_SOBEL(GP_SR(Ob, Lb), Eb, Ob, GP_SR(Oc, Lc), Ec, Oc, GP_SR(Od, Ld), Ed, Od, cEc)
         GP_SOBEL(Eb, Ob, GP_SL(Eb, Rb), Ec, Oc, GP_SL(Ec, Rc), Ed, Od, GP_SL(Ed, Rd), cOc)
+    }
+    if (part) {   /* no contour on the columns past the image */
+        const int16 ce = x0 + 2 * GP_L16 < W, co = x0 + 2 * GP_L16 + 1 < W;
+        cEb &= ce; cOb &= co; cEc &= ce; cOc &= co;
     }
     const int16 u16 = (cEb | cOb) | (cEc | cOc);
     const int8 u8 = u16.lo | u16.hi;
@@ -443,19 +484,28 @@ __kernel void gp_init_pull(__global const float* depth, __global const float* no
         GP_TENSOR(pOc0, pOc1, pOc2, nO0, nO1, nO2, cOc, tOc0, tOc1, tOc2, wOc)
     }
     /* level 0 kept as t0 (-1 where w = 0) and t1, only where this item has contours */
-    flag[Y * (W >> 5) + get_global_id(0)] = anyc;
-    if (anyc) {
+    flag[Y * GP_NS + get_global_id(0)] = anyc;
+    if (anyc && part) {
+        const int N0 = W * H;
+        GP_ST_PART(t01 + W * y0, wEb > 0.0f ? tEb0 : (float16)-1.0f,
+                   wOb > 0.0f ? tOb0 : (float16)-1.0f)
+        GP_ST_PART(t01 + N0 + W * y0, tEb1, tOb1)
+        GP_ST_PART(t01 + W * y1, wEc > 0.0f ? tEc0 : (float16)-1.0f,
+                   wOc > 0.0f ? tOc0 : (float16)-1.0f)
+        GP_ST_PART(t01 + N0 + W * y1, tEc1, tOc1)
+    } else if (anyc) {
         const int N0 = W * H;
         __global float* q = t01 + W * y0 + x0;
         float16 e = wEb > 0.0f ? tEb0 : (float16)-1.0f, o = wOb > 0.0f ? tOb0 : (float16)-1.0f;
-        GP_ST(q) = GP_ZIPLO(e, o); GP_ST(q + 16) = GP_ZIPHI(e, o);
-        GP_ST(q + N0) = GP_ZIPLO(tEb1, tOb1); GP_ST(q + N0 + 16) = GP_ZIPHI(tEb1, tOb1);
+        GP_STU(q) = GP_ZIPLO(e, o); GP_STU(q + 16) = GP_ZIPHI(e, o);
+        GP_STU(q + N0) = GP_ZIPLO(tEb1, tOb1); GP_STU(q + N0 + 16) = GP_ZIPHI(tEb1, tOb1);
         q = t01 + W * y1 + x0;
         e = wEc > 0.0f ? tEc0 : (float16)-1.0f; o = wOc > 0.0f ? tOc0 : (float16)-1.0f;
-        GP_ST(q) = GP_ZIPLO(e, o); GP_ST(q + 16) = GP_ZIPHI(e, o);
-        GP_ST(q + N0) = GP_ZIPLO(tEc1, tOc1); GP_ST(q + N0 + 16) = GP_ZIPHI(tEc1, tOc1);
+        GP_STU(q) = GP_ZIPLO(e, o); GP_STU(q + 16) = GP_ZIPHI(e, o);
+        GP_STU(q + N0) = GP_ZIPLO(tEc1, tOc1); GP_STU(q + N0 + 16) = GP_ZIPHI(tEc1, tOc1);
     }
-    /* pull (h = 1): every child column exists (W % 32 == 0), row y1 only if hy */
+    /* pull (h = 1): row y1 only if hy; a partial span's missing columns have weight 0 (no
+     * contour) and are left out of the mean positions */
     const float my = hy ? 1.0f : 0.0f;
     wEc = my * wEc; wOc = my * wOc;
     const float16 sw = (wEb + wOb) + (wEc + wOc);
@@ -465,6 +515,16 @@ __kernel void gp_init_pull(__global const float* depth, __global const float* no
     GP_ST(o + Nc) = ((wEb * tEb0 + wOb * tOb0) + (wEc * tEc0 + wOc * tOc0)) * inv;
     GP_ST(o + 2 * Nc) = ((wEb * tEb1 + wOb * tOb1) + (wEc * tEc1 + wOc * tOc1)) * inv;
     GP_ST(o + 3 * Nc) = ((wEb * tEb2 + wOb * tOb2) + (wEc * tEc2 + wOc * tOc2)) * inv;
+    if (part) {
+        const float16 vE = x0 + 2 * GP_L16 < W ? (float16)1.0f : GP_Z16;
+        const float16 vO = x0 + 2 * GP_L16 + 1 < W ? (float16)1.0f : GP_Z16;
+        const float16 cnt = (vE + vO) * (hy ? 2.0f : 1.0f);
+        const float16 icn = cnt > 0.0f ? 1.0f / cnt : GP_Z16;
+        GP_ST(o + 4 * Nc) = ((vE * pEb0 + vO * pOb0) + my * (vE * pEc0 + vO * pOc0)) * icn;
+        GP_ST(o + 5 * Nc) = ((vE * pEb1 + vO * pOb1) + my * (vE * pEc1 + vO * pOc1)) * icn;
+        GP_ST(o + 6 * Nc) = ((vE * pEb2 + vO * pOb2) + my * (vE * pEc2 + vO * pOc2)) * icn;
+        return;
+    }
     const float ic = hy ? 0.25f : 0.5f;
     GP_ST(o + 4 * Nc) = ((pEb0 + pOb0) + my * (pEc0 + pOc0)) * ic;
     GP_ST(o + 5 * Nc) = ((pEb1 + pOb1) + my * (pEc1 + pOc1)) * ic;
@@ -495,7 +555,7 @@ __kernel void gp_init_pull(__global const float* depth, __global const float* no
         dn += a1; hsum += h1; \
         sa = a1 * G[Nc + j1] + sa; sb = a1 * G[2 * Nc + j1] + sb; sc = a1 * G[3 * Nc + j1] + sc; \
     } \
-    const int f1 = flag[((yy) >> 1) * (W >> 5) + ((xx) >> 5)]; \
+    const int f1 = flag[((yy) >> 1) * GP_NS + ((xx) >> 5)]; \
     const float t0_ = f1 ? t01[i1] : -1.0f, t1_ = f1 ? t01[W * H + i1] : 0.0f; \
     const float wi1 = t0_ >= 0.0f ? wf : 0.0f; \
     float gi0 = t0_ >= 0.0f ? t0_ : 0.0f, gi1 = t1_, gi2 = t0_ >= 0.0f ? 1.0f - t0_ : 0.0f; \
@@ -521,20 +581,42 @@ __kernel void gp_push_eigen(__global const float* G, const int Sc, const int Wc,
     const int x = 16 * get_global_id(0), y = get_global_id(1);
     if (x >= W || y >= H) return;
     const int i = x + W * y;
+    const int nv = W - x < 16 ? W - x : 16;   /* lanes in the image (< 16: a partial span) */
     GP_PUSH_SETUP(x, y, Wc, Hc)
     {
-        __global const float* q = position + 3 * i;
-        const float16 A_ = GP_LD(q), B_ = GP_LD(q + 16), C_ = GP_LD(q + 32);
+        float16 A_, B_, C_;
+        if (nv < 16) {
+            float t_[48] __attribute__((aligned(64)));
+            for (int l = 0; l < 16; ++l) {
+                const int k = 3 * (W * y + GP_COL(x + l));
+                t_[3 * l] = position[k]; t_[3 * l + 1] = position[k + 1];
+                t_[3 * l + 2] = position[k + 2];
+            }
+            A_ = *(float16*)t_; B_ = *(float16*)(t_ + 16); C_ = *(float16*)(t_ + 32);
+        } else {
+            __global const float* q = position + 3 * i;
+            A_ = GP_LDU(q); B_ = GP_LDU(q + 16); C_ = GP_LDU(q + 32);
+        }
         const float16 p0 = GP_CH0(A_, B_, C_), p1 = GP_CH1(A_, B_, C_), p2 = GP_CH2(A_, B_, C_);
         GP_PUSH_ROW(G, Sc, Nc, Q_, hyp_, p0, p1, p2)
         GP_PUSH_ROW(G, Sc, Nc, ny_, hyn_, p0, p1, p2)
     }
     float16 wi = GP_Z16, A = GP_Z16, B = GP_Z16, C = GP_Z16;
-    if (flag[(y >> 1) * (W >> 5) + (x >> 5)]) {
-        const float16 t0 = GP_LD(t01 + i);
+    if (flag[(y >> 1) * GP_NS + (x >> 5)]) {
+        float16 t0, t1;
+        if (nv < 16) {
+            float a_[16] __attribute__((aligned(64))), b_[16] __attribute__((aligned(64)));
+            for (int l = 0; l < 16; ++l) {
+                a_[l] = l < nv ? t01[i + l] : -1.0f;
+                b_[l] = l < nv ? t01[W * H + i + l] : 0.0f;
+            }
+            t0 = *(float16*)a_; t1 = *(float16*)b_;
+        } else {
+            t0 = GP_LDU(t01 + i); t1 = GP_LDU(t01 + W * H + i);
+        }
         const int16 has = t0 >= 0.0f;
         wi = has ? (float16)wf : GP_Z16;
-        A = has ? t0 : GP_Z16; B = GP_LD(t01 + W * H + i); C = has ? 1.0f - t0 : GP_Z16;
+        A = has ? t0 : GP_Z16; B = t1; C = has ? 1.0f - t0 : GP_Z16;
     }
     float16 wn;
     GP_BLEND(wi, A, B, C, wn)
@@ -542,7 +624,7 @@ __kernel void gp_push_eigen(__global const float* G, const int Sc, const int Wc,
         float ta[16] __attribute__((aligned(64))), tb[16] __attribute__((aligned(64)));
         float tc[16] __attribute__((aligned(64))), tw[16] __attribute__((aligned(64)));
         *(float16*)ta = A; *(float16*)tb = B; *(float16*)tc = C; *(float16*)tw = wn;
-        for (int l = 0; l < 16; ++l) {
+        for (int l = 0; l < nv; ++l) {
             tensor[3 * (i + l)] = ta[l]; tensor[3 * (i + l) + 1] = tb[l];
             tensor[3 * (i + l) + 2] = tc[l]; weight[i + l] = tw[l];
         }
@@ -569,7 +651,7 @@ __kernel void gp_push_eigen(__global const float* G, const int Sc, const int Wc,
         float fx[16] __attribute__((aligned(64))), fy[16] __attribute__((aligned(64)));
         int fo[16] __attribute__((aligned(64)));
         *(float16*)fx = ex; *(float16*)fy = ey; *(int16*)fo = ok;
-        for (int l = 0; l < 16; ++l) {
+        for (int l = 0; l < nv; ++l) {
             if (fo[l]) continue;
             const int xx = x + l;
             for (int nbr = 0; nbr < 4; ++nbr) {
@@ -598,6 +680,12 @@ __kernel void gp_push_eigen(__global const float* G, const int Sc, const int Wc,
 #else
     const float16 fxo = ex, fyo = ey;
 #endif
-    GP_ST(field + 2 * i) = GP_ZIPLO(fxo, fyo);   /* non-temporal stores: no gain measured */
-    GP_ST(field + 2 * i + 16) = GP_ZIPHI(fxo, fyo);
+    if (nv < 16) {
+        float ox[16] __attribute__((aligned(64))), oy[16] __attribute__((aligned(64)));
+        *(float16*)ox = fxo; *(float16*)oy = fyo;
+        for (int l = 0; l < nv; ++l) { field[2 * (i + l)] = ox[l]; field[2 * (i + l) + 1] = oy[l]; }
+        return;
+    }
+    GP_STU(field + 2 * i) = GP_ZIPLO(fxo, fyo);   /* non-temporal stores: no gain measured */
+    GP_STU(field + 2 * i + 16) = GP_ZIPHI(fxo, fyo);
 }
