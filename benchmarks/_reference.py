@@ -43,3 +43,14 @@ def timed_builds(build, repeat):
         del vol
     med = {k: float(np.median([t[k] for t in times])) for k in times[0]}
     return obj, float(np.median(walls)) * 1e3, med
+
+
+def write_results(name, data):
+    """Write ``data`` as benchmarks/results/<name>.json; returns the path."""
+    import json
+    from pathlib import Path
+
+    out = Path(__file__).resolve().parent / "results" / f"{name}.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps(data, indent=1))
+    return out

@@ -30,6 +30,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
+from _reference import write_results  # noqa: E402
+
 
 def measure(repeat):
     import vesselvtk as vv
@@ -125,9 +127,7 @@ def main():
             bw, bk = base[name]
             line += f" | {bw:9.1f} {bk:7.1f} {bw / bk:7.2f}"
         print(line)
-    out = HERE / "results" / "bench_host.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps({"rows": rows, "baseline": base}, indent=1))
+    write_results("bench_host", {"rows": rows, "baseline": base})
 
 
 if __name__ == "__main__":

@@ -30,6 +30,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
+from _reference import write_results  # noqa: E402
+
 
 def measure(sizes, frames):
     """{size: (first frame s, median of the next frames ms)} in this process."""
@@ -81,18 +83,14 @@ def main():
         return
     rows = run_checkout(ROOT, sizes, a.frames)
     base = run_checkout(a.baseline, sizes, a.frames) if a.baseline else None
-    head = f"{'size (new to the process)':26s} {'first frame s':>13s} {'then ms':>8s}"
-    if base is not None:
-        head += f" | {'base first s':>12s} {'base then ms':>12s}"
-    print(head)
-    for name, (first, then) in rows.items():
-        line = f"{name:26s} {first:13.2f} {then:8.1f}"
-        if base and name in base:
-            line += f" | {base[name][0]:12.2f} {base[name][1]:12.1f}"
-        print(line)
-    out = HERE / "results" / "bench_resize.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps({"rows": rows, "baseline": base}, indent=1))
+    checkouts = {"": rows, "base ": base} if base is not None else {"": rows}
+    print(f"{'size (new to the process)':26s}" + "".join(
+        f" | {tag}first frame s {tag}then ms" for tag in checkouts))
+    for name in rows:
+        print(f"{name:26s}" + "".join(
+            f" | {res[name][0]:{len(tag) + 13}.2f} {res[name][1]:{len(tag) + 7}.1f}"
+            if name in (res or {}) else " | -" for tag, res in checkouts.items()))
+    write_results("bench_resize", {"rows": rows, "baseline": base})
 
 
 if __name__ == "__main__":
