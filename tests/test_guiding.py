@@ -177,6 +177,8 @@ def test_empty_image_gives_default_direction(w):
     ((48, 33), dict(orientation="normal")),             # a multiple of 16, not of 32
     ((21, 40), dict(mask="segment")),                   # one partial span a row
     ((1000, 70), {}),
+    ((64, 5), {}),                                      # odd height: the last row has no y1
+    ((33, 5), dict(push="bspline", k=2.0)),
     ((128, 75), dict(push="bspline", k=3.0)),           # odd height, B-spline, k > 1
     ((64, 161), dict(orientation="normal", t=0.1)),    # taller than wide, odd height
     ((192, 96), dict(mask="segment", w_f=0.5)),         # int32 segment ids as the mask

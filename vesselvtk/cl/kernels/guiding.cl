@@ -490,19 +490,24 @@ __kernel void gp_init_pull(__global const float* depth, __global const float* no
         GP_ST_PART(t01 + W * y0, wEb > 0.0f ? tEb0 : (float16)-1.0f,
                    wOb > 0.0f ? tOb0 : (float16)-1.0f)
         GP_ST_PART(t01 + N0 + W * y0, tEb1, tOb1)
-        GP_ST_PART(t01 + W * y1, wEc > 0.0f ? tEc0 : (float16)-1.0f,
-                   wOc > 0.0f ? tOc0 : (float16)-1.0f)
-        GP_ST_PART(t01 + N0 + W * y1, tEc1, tOc1)
+        if (hy) {
+            GP_ST_PART(t01 + W * y1, wEc > 0.0f ? tEc0 : (float16)-1.0f,
+                       wOc > 0.0f ? tOc0 : (float16)-1.0f)
+            GP_ST_PART(t01 + N0 + W * y1, tEc1, tOc1)
+        }
     } else if (anyc) {
         const int N0 = W * H;
         __global float* q = t01 + W * y0 + x0;
         float16 e = wEb > 0.0f ? tEb0 : (float16)-1.0f, o = wOb > 0.0f ? tOb0 : (float16)-1.0f;
         GP_STU(q) = GP_ZIPLO(e, o); GP_STU(q + 16) = GP_ZIPHI(e, o);
         GP_STU(q + N0) = GP_ZIPLO(tEb1, tOb1); GP_STU(q + N0 + 16) = GP_ZIPHI(tEb1, tOb1);
-        q = t01 + W * y1 + x0;
-        e = wEc > 0.0f ? tEc0 : (float16)-1.0f; o = wOc > 0.0f ? tOc0 : (float16)-1.0f;
-        GP_STU(q) = GP_ZIPLO(e, o); GP_STU(q + 16) = GP_ZIPHI(e, o);
-        GP_STU(q + N0) = GP_ZIPLO(tEc1, tOc1); GP_STU(q + N0 + 16) = GP_ZIPHI(tEc1, tOc1);
+        if (hy) {   /* an odd height's last row has no y1: its c lanes are row y0 again,
+                     * with the wrong neighbours (their Sobel saw rows y0, y0, y0) */
+            q = t01 + W * y1 + x0;
+            e = wEc > 0.0f ? tEc0 : (float16)-1.0f; o = wOc > 0.0f ? tOc0 : (float16)-1.0f;
+            GP_STU(q) = GP_ZIPLO(e, o); GP_STU(q + 16) = GP_ZIPHI(e, o);
+            GP_STU(q + N0) = GP_ZIPLO(tEc1, tOc1); GP_STU(q + N0 + 16) = GP_ZIPHI(tEc1, tOc1);
+        }
     }
     /* pull (h = 1): row y1 only if hy; a partial span's missing columns have weight 0 (no
      * contour) and are left out of the mean positions */
