@@ -14,6 +14,8 @@ For each sample tree (the shipped 1000- and 6000-edge liver trees) and each view
   times.
 * click: ``select(edge)`` of a random visible edge to both views redrawn (no re-trace; select
   renders the window once itself).
+* resize: the window set to three sizes it has not had (``plotter.window_size``) to the
+  finished window: a new FramePipeline at the new view size, its first frame included.
 * VTK tubes: the same tree as ``tube()`` surfaces (12 sides, radius from the tree) in the
   left renderer of a (1, 2) window of the same size with the 2D graph lines on the right,
   rotated the same way: the plain-VTK baseline.
@@ -80,10 +82,17 @@ def bench_linked(tree, size, frames, sdf):
         if hasattr(rw, "WaitForCompletion"):
             rw.WaitForCompletion()
         clicks.append((time.perf_counter() - t0) * 1e3)
+    resizes = []
+    for dw, dh in ((37, 23), (-50, 11), (64, -9)):
+        t0 = time.perf_counter()
+        lv.plotter.window_size = (2 * size + dw, size + dh)
+        _finish(lv.plotter)
+        resizes.append((time.perf_counter() - t0) * 1e3)
     frames_traced = lv.frames
     lv.close()
     med = {k: float(np.median([r[k] for r in rows])) for k in rows[0]}
     med["click"] = float(np.median(clicks))
+    med["resize"] = float(np.median(resizes))
     med["frames"] = frames_traced
     return med
 
@@ -135,7 +144,7 @@ def main(argv=None):
     files = {1000: "liver_portal.swc", 6000: "liver_portal_6k.swc"}
     out = []
     head = (f"{'edges':>6} {'view':>5} | {'total':>7} {'S3':>6} {'S4':>6} {'S5':>6} "
-            f"{'shade':>6} {'trace+rd':>8} {'compos':>6} {'GL':>6} | {'click':>6} | "
+            f"{'shade':>6} {'trace+rd':>8} {'compos':>6} {'GL':>6} | {'click':>6} {'resize':>7} | "
             f"{'VTK tubes':>9} {'ratio':>6} | {'ref':>5}")
     print(head)
     print("-" * len(head))
@@ -152,10 +161,11 @@ def main(argv=None):
             out.append(row)
             print(f"{tree.n_edges:>6} {s:>5} | {m['total']:7.1f} {m['S3']:6.1f} {m['S4']:6.1f} "
                   f"{m['S5']:6.1f} {m['shade']:6.1f} {m['trace+read']:8.1f} "
-                  f"{m['composite']:6.1f} {m['GL']:6.1f} | {m['click']:6.1f} | "
+                  f"{m['composite']:6.1f} {m['GL']:6.1f} | {m['click']:6.1f} {m['resize']:7.1f} | "
                   f"{tube_ms:9.1f} {m['total'] / tube_ms:6.1f} | {ref:5.1f}", flush=True)
     print("ms, medians; total = camera change to the finished window; click = select() to "
-          "both views redrawn; ratio = total / VTK tubes")
+          "both views redrawn; resize = a new window size to the finished window; ratio = "
+          "total / VTK tubes")
     res = HERE / "results"
     res.mkdir(exist_ok=True)
     (res / "bench_views.json").write_text(json.dumps(out, indent=1))
