@@ -206,6 +206,36 @@ def test_fused_equals_generic(shape, opts):
     np.testing.assert_allclose(np.linalg.norm(ff, axis=-1), 1.0, atol=1e-5)
 
 
+@pytest.mark.parametrize("impl", ["generic", "fused"])
+def test_thin_vessels_keep_their_contours(impl):
+    """Vessels one or two pixels wide (vertical, horizontal, diagonal) are silhouettes on
+    every pixel: the Sobel sum with the far value on both sides cancelled (and, in float32,
+    absorbed the depths beside it), so the kernels lost these contours."""
+    w, h = 64, 40
+    cam = Camera(position=(0, 0, 30), focal_point=(0, 0, 0), clipping_range=(10, 50),
+                 size=(w, h))
+    mask = np.zeros((h, w), bool)
+    mask[5:35, 10] = True                      # one pixel wide, vertical
+    mask[20, 14:60] = True                     # one pixel wide, horizontal
+    mask[5:35, 30:32] = True                   # two pixels wide
+    k = np.arange(25)
+    mask[8 + k, 36 + k] = True                 # diagonal
+    depth = np.where(mask, 0.5, 1.0)
+    pos = unproject_depth(depth, cam)
+    nrm = background_normals(pos, cam)
+    full = full_positions(depth, mask, np.where(mask[..., None], pos, np.nan), cam)
+    c, tau = contour_pixels(depth, mask, cam, bbox_size=20.0)
+    assert c[mask].all() and np.isinf(tau[mask]).all()
+    f_ref, T_ref, w_ref, c_ref = guiding_field_reference(depth, nrm, full, mask, cam,
+                                                         bbox_size=20.0, return_tensor=True)
+    assert (w_ref[mask] > 0).all()
+    gf = GuidingField((w, h), impl=impl)
+    bufs = [gf.upload(np.nan_to_num(a)) for a in (depth, nrm, full)] + [gf.upload(mask)]
+    gf.run(*bufs, cam, bbox_size=20.0)
+    T, _ = gf.read_tensor()
+    np.testing.assert_allclose(T, T_ref, rtol=0, atol=1e-5 * np.abs(T_ref).max())
+
+
 def test_fused_isotropic_fallback():
     """Level 1 set by hand: isotropic (0.25, 0, 0.25) everywhere but two coarse pixels; the
     box push makes level-0 pixels away from them exactly isotropic, and those next to the

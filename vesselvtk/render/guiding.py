@@ -13,9 +13,12 @@ screen ``x`` to the right, ``y`` up, as :class:`vesselvtk.camera.Camera`):
    projection matrix ``P``; exact for perspective and parallel cameras). The linear depth is
    used rather than the z-buffer value, which is non-linear in perspective, and rather than
    the positions' view-space ``z`` because it is the same number (up to rounding) and needs
-   only the depth buffer. Background pixels count as infinitely far (``1e15``).
-   The textbook 3x3 Sobel operator ``[-1 0 1; -2 0 2; -1 0 1]`` (not normalised; borders
-   replicate the edge pixel) gives ``tau = |(S_x zeta, S_y zeta)| / b`` with ``b`` the size
+   only the depth buffer. Background pixels count as infinitely far: a foreground pixel with
+   a background pixel among its 3x3 neighbours (borders replicate the edge pixel) is a
+   silhouette, ``tau = inf`` (a Sobel sum with a far value of ``1e15`` on both sides of a
+   vessel one or two pixels wide cancelled to a finite number, and in float32 absorbed the
+   depths beside it). Elsewhere the textbook 3x3 Sobel operator ``[-1 0 1; -2 0 2; -1 0 1]``
+   (not normalised) gives ``tau = |(S_x zeta, S_y zeta)| / b`` with ``b`` the size
    (diagonal) of the bounding box of the surface. A **foreground** pixel with ``tau > t``
    (``t = 0.2``) is a contour pixel: every vessel pixel next to the background, and pixels at
    a depth step of more than about ``t b / 4`` between overlapping vessels.
@@ -180,7 +183,8 @@ def _sobel(z):
 
 def contour_pixels(depth, mask, camera, *, t=0.2, bbox_size=1.0):
     """Contour pixels of step 1 (boolean (H, W)) and ``tau`` (Sobel magnitude of the linear
-    eye depth over ``bbox_size``), numpy float64.
+    eye depth over ``bbox_size``; infinite where a background pixel is among the 3 x 3, a
+    silhouette), numpy float64.
 
     Examples
     --------
@@ -195,7 +199,13 @@ def contour_pixels(depth, mask, camera, *, t=0.2, bbox_size=1.0):
     mask = np.asarray(mask) > 0.5
     cam = as_camera(camera, depth.shape[::-1])
     gx, gy = _sobel(_linear_depth(depth, mask, cam))
-    tau = np.hypot(gx, gy) / float(bbox_size)
+    bp = np.pad(~mask, 1, mode="edge")   # a background pixel among the 3 x 3: a silhouette
+    h, w = mask.shape
+    near_bg = np.zeros_like(mask)
+    for dy in range(3):
+        for dx in range(3):
+            near_bg |= bp[dy:dy + h, dx:dx + w]
+    tau = np.where(near_bg, np.inf, np.hypot(gx, gy) / float(bbox_size))
     return mask & (tau > t), tau
 
 

@@ -62,9 +62,15 @@ __kernel void guide_init(__global const float* depth, __global const float* norm
         m = mask[rt + xl]; d = depth[rt + xl]; const float z20 = LIN(d, FG(m));
         m = mask[rt + x];  d = depth[rt + x];  const float z21 = LIN(d, FG(m));
         m = mask[rt + xr]; d = depth[rt + xr]; const float z22 = LIN(d, FG(m));
-        const float gx = (z02 + 2.0f * z12 + z22) - (z00 + 2.0f * z10 + z20);
-        const float gy = (z20 + 2.0f * z21 + z22) - (z00 + 2.0f * z01 + z02);
-        if (gx * gx + gy * gy > thr2) {
+        const float gx = ((z02 - z00) + 2.0f * (z12 - z10)) + (z22 - z20);
+        const float gy = ((z20 - z00) + 2.0f * (z21 - z01)) + (z22 - z02);
+        /* a background neighbour: a silhouette, a contour whatever the Sobel sum (the BIG of
+         * background neighbours on both sides cancelled there, and absorbed the depths
+         * beside them in float32: thin vessels lost their contours) */
+        const float hb = 0.5f * BIG;
+        const int bg = z00 >= hb || z01 >= hb || z02 >= hb || z10 >= hb || z12 >= hb
+                       || z20 >= hb || z21 >= hb || z22 >= hb;
+        if (bg || gx * gx + gy * gy > thr2) {
             const float px = position[3 * i], py = position[3 * i + 1],
                         pw = position[3 * i + 2];
             const float nx = normal[3 * i], ny = normal[3 * i + 1], nz = normal[3 * i + 2];
@@ -387,11 +393,15 @@ typedef MASK_T gp_m16u __attribute__((ext_vector_type(16), aligned(4)));
     MASK_T m_; float d_; \
     m_ = mask[o_ + xl]; d_ = depth[o_ + xl]; L = LIN(d_, FG(m_)); \
     m_ = mask[o_ + xr]; d_ = depth[o_ + xr]; R = LIN(d_, FG(m_)); }
-/* Sobel magnitude^2 > thr2 on a foreground centre (c11 < BIG / 2) */
+/* contour lanes: a foreground centre (c11 < BIG / 2) with a background neighbour (a
+ * silhouette) or a Sobel magnitude^2 > thr2 (guide_init's rule) */
 #define GP_SOBEL(c00, c01, c02, c10, c11, c12, c20, c21, c22, out) { \
-    const float16 gx_ = ((c02) + 2.0f * (c12) + (c22)) - ((c00) + 2.0f * (c10) + (c20)); \
-    const float16 gy_ = ((c20) + 2.0f * (c21) + (c22)) - ((c00) + 2.0f * (c01) + (c02)); \
-    out = ((c11) < 0.5f * BIG) & (gx_ * gx_ + gy_ * gy_ > thr2); }
+    const float16 gx_ = (((c02) - (c00)) + 2.0f * ((c12) - (c10))) + ((c22) - (c20)); \
+    const float16 gy_ = (((c20) - (c00)) + 2.0f * ((c21) - (c01))) + ((c22) - (c02)); \
+    const float hb_ = 0.5f * BIG; \
+    const int16 bg_ = ((c00) >= hb_) | ((c01) >= hb_) | ((c02) >= hb_) | ((c10) >= hb_) | \
+                      ((c12) >= hb_) | ((c20) >= hb_) | ((c21) >= hb_) | ((c22) >= hb_); \
+    out = ((c11) < 0.5f * BIG) & (bg_ | (gx_ * gx_ + gy_ * gy_ > thr2)); }
 /* position / normal channels of the 32 fine pixels of row r: even (E*) and odd (O*) lanes */
 #define GP_TRIPLES(buf, r, E0, E1, E2, O0, O1, O2) { \
     float16 A_, B_, C_, D_, E_, F_; \
