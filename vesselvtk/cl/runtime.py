@@ -270,9 +270,9 @@ def nd_range(global_size, local_size=None):
 
     Why fixed: PoCL compiles a kernel anew for each work-group shape it runs, and with no
     local size it picks one that divides the global size, so each new image or level size
-    cost seconds of compiles on its first frame (14-16 s for a frame at a new size), and an
-    odd size got work-groups of one row of odd width (801 x 599 ran 1.7x slower a pixel than
-    640 x 480). With one shape, each kernel compiles once (and PoCL's disk cache keeps it).
+    cost seconds of compiles on its first frame (12-16 s for a frame at a new size,
+    ``benchmarks/bench_resize.py``). With one shape, each kernel compiles once (and PoCL's
+    disk cache keeps it).
 
     Examples
     --------
