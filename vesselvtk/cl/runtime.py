@@ -16,6 +16,7 @@ import functools
 import os
 import re
 import threading
+from collections.abc import Sequence
 from importlib import resources
 
 import numpy as np
@@ -263,7 +264,8 @@ LOCAL_SIZE = {1: (256,), 2: (64, 4), 3: (16, 4, 4)}
 UNEVEN_LOCAL_SIZE = (16, 4)
 
 
-def nd_range(global_size, local_size=None):
+def nd_range(global_size: Sequence[int], local_size: Sequence[int] | None = None
+             ) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """``(global, local)`` sizes of a launch: one fixed work-group shape for each number of
     dimensions (:data:`LOCAL_SIZE`, or ``local_size``), the global size rounded up to a
     multiple of it. The kernel must return for the ids past its real extent.
