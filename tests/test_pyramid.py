@@ -134,6 +134,17 @@ def test_opencl_equals_reference_small(push, pull_h, shape, channels):
         assert _rel(a, b) < 1e-5 and np.abs(aw - bw).max() < 1e-5, (k, _rel(a, b))
 
 
+@pytest.mark.parametrize("w0", [0.0, 1.5, -0.5, np.nan])
+def test_one_pixel_image_as_the_reference(w0):
+    """A 1x1 image (no level to pull): the weight clamped to [0, 1] and the value 0 under
+    weight 0, as every pull reads its pixels (it was copied through unchanged)."""
+    g, w = np.array([[0.75]]), np.array([[w0]])
+    a, aw = pull_push(g, w)
+    b, bw = pull_push_reference(g, w)
+    np.testing.assert_array_equal(a, b.astype(np.float32))
+    np.testing.assert_array_equal(aw, bw.astype(np.float32))
+
+
 @pytest.mark.parametrize("shape,channels", [((768, 1024), None), ((1024, 768), 3)])
 def test_opencl_equals_reference_large(shape, channels):
     rng = np.random.default_rng(4)
