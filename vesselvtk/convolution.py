@@ -67,7 +67,7 @@ import time
 import numpy as np
 
 from .cl import nd_range
-from .geometry import label_points, tree_segments
+from .geometry import dot3, label_points, tree_segments
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -301,10 +301,10 @@ def _bin(a, b, rc, origin, h, dims):
         iz = c0[2, seg] + k // (sx * sy)
         w = [(c * CELL + 1.5) * hh[d, 0] - la[d, seg] for d, c in enumerate((ix, iy, iz))]
         dv = [dvs[d, seg] for d in range(3)]
-        L2 = np.maximum(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2], 1e-300)
-        tt = np.clip((w[0] * dv[0] + w[1] * dv[1] + w[2] * dv[2]) / L2, 0.0, 1.0)
+        L2 = np.maximum(dot3(dv, dv), 1e-300)
+        tt = np.clip(dot3(w, dv) / L2, 0.0, 1.0)
         q = [w[d] - tt * dv[d] for d in range(3)]
-        dist = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+        dist = np.sqrt(dot3(q, q))
         ok = dist <= thr[seg] * (1 + 1e-6)
         seg_all.append(seg[ok].astype(np.int32))
         cell_all.append(ix[ok] + ncell[0, 0] * (iy[ok] + ncell[1, 0] * iz[ok]))
@@ -339,18 +339,6 @@ def _records(a, b, r, edge, origin, rc):
     return rec
 
 
-_KERNELS: dict = {}
-
-
-def _kernel(rt, name):
-    """The kernel ``name`` of convolution.cl, built and retrieved once per runtime."""
-    key = (id(rt), name)
-    k = _KERNELS.get(key)
-    if k is None:
-        k = _KERNELS[key] = rt.new_kernel(rt.program("convolution.cl"), name)
-    return k
-
-
 def convolution_field_cl(tree, points, *, iso=0.5, cutoff=1e-3, radius="branch",
                          device=None):
     """The OpenCL kernel's field at arbitrary points (brute force over segments, float32).
@@ -376,8 +364,9 @@ def convolution_field_cl(tree, points, *, iso=0.5, cutoff=1e-3, radius="branch",
     bufs = [cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(x))
             for x in (rec, q[:, 0].copy(), q[:, 1].copy(), q[:, 2].copy())]
     out = cl.Buffer(ctx, mf.WRITE_ONLY, m * 4)
-    _kernel(rt, "conv_points")(rt.queue, *nd_range((m // 16,)), bufs[0], np.int32(len(rec)),
-                               bufs[1], bufs[2], bufs[3], out, np.int32(m // 16))
+    k = rt.kernel(rt.program("convolution.cl"), "conv_points")
+    k(rt.queue, *nd_range((m // 16,)), bufs[0], np.int32(len(rec)), bufs[1], bufs[2], bufs[3],
+      out, np.int32(m // 16))
     res = np.empty(m, np.float32)
     cl.enqueue_copy(rt.queue, res, out)
     return res[:n].astype(np.float64)
@@ -439,10 +428,10 @@ def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=
     ev_fill = cl.enqueue_fill_buffer(q, field_buf, np.float32(0), 0, nvox * 4)
     ev_k = None
     if len(cells):
-        ev_k = _kernel(rt, "conv_field")(q, *nd_range((4 * len(cells),)), upload(rec), upload(cells),
-                              upload(counts), upload(lists), np.int32(len(cells)),
-                              np.int32(dims[0]), np.int32(dims[1]),
-                              *(np.float32(v) for v in h), field_buf, wait_for=[ev_fill])
+        k = rt.kernel(rt.program("convolution.cl"), "conv_field")
+        ev_k = k(q, *nd_range((4 * len(cells),)), upload(rec), upload(cells), upload(counts),
+                 upload(lists), np.int32(len(cells)), np.int32(dims[0]), np.int32(dims[1]),
+                 *(np.float32(v) for v in h), field_buf, wait_for=[ev_fill])
     field = np.empty(nvox, np.float32)
     cl.enqueue_copy(q, field, field_buf, wait_for=[ev_k or ev_fill])
     t2 = time.perf_counter()

@@ -28,7 +28,8 @@ import numpy as np
 from .errors import TreeError
 
 __all__ = ["exact_sdf", "ray_sphere_cone", "sphere_cone_distance", "tree_segments",
-           "union_distance", "label_points", "as_points", "column_bounds", "segment_boxes"]
+           "union_distance", "label_points", "as_points", "column_bounds", "segment_boxes",
+           "dot3", "cross3"]
 
 #: Default number of (point, edge) pairs evaluated at once by :func:`exact_sdf`
 #: (about 20 float64 temporaries each: ~100 MB).
@@ -52,6 +53,36 @@ def column_bounds(x):
     """
     xt = np.ascontiguousarray(np.asarray(x, np.float64).T)
     return xt.min(axis=1), xt.max(axis=1)
+
+
+def dot3(x, y):
+    """Dot products of vectors given as their three coordinate arrays (``x[0]``, ``x[1]``,
+    ``x[2]``: a (3, ...) array or a list of three arrays); numpy's reductions over rows of
+    three, ``(x * y).sum(-1)``, are several times slower.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.geometry import dot3
+    >>> dot3(np.array([[1.0, 2.0], [0.0, 1.0], [2.0, 0.0]]), np.ones((3, 2))).tolist()
+    [3.0, 3.0]
+    """
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+
+def cross3(x, y):
+    """Cross products of vectors given as their three coordinate arrays, as their three
+    coordinate arrays (a tuple; ``np.array`` of it is (3, ...)), as ``np.cross`` computes
+    them on (..., 3) rows (bit for bit).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.geometry import cross3
+    >>> np.array(cross3([1.0, 0.0, 0.0], [0.0, 1.0, 0.0])).tolist()
+    [0.0, 0.0, 1.0]
+    """
+    return (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
 
 
 def segment_boxes(a, b, ra, rb):
@@ -145,18 +176,16 @@ def _pair_distance_xyz(w, d, s, ra, rb):
     regular = s > np.abs(rd)
     s_safe = np.where(regular, s, 1.0)
     e = [dk / s_safe for dk in d]
-    x = w[0] * e[0] + w[1] * e[1] + w[2] * e[2]
-    ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    x = dot3(w, e)
+    ww = dot3(w, w)
     # radial term as |w x e|^2 (no cancellation near the axis)
-    c0 = w[1] * e[2] - w[2] * e[1]
-    c1 = w[2] * e[0] - w[0] * e[2]
-    c2 = w[0] * e[1] - w[1] * e[0]
-    rho = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    c = cross3(w, e)
+    rho = np.sqrt(dot3(c, c))
     l = np.sqrt(np.maximum(s_safe * s_safe - rd * rd, 0.0))
     u = (l * x - rd * rho) / s_safe
     dist_a = np.sqrt(ww) - ra
     wb = [w[k] - d[k] for k in range(3)]
-    dist_b = np.sqrt(wb[0] * wb[0] + wb[1] * wb[1] + wb[2] * wb[2]) - rb
+    dist_b = np.sqrt(dot3(wb, wb)) - rb
     side = (rd * x + l * rho) / s_safe - ra
     reg = np.where(u < 0.0, dist_a, np.where(u > l, dist_b, side))
     # degenerate: the larger sphere

@@ -831,7 +831,7 @@ class SkeletonSDF(DeviceBuild):
         ev.append(rt.kernel(prg, "closest_fill")(
             q, *nd_range(gsize), *common, want, *cells, *h32, cell_l, offsets.data, entries))
         ev.append(rt.kernel(prg, "closest_sort")(
-            q, *nd_range((-(-ncells // 64) * 64,)), offsets.data, np.int32(ncells), entries))
+            q, *nd_range((ncells,)), offsets.data, np.int32(ncells), entries))
         ev.append(cl.enqueue_copy(q, st["built"], want))
         st.update(cell_l=cell_l, offsets=offsets, entries=entries, n_entries=n_entries)
         st["build_events"].extend(ev)
@@ -928,7 +928,7 @@ class SkeletonSDF(DeviceBuild):
               "fill": [cl.enqueue_fill_buffer(q, sc["far"], np.int32(0), 0, 4)]}
         k = lambda name: rt.kernel(st["program"], name)  # noqa: E731
         g16 = (-(-m // 16),)
-        gc = (-(-(ncells + 1) // 64) * 64,)
+        gc = (ncells + 1,)
         chunk = -(-m // sc["nchunks"])
         nch = -(-m // chunk)
         ev["fill"].append(cl.enqueue_fill_buffer(q, sc["cnt"], np.uint32(0), 0,
@@ -946,7 +946,7 @@ class SkeletonSDF(DeviceBuild):
         scan = rt.exclusive_scan(sc["padded"], sc["poff"], ncells + 1)
         ev["scan"] = [(ev["pad"][0], scan)]
         ev["scatter"] = [k("closest_place")(
-            q, *nd_range((-(-m // 64) * 64,)), sc["lx"], sc["ly"], sc["lz"], sc["lc"],
+            q, *nd_range((m,)), sc["lx"], sc["ly"], sc["lz"], sc["lc"],
             sc["slot"], np.int32(m), np.int32(chunk), np.int32(ncells), sc["cnt"],
             sc["poff"].data, sc["sorted"])]
         ev["blocks"] = [k("closest_blocks")(q, *nd_range(gc), sc["poff"].data, np.int32(ncells),
@@ -965,7 +965,7 @@ class SkeletonSDF(DeviceBuild):
             *h32, st["eps"], st["entries"], st["offsets"].data, st["cell_l"], *st["common"][:3],
             np.int32(st["common"][3]), np.int32(st["common"][4]), sc["result"])]
         ev["gather"] = [k("closest_gather")(
-            q, *nd_range((-(-m // 64) * 64,)), sc["slot"], sc["result"], np.int32(m), dbuf, sbuf)]
+            q, *nd_range((m,)), sc["slot"], sc["result"], np.int32(m), dbuf, sbuf)]
         st["events"] = ev
         far = np.zeros(1, np.int32)
         cl.enqueue_copy(q, far, sc["far"], wait_for=ev["gather"])

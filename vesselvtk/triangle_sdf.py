@@ -49,7 +49,7 @@ import numpy as np
 from .cl import DeviceMemoryError, available_memory, nd_range
 from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
                           kernel_scalars, maxn_option, row_sizes)
-from .geometry import column_bounds
+from .geometry import column_bounds, cross3, dot3
 from .io import as_dataset
 
 __all__ = ["MeshError", "MeshSDF", "MeshVolumeTooLargeError", "mesh_sdf", "mesh_sdf_reference",
@@ -151,7 +151,7 @@ def _checked_triangles(mesh, what="mesh") -> _Surface:
         raise _edge_defects(faces, len(v), what)
     corners = _corners(v, faces)
     a, b, c = corners
-    vol = float(np.sum(_dot(a, _cross(b, c)))) / 6.0
+    vol = float(np.sum(dot3(a, cross3(b, c)))) / 6.0
     scale = _extent(v)
     if abs(vol) <= 1e-12 * scale ** 3:
         raise MeshError(f"{what} encloses no volume")
@@ -220,16 +220,6 @@ def _corners(v, faces):
     return np.take(np.ascontiguousarray(v.T), faces.T, axis=1).transpose(1, 0, 2)
 
 
-def _cross(x, y):
-    """Cross products of (3, m) rows, as ``np.cross`` computes them (bit for bit)."""
-    return np.stack([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2],
-                     x[0] * y[1] - x[1] * y[0]])
-
-
-def _dot(x, y):
-    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
-
-
 def _extent(v):
     """The largest extent of the points ``v`` (1 for a single point)."""
     lo, hi = column_bounds(v)
@@ -240,8 +230,8 @@ def _face_normals(surf):
     """Unit face normals (m, 3) float64 of a :class:`_Surface` and their "degenerate" flag
     (zero area: normal 0)."""
     a, b, c = surf.corners
-    n = _cross(b - a, c - a)
-    area2 = np.sqrt(_dot(n, n))
+    n = np.array(cross3(b - a, c - a))
+    area2 = np.sqrt(dot3(n, n))
     degenerate = area2 <= 1e-14 * surf.extent * surf.extent
     n *= np.where(degenerate, 0.0, 1.0) / np.where(degenerate, 1.0, area2)
     return np.ascontiguousarray(n.T), degenerate
@@ -264,8 +254,8 @@ def _pseudonormals(surf, normals=None):
     ang = np.empty((m, 3))
     for k in range(3):
         e1, e2 = P[(k + 1) % 3] - P[k], P[(k + 2) % 3] - P[k]
-        l12 = np.sqrt(_dot(e1, e1) * _dot(e2, e2))
-        ang[:, k] = _dot(e1, e2) / np.maximum(l12, 1e-300)
+        l12 = np.sqrt(dot3(e1, e1) * dot3(e2, e2))
+        ang[:, k] = dot3(e1, e2) / np.maximum(l12, 1e-300)
     np.arccos(np.clip(ang, -1.0, 1.0, out=ang), out=ang)
     corner_vertex, w = surf.faces.ravel(), ang.ravel()
     vsum = np.stack([np.bincount(corner_vertex, weights=w * rep[:, k], minlength=len(surf.v))
@@ -555,11 +545,11 @@ class MeshSDF(DeviceBuild):
         ba, cb, ac = b - a, c - b, a - c
         rec = np.zeros((32, len(n)), np.float64)
         rec[0:3], rec[3:6], rec[6:9], rec[9:12] = a, ba, ac, nt
-        rec[12:15] = _cross(ba, nt)
-        rec[16:19], rec[19:22], rec[22:25] = cb, _cross(cb, nt), _cross(ac, nt)
+        rec[12:15] = cross3(ba, nt)
+        rec[16:19], rec[19:22], rec[22:25] = cb, cross3(cb, nt), cross3(ac, nt)
         with np.errstate(divide="ignore"):
             for k, e in enumerate((ba, cb, ac)):
-                ee = _dot(e, e)
+                ee = dot3(e, e)
                 rec[25 + k] = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
         self._records = np.ascontiguousarray(rec.T, np.float32)
         self._records[:, 15] = np.arange(len(n), dtype=np.int32).view(np.float32)

@@ -243,14 +243,14 @@ def bin_into_cells(runtime, program, items, n_items, boxes, hitoff, n_hits, cell
     # thread shares the cores with the kernels it has enqueued)
     ev = {"upload": [cl.enqueue_fill_buffer(q, core, np.uint8(0), 0, ncells),
                      cl.enqueue_fill_buffer(q, counts, np.uint32(0), 0, 4 * (ncells + 1))]}
-    g16 = (-(-n_items // 16) * 16,)
+    g16 = nd_range((n_items,), (16,))
     ev["bin_count"] = [k_count(
-        q, g16, (16,), items, np.int32(n_items), boxes_buf, hitoff_buf, np.int32(ncx),
+        q, *g16, items, np.int32(n_items), boxes_buf, hitoff_buf, np.int32(ncx),
         np.int32(ncy), hx, hy, hz, np.float32(T), np.float32(RB), counts, core,
         hitcell, hitslot, hitd, nhits)]
     scan_ev = runtime.exclusive_scan(counts, offsets, ncells + 1)
     ev["scan"] = [(ev["bin_count"][0], scan_ev)]
     ev["bin_fill"] = [k_fill(
-        q, g16, (16,), np.int32(n_items), hitoff_buf, nhits, hitcell, hitslot, hitd,
+        q, *g16, np.int32(n_items), hitoff_buf, nhits, hitcell, hitslot, hitd,
         offsets, lists, listd)]
     return CellLists(q, offsets, lists, listd, core, ev, ncells)

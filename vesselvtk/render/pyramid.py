@@ -424,15 +424,14 @@ class PullPush:
             evs.append(self._push(q, *nd_range((wf, hf)), g[lv + 1], w[lv + 1], p[lv + 1],
                                   i32(wc), i32(hc), g[lv], w[lv], p[lv], go, wo, i32(wf), i32(hf),
                                   self._ha, self._hb, self._kb))
-        if n == 1:  # a 1x1 image: nothing to reconstruct; as the pulls read every pixel
-            # (and the reference): the weight clamped to [0, 1], the value 0 under weight 0
+        if n == 1:  # a 1x1 image: nothing to reconstruct; the pixel as the reference's
+            # inputs take it (as every pull reads its pixels)
             import pyopencl as cl
-            v = np.empty(self.channels, np.float32)
-            wt = np.empty(1, np.float32)
+            v = np.empty((1, 1, self.channels), np.float32)
+            wt = np.empty((1, 1), np.float32)
             cl.enqueue_copy(q, v, values)
             cl.enqueue_copy(q, wt, weights)
-            wt = np.clip(np.nan_to_num(wt, nan=0.0), 0.0, 1.0)
-            v = np.where(wt > 0, v, 0.0).astype(np.float32)
+            v, wt, _ = _as_inputs(v, wt, np.float32)
             evs.append(cl.enqueue_copy(q, out_values, v))
             evs.append(cl.enqueue_copy(q, out_weights, wt))
         if wait:

@@ -90,8 +90,7 @@ class FineGrid:
         mf = cl.mem_flags
         cnt = cl.Buffer(ctx, mf.READ_WRITE, 4 * nf)
         dmb = cl.Buffer(ctx, mf.READ_WRITE, 4 * nf)
-        gs = (-(-nf // 64) * 64,)
-        rt.kernel(prg, "fine_count")(q, *nd_range(gs), *common, cnt, dmb)
+        rt.kernel(prg, "fine_count")(q, *nd_range((nf,)), *common, cnt, dmb)
         counts = np.empty(nf, np.uint32)
         dmin = np.empty(nf, np.float32)
         cl.enqueue_copy(q, counts, cnt)
@@ -104,7 +103,7 @@ class FineGrid:
         self.lengths = counts
         self.offsets_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=off)
         self.lists_buf = cl.Buffer(ctx, mf.READ_WRITE, 8 * max(self.n_entries, 1))
-        rt.kernel(prg, "fine_fill")(q, *nd_range(gs), *common, self.offsets_buf, self.lists_buf)
+        rt.kernel(prg, "fine_fill")(q, *nd_range((nf,)), *common, self.offsets_buf, self.lists_buf)
         q.finish()
 
     def _bound(self, sdf, dmin, diag):
@@ -388,7 +387,7 @@ class Tracer:
             self._cull_host[:] = cull_coefficients(cam, sdf.origin, self._cam_host)
             cu = cl.enqueue_copy(q, self._cull_buf, self._cull_host, is_blocking=False)
             nseg = sdf.n_segments
-            gseg = (-(-nseg // 64) * 64,)
+            gseg = (nseg,)
             cargs = [sdf.segments_buf, np.int32(nseg), self._cull_buf, np.int32(w),
                      np.int32(h), np.float32(self.cull_band)]
             if self.kernel_name == "cast":
