@@ -41,6 +41,60 @@ _SCALARS = {"char": np.int8, "uchar": np.uint8, "short": np.int16, "ushort": np.
             "float": np.float32, "double": np.float64}
 
 
+_ARG_DTYPES: dict = {}   # (program, kernel name) -> scalar dtypes, or None: the generic path
+_INVOKERS: dict = {}     # (context, kernel name, arguments, dtypes) -> pyopencl's invoker
+
+
+def _scalar_dtypes(cl, k):
+    """The numpy dtype of each scalar argument of ``k`` (None for buffers, local memory,
+    images), from its argument info; None where that is missing or an argument is a struct
+    or vector (pyopencl's generic path)."""
+    info = cl.kernel_arg_info
+    private = cl.kernel_arg_address_qualifier.PRIVATE
+    dtypes = []
+    try:
+        for i in range(k.num_args):
+            tname = k.get_arg_info(i, info.TYPE_NAME).strip().rstrip("\x00")
+            if k.get_arg_info(i, info.ADDRESS_QUALIFIER) != private or tname.endswith("*"):
+                dtypes.append(None)  # a buffer, local memory or image
+            elif tname in _SCALARS:
+                dtypes.append(_SCALARS[tname])
+            else:
+                return None
+    except cl.Error:  # built without -cl-kernel-arg-info, or not supported
+        return None
+    return tuple(dtypes)
+
+
+def _set_scalar_dtypes(k, dtypes):
+    """``k.set_scalar_arg_dtypes(dtypes)`` with pyopencl's generated invoker kept in this
+    process: pyopencl's own cache of it is on disk only (``in_mem_cache_size=0``), so each
+    kernel object pays a read and a ``compile`` of it. Falls back to pyopencl's call where
+    its internals differ or a device needs its argument-count work-around."""
+    key = (k.context.int_ptr, k.function_name, k.num_args, dtypes)
+    inv = _INVOKERS.get(key)
+    if inv is None:
+        inv = False
+        try:
+            from pyopencl.characterize import has_struct_arg_count_bug
+            from pyopencl.invoker import generate_enqueue_and_set_args
+
+            devs = k.context.devices
+            if hasattr(k, "_set_enqueue_and_set_args") and not any(
+                    has_struct_arg_count_bug(d, k.context) for d in devs):
+                inv = tuple(generate_enqueue_and_set_args(
+                    k.function_name, len(dtypes), k.num_args, dtypes,
+                    work_around_arg_count_bug=False, warn_about_arg_count_bug=False,
+                    devs=devs))
+        except (ImportError, TypeError, ValueError):  # another pyopencl: its own call
+            inv = False
+        _INVOKERS[key] = inv
+    if inv:
+        k._set_enqueue_and_set_args(*inv)
+    else:
+        k.set_scalar_arg_dtypes(list(dtypes))
+
+
 class KernelBuildError(RuntimeError):
     """An OpenCL program failed to build; the message carries the compiler log."""
 
@@ -368,7 +422,10 @@ class Runtime:
         ``clSetKernelArg`` of about 10 us through pyopencl's generic path (a kernel with
         20 scalars: 240 -> 14 us an enqueue). Python ints and floats are accepted too.
         A kernel whose argument info is missing, or has a struct or vector argument,
-        keeps pyopencl's generic path.
+        keeps pyopencl's generic path. The argument types of a (program, name) and the
+        invoker of a signature are looked up once a process (pyopencl reads its invoker
+        from a disk cache and compiles it again for every kernel object, about 0.5 ms:
+        a new FramePipeline makes ~100 kernels).
 
         Examples
         --------
@@ -380,21 +437,12 @@ class Runtime:
         """
         cl = _cl()
         k = cl.Kernel(program, name)
-        info = cl.kernel_arg_info
-        private = cl.kernel_arg_address_qualifier.PRIVATE
-        dtypes = []
-        try:
-            for i in range(k.num_args):
-                tname = k.get_arg_info(i, info.TYPE_NAME).strip().rstrip("\x00")
-                if k.get_arg_info(i, info.ADDRESS_QUALIFIER) != private or tname.endswith("*"):
-                    dtypes.append(None)  # a buffer, local memory or image
-                elif tname in _SCALARS:
-                    dtypes.append(_SCALARS[tname])
-                else:
-                    return k
-        except cl.Error:  # built without -cl-kernel-arg-info, or not supported
-            return k
-        k.set_scalar_arg_dtypes(dtypes)
+        key = (program, name)
+        if key not in _ARG_DTYPES:
+            _ARG_DTYPES[key] = _scalar_dtypes(cl, k)
+        dtypes = _ARG_DTYPES[key]
+        if dtypes is not None:
+            _set_scalar_dtypes(k, dtypes)
         return k
 
     def program(self, name, options=()):
