@@ -450,3 +450,35 @@ def test_static_runs_are_capped(scenes):
     assert done == [True, True, True, False, False] and not s.converged
     assert s.run(*args, view_projection=vp, previous=True)           # moving: solves
     assert s.run(*args, view_projection=vp, previous=True, static=True)
+
+
+def test_a_dropped_pipeline_frees_its_buffers_at_once():
+    """No reference cycle keeps a FramePipeline's parts (the S5 levels are ~230 MB at
+    1024^2): a resized window drops the old pipeline, and with a cycle its buffers waited for
+    a full garbage collection (three resizes at 1024^2 views: peak RSS 1.8 GB, 1.06 GB
+    without). Checked with the collector off; kernel_ms still names each launch."""
+    import gc
+    import weakref
+
+    import vesselvtk as vv
+    from vesselvtk.camera import default_camera
+    from vesselvtk.render.frame import FramePipeline
+
+    tree = vv.samples.liver_tree(n_edges=100)
+    sdf = vv.SkeletonSDF(tree, resolution=48)
+    cam = default_camera(tree.surface_bounds, (96, 80))
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        fp = FramePipeline(sdf, (96, 80))
+        fp.render(cam)
+        fp.render(cam)
+        by_kernel = fp.ssp.kernel_ms(by_kernel=True)
+        assert {"load_inputs", "optimize", "finish"} <= set(by_kernel), by_kernel
+        parts = {n: weakref.ref(getattr(fp, n)) for n in ("ssp", "tracer", "guide", "bg")}
+        parts["pipeline"] = weakref.ref(fp)
+        del fp
+        assert [n for n, r in parts.items() if r() is not None] == []
+    finally:
+        if was:
+            gc.enable()

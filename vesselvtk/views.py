@@ -597,6 +597,7 @@ class LinkedViews:
     def _pipeline(self, size):
         if self._fp is None or self._fp.size != size:
             kw = dict(self._frame_kw)
+            self._fp = None   # the old size's buffers go before the new ones are made
             self._fp = FramePipeline(self.sdf, size=size, pattern=self.pattern,
                                      pattern_where=self.where, colors=self._rgb, **kw)
             self._tex_color_img.dimensions = (size[0], size[1], 1)

@@ -296,7 +296,8 @@ class ScreenSpaceParameterization:
         self.rt = runtime or get_runtime()
         self.queue = self.rt.queue
         prg = self.rt.program("ssp.cl", ("-DVV_LIFT_SURFACE",) if lift == "surface" else ())
-        self._k = {name: _Tagged(self.rt.new_kernel(prg, name), name, self) for name in
+        self._tags = []   # (name, event) of the last run's launches (kernel_ms)
+        self._k = {name: _Tagged(self.rt.new_kernel(prg, name), name, self._tags) for name in
                    ("load_inputs", "lift", "pull_geom", "edges", "optimize", "push",
                     "reproject", "pull_phase", "init_top", "finish", "span_active")}
         self._prg = prg
@@ -340,7 +341,6 @@ class ScreenSpaceParameterization:
         self.converged = False
         self.last_change = None
         self.events = []
-        self._tags = []
 
     # -- parameters ------------------------------------------------------------------------
     def set_period(self, period):
@@ -552,7 +552,7 @@ class ScreenSpaceParameterization:
         NU, EPS, MBG = self._scalars()
         k = self._k
         evs = []
-        self._tags = []
+        self._tags.clear()
         cur = 1 - self._cur if self._have_prev else self._cur
         prv = 1 - cur
         self._G[0], self._S[0] = self._G0[cur], self._S0[cur]
@@ -739,14 +739,16 @@ class ScreenSpaceParameterization:
 
 
 class _Tagged:
-    """A kernel that records (name, event) of each launch on its owner."""
+    """A kernel that records (name, event) of each launch in ``tags`` (its owner's list, not
+    the owner: no reference cycle, so a dropped parameterization frees its buffers at
+    once rather than at the next full garbage collection)."""
 
-    def __init__(self, kernel, name, owner):
-        self.kernel, self.name, self.owner = kernel, name, owner
+    def __init__(self, kernel, name, tags):
+        self.kernel, self.name, self.tags = kernel, name, tags
 
     def __call__(self, *args, **kw):
         ev = self.kernel(*args, **kw)
-        self.owner._tags.append((self.name, ev))
+        self.tags.append((self.name, ev))
         return ev
 
 
