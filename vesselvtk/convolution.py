@@ -424,8 +424,9 @@ def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=
             x = np.zeros(4, x.dtype)
         return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x)
 
-    field_buf = cl.Buffer(ctx, mf.READ_WRITE, nvox * 4)
-    ev_fill = cl.enqueue_fill_buffer(q, field_buf, np.float32(0), 0, nvox * 4)
+    nb = -(-nvox * 4 // 64) * 64   # whole 64-byte words: one zeroing kernel
+    field_buf = cl.Buffer(ctx, mf.READ_WRITE, nb)
+    ev_fill = rt.zero(field_buf, nb)
     ev_k = None
     if len(cells):
         k = rt.kernel(rt.program("convolution.cl"), "conv_field")

@@ -484,6 +484,37 @@ class Runtime:
                         f"({gib(dev.global_mem_size)}, at most {gib(dev.max_mem_alloc_size)} "
                         f"per buffer){tail}")
 
+    def zero(self, buf, nbytes: int, wait_for=None):
+        """Enqueue setting the first ``nbytes`` of ``buf`` to zero; returns the last event.
+
+        A kernel (``kernels/fill.cl``, 64 bytes a work-item) for the whole 64-byte words and
+        ``enqueue_fill_buffer`` for the rest: PoCL fills on one thread, the kernel on every
+        core (252 MB of fresh memory on 2 cores: 117 ms against 225).
+
+        Examples
+        --------
+        >>> import numpy as np, pyopencl as cl
+        >>> from vesselvtk.cl import get_runtime
+        >>> rt = get_runtime()
+        >>> buf = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+        ...                 hostbuf=np.ones(100, np.float32))
+        >>> rt.zero(buf, 400).wait()
+        >>> out = np.empty(100, np.float32); _ = cl.enqueue_copy(rt.queue, out, buf)
+        >>> float(out.max())
+        0.0
+        """
+        cl = _cl()
+        n16, tail = divmod(int(nbytes), 64)
+        ev = None
+        if n16:
+            glob, loc = nd_range((n16,))
+            ev = self.kernel(self.program("fill.cl"), "zero16")(
+                self.queue, glob, loc, buf, n16, wait_for=wait_for)
+        if tail:
+            ev = cl.enqueue_fill_buffer(self.queue, buf, np.uint8(0), 64 * n16, tail,
+                                        wait_for=None if ev is not None else wait_for)
+        return ev
+
     def exclusive_scan(self, counts, offsets, n):
         """Enqueue the exclusive prefix sum of the first ``n`` entries of ``counts`` into
         ``offsets`` (uint32 ``pyopencl.array`` arrays on this queue, or buffers); returns

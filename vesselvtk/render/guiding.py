@@ -450,7 +450,7 @@ class GuidingField:
             self._meta = cl.Buffer(self.rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR,
                                    hostbuf=meta)
             self._levels = cl.Buffer(self.rt.context, mf.READ_WRITE, 4 * off)
-            cl.enqueue_fill_buffer(self.queue, self._levels, np.float32(0), 0, 4 * off)
+            self.rt.zero(self._levels, 4 * off)
             self._t01 = cl.Buffer(self.rt.context, mf.READ_WRITE, 8 * n)
             self._flag = cl.Buffer(self.rt.context, mf.READ_WRITE,
                                    4 * -(-w // 32) * self.shapes[1][0])

@@ -304,12 +304,11 @@ class ScreenSpaceParameterization:
         self._rb = {}   # (level, level-0 buffer index) -> red-black kernels with their arguments
         ctx, mf = self.rt.context, cl.mem_flags
         q = self.queue
-        zero = np.zeros(1, np.float32)
 
         def buf(lv, planes):
             nb = 4 * (planes * self.pstride[lv] + 32)
             b = cl.Buffer(ctx, mf.READ_WRITE, nb)
-            cl.enqueue_fill_buffer(q, b, zero, 0, nb)
+            self.rt.zero(b, nb)
             return b
 
         n0 = w * h
