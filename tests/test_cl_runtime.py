@@ -69,3 +69,19 @@ def test_an_untyped_kernel_refuses_a_python_int(rt):
     k = cl.Kernel(rt.program("scan.cl"), "serial_scan")
     with pytest.raises(cl.LogicError, match="invalid kernel argument"):
         _scan(rt, k, np.ones(5, np.uint32), 5)
+
+
+@pytest.mark.parametrize("nbytes", [0, 4, 64, 100, 4096, 4096 + 68])
+def test_zero_sets_exactly_the_first_bytes(rt, nbytes):
+    """Whole 64-byte words by the kernel, the rest by a fill; the bytes after stay."""
+    import pyopencl as cl
+
+    host = np.full(8192, 7, np.uint8)
+    buf = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+                    hostbuf=host)
+    ev = rt.zero(buf, nbytes)
+    assert (ev is None) == (nbytes == 0)
+    out = np.empty_like(host)
+    cl.enqueue_copy(rt.queue, out, buf)
+    assert not out[:nbytes].any()
+    assert (out[nbytes:] == 7).all()
