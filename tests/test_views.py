@@ -261,6 +261,32 @@ def test_pattern_where_in_both_views():
         lv.close()
 
 
+def test_resize_frees_the_old_pipeline_at_once():
+    """A new window size builds a new FramePipeline; the old one (its S5 levels are ~230 MB
+    at 1024^2 views) is gone when the resized window is drawn, with the garbage collector
+    off (a reference cycle kept each size's buffers until a full collection: 60 resizes of a
+    600x300 window grew the process from 440 to 902 MB)."""
+    import gc
+    import weakref
+
+    tree = vv.samples.liver_tree(n_edges=80, seed=2)
+    lv = LinkedViews(tree, size=(256, 128), off_screen=True, resolution=48)
+    was = gc.isenabled()
+    try:
+        lv.render()
+        old = weakref.ref(lv._fp)
+        old_ssp = weakref.ref(lv._fp.ssp)
+        gc.disable()
+        lv.plotter.window_size = (300, 150)
+        lv.render()
+        assert lv._fp.size == (150, 150)
+        assert old() is None and old_ssp() is None
+    finally:
+        if was:
+            gc.enable()
+        lv.close()
+
+
 def test_bad_input_is_named():
     tree = vv.samples.liver_tree(n_edges=30, seed=2)
     with pytest.raises(ValueError, match="one value per edge id"):
