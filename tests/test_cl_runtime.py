@@ -28,7 +28,7 @@ def _scan(rt, k, counts, n):
 @pytest.mark.parametrize("n", [7, np.int32(7), np.int64(7)])
 def test_typed_scalars_accept_python_and_numpy_ints(rt, n):
     counts = np.arange(1, 11, dtype=np.uint32)
-    k = rt.new_kernel(rt.program("scan.cl"), "serial_scan")
+    k = rt.new_kernel(rt.program("runtime.cl"), "serial_scan")
     got = _scan(rt, k, counts, n)
     want = np.concatenate([[0], np.cumsum(counts[:6])])
     assert np.array_equal(got[:7], want)
@@ -37,7 +37,7 @@ def test_typed_scalars_accept_python_and_numpy_ints(rt, n):
 def test_kernels_of_one_name_share_the_invoker_and_keep_their_own_arguments(rt):
     from vesselvtk.cl import runtime
 
-    prg = rt.program("scan.cl")
+    prg = rt.program("runtime.cl")
     a, b = rt.new_kernel(prg, "serial_scan"), rt.new_kernel(prg, "serial_scan")
     assert a is not b
     keys = [k for k in runtime._INVOKERS if k[1] == "serial_scan"]
@@ -52,7 +52,7 @@ def test_falls_back_to_pyopencl_s_own_typing(rt, monkeypatch):
     """Where pyopencl's internals differ (no invoker of ours), set_scalar_arg_dtypes."""
     from vesselvtk.cl import runtime
 
-    prg = rt.program("scan.cl")
+    prg = rt.program("runtime.cl")
     rt.new_kernel(prg, "serial_scan")
     for key in [k for k in runtime._INVOKERS if k[1] == "serial_scan"]:
         monkeypatch.setitem(runtime._INVOKERS, key, False)
@@ -66,7 +66,7 @@ def test_an_untyped_kernel_refuses_a_python_int(rt):
     """What the typing buys (the check above would pass on an untyped kernel otherwise)."""
     import pyopencl as cl
 
-    k = cl.Kernel(rt.program("scan.cl"), "serial_scan")
+    k = cl.Kernel(rt.program("runtime.cl"), "serial_scan")
     with pytest.raises(cl.LogicError, match="invalid kernel argument"):
         _scan(rt, k, np.ones(5, np.uint32), 5)
 

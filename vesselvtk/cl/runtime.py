@@ -431,7 +431,7 @@ class Runtime:
         --------
         >>> from vesselvtk.cl import get_runtime
         >>> rt = get_runtime()
-        >>> k = rt.new_kernel(rt.program("scan.cl"), "serial_scan")
+        >>> k = rt.new_kernel(rt.program("runtime.cl"), "serial_scan")
         >>> k.function_name, k.num_args
         ('serial_scan', 3)
         """
@@ -487,7 +487,7 @@ class Runtime:
     def zero(self, buf, nbytes: int, wait_for=None):
         """Enqueue setting the first ``nbytes`` of ``buf`` to zero; returns the last event.
 
-        A kernel (``kernels/fill.cl``, 64 bytes a work-item) for the whole 64-byte words and
+        A kernel (``kernels/runtime.cl``, 64 bytes a work-item) for the whole 64-byte words and
         ``enqueue_fill_buffer`` for the rest: PoCL fills on one thread, the kernel on every
         core (252 MB of fresh memory on 2 cores: 117 ms against 225).
 
@@ -508,7 +508,7 @@ class Runtime:
         ev = None
         if n16:
             glob, loc = nd_range((n16,))
-            ev = self.kernel(self.program("fill.cl"), "zero16")(
+            ev = self.kernel(self.program("runtime.cl"), "zero16")(
                 self.queue, glob, loc, buf, n16, wait_for=wait_for)
         if tail:
             ev = cl.enqueue_fill_buffer(self.queue, buf, np.uint8(0), 64 * n16, tail,
@@ -520,7 +520,7 @@ class Runtime:
         ``offsets`` (uint32 ``pyopencl.array`` arrays on this queue, or buffers); returns
         the event.
 
-        ``pyopencl.scan`` on a GPU; on a CPU device one work-item (``kernels/scan.cl``),
+        ``pyopencl.scan`` on a GPU; on a CPU device one work-item (``kernels/runtime.cl``),
         which beats pyopencl.scan's three launches for the cell and tile counts here
         (0.07 vs 0.28 ms at 128^3 cells, 0.19 vs 0.84 ms at 256^3).
 
@@ -554,7 +554,7 @@ class Runtime:
                                cla.Array(self.queue, n, np.uint32, data=x)
                                for x in (counts, offsets))
             return self._scan(counts, offsets, size=n, queue=self.queue)
-        return self.kernel(self.program("scan.cl"), "serial_scan")(
+        return self.kernel(self.program("runtime.cl"), "serial_scan")(
             self.queue, (1,), (1,), getattr(counts, "data", counts),
             getattr(offsets, "data", offsets), np.int32(n))
 
