@@ -105,9 +105,11 @@ def test_layout_png_and_vtp(capsys, swc, tmp_path):
 
 def test_demo_writes_png(capsys, tmp_path):
     out = tmp_path / "demo.png"
-    code, text, _ = run(capsys, "demo", "-o", out)
+    code, text, err = run(capsys, "demo", "-o", out)
     assert code == 0 and str(out.resolve()) in text
     assert out.read_bytes()[:4] == b"\x89PNG"
+    # the wait of a first run (kernel compiles) is announced before it, on stderr
+    assert err.startswith("vesselvtk demo: building the linked views") and "compiles" in err
 
 
 def test_entry_point_help():

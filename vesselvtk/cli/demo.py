@@ -19,6 +19,7 @@ Examples
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from .common import check_output
@@ -88,6 +89,9 @@ def cmd_demo(args):
     if out is not None:
         check_output("", Path(out), {".png"})
     size = int(args.size)
+    # a first run compiles every OpenCL kernel (PoCL keeps them): say so before the wait
+    print("vesselvtk demo: building the linked views (a first run also compiles the OpenCL "
+          "kernels for this CPU, about 15 s) ...", file=sys.stderr, flush=True)
     lv = demo_views(args.scenario, size=(2 * size, size), linear=args.linear,
                     off_screen=headless)
     try:
