@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from .camera import as_camera, default_camera
-from .cl.runtime import UNEVEN_LOCAL_SIZE, nd_range
+from .cl import UNEVEN_LOCAL_SIZE, nd_range
 from .geometry import as_points, exact_sdf
 from .io import as_dataset
 from .triangle_sdf import MeshSDF, mesh_sdf
@@ -897,8 +897,7 @@ class SceneTracer:
         b = self.buffers
         self.last_event = self._kernel(
             q, *nd_range((w, h), UNEVEN_LOCAL_SIZE), *self._args, np.int32(w), np.int32(h),
-            self._cam_buf,
-            np.float32(self.eps), np.int32(self.max_steps), b["depth"],
+            self._cam_buf, np.float32(self.eps), np.int32(self.max_steps), b["depth"],
             *(b[k] for k in ("t", "position", "normal", "segment", "dmin", "dmin_t",
                              "contour_dmin", "contour_t", "steps")),
             wait_for=[up, self.sdf.done_event])

@@ -612,12 +612,11 @@ class SkeletonSDF(DeviceBuild):
             sbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * m)
             cbuf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * m)
             ncx, ncy, ncz = self.cell_dims
-            self.runtime.kernel(self.program, 'query')(q, *nd_range((m,)), pbuf, np.int32(m), self.segments_buf,
-                               self.cell_offsets_buf, self.cell_lists_buf, np.int32(ncx),
-                               np.int32(ncy), np.int32(ncz),
-                               *(np.float32(v) for v in self.spacing),
-                               np.float32(self.list_threshold), dbuf, sbuf, cbuf,
-                               wait_for=[self._done])
+            self.runtime.kernel(self.program, "query")(
+                q, *nd_range((m,)), pbuf, np.int32(m), self.segments_buf,
+                self.cell_offsets_buf, self.cell_lists_buf, np.int32(ncx), np.int32(ncy),
+                np.int32(ncz), *(np.float32(v) for v in self.spacing),
+                np.float32(self.list_threshold), dbuf, sbuf, cbuf, wait_for=[self._done])
             d32 = np.empty(m, np.float32)
             s32 = np.empty(m, np.int32)
             c32 = np.empty(m, np.int32)

@@ -12,10 +12,10 @@ Examples
 >>> prg = rt.program("sdf.cl")                        # doctest: +SKIP
 """
 
-from .runtime import (DeviceMemoryError, KernelBuildError, OutputPool, Runtime,
-                      available_memory, get_runtime, gib, kernel_source, list_devices,
-                      nd_range, profile_ms, read_buffers)
+from .runtime import (LOCAL_SIZE, UNEVEN_LOCAL_SIZE, DeviceMemoryError, KernelBuildError,
+                      OutputPool, Runtime, available_memory, get_runtime, gib, kernel_source,
+                      list_devices, nd_range, profile_ms, read_buffers)
 
 __all__ = ["KernelBuildError", "DeviceMemoryError", "Runtime", "get_runtime", "kernel_source",
            "list_devices", "profile_ms", "available_memory", "gib", "OutputPool",
-           "read_buffers", "nd_range"]
+           "read_buffers", "nd_range", "LOCAL_SIZE", "UNEVEN_LOCAL_SIZE"]

@@ -475,8 +475,8 @@ class FramePipeline:
         self.tracer.run(cam)
         ev["S3 trace"] = list(self.tracer.events)
         # S4 background depth, positions, normals
-        e = [self._kprep(q, *nd_range((-(-w * h // 16),)), tb["depth"], tb["segment"], b["full_depth"],
-                         b["weight"], b["mask"], i32(w * h))]
+        e = [self._kprep(q, *nd_range((-(-w * h // 16),)), tb["depth"], tb["segment"],
+                         b["full_depth"], b["weight"], b["mask"], i32(w * h))]
         e += self.bg.run(b["full_depth"], b["weight"], wait=False)
         tr = np.eye(4)
         tr[:3, 3] = self.origin

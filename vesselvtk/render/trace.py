@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..camera import Camera, as_camera, camera_coefficients
-from ..cl.runtime import UNEVEN_LOCAL_SIZE, OutputPool, nd_range
+from ..cl import UNEVEN_LOCAL_SIZE, OutputPool, nd_range
 
 if TYPE_CHECKING:  # annotations only
     import pyvista as pv
