@@ -1,0 +1,123 @@
+/* contour.cl -- marching cubes on the device, over the cells of 4^3 voxels that can hold the
+ * surface (vesselvtk/cl/contour.py), with VTK's case table (mc_cases.h) so that the
+ * triangles are those of vtkFlyingEdges3D: the same cube cases, the same vertex on each
+ * edge (linear interpolation of the iso-value), the same winding.
+ *
+ * Scalars: one float a voxel, x fastest (index x + nx (y + ny z)). A processed cell
+ * (procs[i] = cx, cy, cz) covers the voxels 4 cx .. 4 cx + 3 (and y, z); work-item g is
+ * voxel (g & 3, g >> 2 & 3, g >> 4 & 3) of processed cell g >> 6. Voxel v owns the three
+ * grid edges from v to v + x, v + y, v + z (bit a of its edge mask: the edge crosses the
+ * iso-value, one end >= iso, the other below) and the cube whose lowest corner it is.
+ * cellmap[cell] is the processed index of a grid cell, or -1: the host processes every cell
+ * that a cube touching a cell with scalars at or above iso can start in (the cells of values
+ * >= iso and their neighbours at -1 in each axis), so every owner of a crossing edge is
+ * processed.
+ *
+ *   mc_classify: info[g] = edge mask | case << 3, vcount[g] = crossing edges, tcount[g] =
+ *                triangles of the cube (MC_NTRI[case]).
+ *   (host: exclusive scans of vcount and tcount -> voff, toff; the totals)
+ *   mc_emit:     the vertices of voxel g's crossing edges at voff[g] + rank (rank: set mask
+ *                bits below the axis), position p = v + t e_a with t = (iso - f(v)) /
+ *                (f(v + e_a) - f(v)) in grid-local coordinates (voxel (i, j, k) at
+ *                (i hx, j hy, k hz)), normal = -grad f there (central differences at both
+ *                ends, one-sided at the grid's faces, linearly interpolated, unit): it points
+ *                to lower values, out of the surface of a field larger inside; and the
+ *                triangles of its cube at toff[g], each edge's vertex found from its owner.
+ */
+#include "mc_cases.h"
+#include "vv_builtins.h"
+
+#define MC_VOXEL(g)                                                                     \
+    const int4 pc_ = procs[(g) >> 6];                                                   \
+    const int x = 4 * pc_.x + ((g) & 3), y = 4 * pc_.y + (((g) >> 2) & 3);             \
+    const int z = 4 * pc_.z + (((g) >> 4) & 3);                                         \
+    const long at = x + (long)nx * (y + (long)ny * z);
+
+__kernel void mc_classify(__global const float* f, __global const int4* procs,
+                          const int nitems, const int nx, const int ny, const int nz,
+                          const float iso, __global ushort* info, __global uint* vcount,
+                          __global uint* tcount)
+{
+    const int g = get_global_id(0);
+    if (g >= nitems) return;
+    MC_VOXEL(g)
+    const long sx = 1, sy = nx, sz = (long)nx * ny;
+    const int ix = x + 1 < nx, iy = y + 1 < ny, iz = z + 1 < nz;
+    const int b0 = f[at] >= iso;
+    const int bx = ix && f[at + sx] >= iso;
+    const int by = iy && f[at + sy] >= iso;
+    const int bz = iz && f[at + sz] >= iso;
+    const int mask = (ix && bx != b0) | ((iy && by != b0) << 1) | ((iz && bz != b0) << 2);
+    int cs = 0;
+    if (ix && iy && iz) {
+        cs = b0 | (bx << 1) | ((f[at + sx + sy] >= iso) << 3) | (by << 2) | (bz << 4)
+           | ((f[at + sx + sz] >= iso) << 5) | ((f[at + sy + sz] >= iso) << 6)
+           | ((f[at + sx + sy + sz] >= iso) << 7);
+    }
+    info[g] = (ushort)(mask | (cs << 3));
+    vcount[g] = (mask & 1) + ((mask >> 1) & 1) + (mask >> 2);
+    tcount[g] = MC_NTRI[cs];
+}
+
+/* grad f at voxel (X, Y, Z) (index AT), central differences, one-sided on the faces */
+#define MC_GRAD(X, Y, Z, AT, GX, GY, GZ) do {                                           \
+    const long lo_x = (X) > 0 ? 1 : 0, hi_x = (X) + 1 < nx ? 1 : 0;                     \
+    const long lo_y = (Y) > 0 ? sy : 0, hi_y = (Y) + 1 < ny ? sy : 0;                   \
+    const long lo_z = (Z) > 0 ? sz : 0, hi_z = (Z) + 1 < nz ? sz : 0;                   \
+    GX = (f[(AT) + hi_x] - f[(AT) - lo_x]) / ((float)((hi_x + lo_x)) * hx);            \
+    GY = (f[(AT) + hi_y] - f[(AT) - lo_y]) / ((float)((hi_y + lo_y) / sy) * hy);       \
+    GZ = (f[(AT) + hi_z] - f[(AT) - lo_z]) / ((float)((hi_z + lo_z) / sz) * hz);       \
+} while (0)
+
+__kernel void mc_emit(__global const float* f, __global const int4* procs, const int nitems,
+                      const int nx, const int ny, const int nz, const float iso,
+                      const float hx, const float hy, const float hz,
+                      __global const int* cellmap, const int ncx, const int ncy,
+                      __global const ushort* info, __global const uint* voff,
+                      __global const uint* toff, __global float* pos, __global float* nrm,
+                      __global int* tri)
+{
+    const int g = get_global_id(0);
+    if (g >= nitems) return;
+    const int inf = info[g];
+    const int mask = inf & 7, cs = inf >> 3;
+    if (!mask && !MC_NTRI[cs]) return;
+    MC_VOXEL(g)
+    const long sy = nx, sz = (long)nx * ny;
+    if (mask) {
+        const float f0 = f[at];
+        float g0x, g0y, g0z;
+        MC_GRAD(x, y, z, at, g0x, g0y, g0z);
+        uint o = voff[g];
+        for (int a = 0; a < 3; ++a) {
+            if (!((mask >> a) & 1)) continue;
+            const int x1 = x + (a == 0), y1 = y + (a == 1), z1 = z + (a == 2);
+            const long at1 = at + (a == 0 ? 1 : (a == 1 ? sy : sz));
+            const float f1 = f[at1];
+            const float t = (iso - f0) / (f1 - f0);
+            float g1x, g1y, g1z;
+            MC_GRAD(x1, y1, z1, at1, g1x, g1y, g1z);
+            const float gx = g0x + t * (g1x - g0x), gy = g0y + t * (g1y - g0y);
+            const float gz = g0z + t * (g1z - g0z);
+            const float gn = VV_SQRT1(gx * gx + gy * gy + gz * gz);
+            const float s = gn > 0.0f ? -1.0f / gn : 0.0f;
+            pos[3 * o] = (x + (a == 0) * t) * hx;
+            pos[3 * o + 1] = (y + (a == 1) * t) * hy;
+            pos[3 * o + 2] = (z + (a == 2) * t) * hz;
+            nrm[3 * o] = gx * s;
+            nrm[3 * o + 1] = gy * s;
+            nrm[3 * o + 2] = gz * s;
+            ++o;
+        }
+    }
+    const int nt = MC_NTRI[cs];
+    const uint t0 = toff[g];
+    for (int k = 0; k < 3 * nt; ++k) {
+        const uchar4 e = MC_EDGE[MC_TRI[cs][k]];
+        const int ox = x + e.x, oy = y + e.y, oz = z + e.z;
+        const int pi = cellmap[(ox >> 2) + ncx * ((oy >> 2) + ncy * (oz >> 2))];
+        const int og = (pi << 6) | (ox & 3) | ((oy & 3) << 2) | ((oz & 3) << 4);
+        const int below = info[og] & ((1 << e.w) - 1);   /* the owner's edges before e.w */
+        tri[3 * t0 + k] = (int)(voff[og] + (below & 1) + (below >> 1));
+    }
+}
