@@ -5,8 +5,9 @@ surface of a 6000-edge tree in MeVisLab against 102 ms for its 128^3 SDF on a GT
 ratio of about 25. This script measures, in one run and on the same OpenCL device, for the
 1000- and 6000-edge samples at 128^3:
 
-* convolution surface: binning (numpy), field kernel, readback, flying edges (``conv_ms``,
-  the surface without labels) and the ``segment``/``Radius`` labelling (``label_ms``);
+* convolution surface: binning (numpy), field kernel, marching cubes on the device
+  (``contour_ms``), the surface without labels (``conv_ms``), and with the ``segment`` /
+  ``Radius`` labels (``labelled_ms``; ``label_ms`` = the difference);
 * SDF: ``SkeletonSDF`` build with readback of the volume (``sdf_ms``; device time of its
   kernels ``sdf_kernel_ms``) and its zero level set by flying edges (``sdf_mesh_ms``).
 
@@ -33,7 +34,6 @@ import vesselvtk as vv
 from vesselvtk.cl import get_runtime
 from vesselvtk.compare import compare_surface
 from vesselvtk.convolution import convolution_surface
-from vesselvtk.geometry import label_points
 from vesselvtk.sdf import sdf_mesh
 
 
@@ -43,7 +43,7 @@ def _median(xs):
 
 def bench_tree(tree, resolution, repeat, device=None):
     conv = {k: [] for k in ("conv_ms", "bin_ms", "kernel_ms", "field_wall_ms", "contour_ms",
-                            "label_ms")}
+                            "labelled_ms", "label_ms")}
     sdf = {k: [] for k in ("sdf_ms", "sdf_kernel_ms", "sdf_mesh_ms")}
     info = {}
     for it in range(repeat + 1):
@@ -51,7 +51,7 @@ def bench_tree(tree, resolution, repeat, device=None):
         t0 = time.perf_counter()
         mesh = convolution_surface(tree, resolution, timings=tim, label=False, device=device)
         t1 = time.perf_counter()
-        label_points(tree, mesh.points)
+        convolution_surface(tree, resolution, device=device)
         t2 = time.perf_counter()
         s = vv.SkeletonSDF(tree, resolution=resolution, device=device)
         s.volume  # noqa: B018 - build and read back
@@ -69,7 +69,8 @@ def bench_tree(tree, resolution, repeat, device=None):
         conv["conv_ms"].append((t1 - t0) * 1e3)
         for k in ("bin_ms", "kernel_ms", "field_wall_ms", "contour_ms"):
             conv[k].append(tim[k])
-        conv["label_ms"].append((t2 - t1) * 1e3)
+        conv["labelled_ms"].append((t2 - t1) * 1e3)
+        conv["label_ms"].append((t2 - t1 - (t1 - t0)) * 1e3)
         sdf["sdf_ms"].append((t3 - t2) * 1e3)
         sdf["sdf_kernel_ms"].append(s.timings["total"])
         sdf["sdf_mesh_ms"].append((t4 - t3) * 1e3)

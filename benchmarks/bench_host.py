@@ -6,8 +6,8 @@ the device time of its kernels, at the sizes the other benchmarks use.
 Rows: ``vv.pull_push`` at 1024^2 (float64 input, as numpy users pass it), ``vv.trace`` of the
 6000-edge sample at 512^2, ``SkeletonSDF`` of the 1000-edge sample at 128^3, ``vv.mesh_sdf``
 of the sample liver (5998 triangles) at 128 voxels along its longest axis,
-``vv.convolution_surface`` of the 1000-edge sample at 128 (the seed's reference surface: its
-host part is numpy binning, VTK's flying edges and the exact labels, not only set-up), and
+``vv.convolution_surface`` of the 1000-edge sample at 128 (the seed's reference surface:
+field, marching cubes and exact labels on the device, the segments' binning on the host), and
 ``FramePipeline.render`` of the 1000-edge sample at 512^2. Kernel time is event-profiled
 (``kernel_ms`` / ``timings``); the target is wall <= 1.5 x kernels. ``--baseline DIR`` runs
 the same measurements on an older checkout (``PYTHONPATH=DIR``, in a subprocess, same run)
@@ -89,7 +89,7 @@ def measure(repeat):
     conv = {}
     rows["convolution_surface 1000 edges 128"] = timed(
         lambda: vv.convolution_surface(small, resolution=128, timings=conv),
-        lambda: conv["kernel_ms"])
+        lambda: conv.get("kernels_ms", conv["kernel_ms"]))  # (older code: the field only)
 
     sdf1 = vv.SkeletonSDF(small, resolution=128)
     fp = vv.FramePipeline(sdf1, size=(512, 512))

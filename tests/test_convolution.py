@@ -10,7 +10,7 @@ import pytest
 import vesselvtk as vv
 from vesselvtk.cli.compare import compare_command, format_comparison
 from vesselvtk.compare import branch_nodes, compare_surface, straight_edges
-from vesselvtk.geometry import union_distance
+from vesselvtk.geometry import sphere_cone_distance, tree_segments, union_distance
 from vesselvtk.sdf import sdf_mesh
 from vesselvtk.convolution import (convolution_field, convolution_field_cl,
                                    convolution_segments, convolution_surface,
@@ -128,8 +128,37 @@ def test_mesh_point_data():
     rad = np.asarray(mesh.point_data["Radius"])
     assert set(np.unique(seg)) <= set(tree.edge_ids.tolist())
     assert rad.min() >= tree.radii.min() - 1e-6 and rad.max() <= tree.radii.max() + 1e-6
-    d, s = vv.exact_sdf(tree, mesh.points)
-    assert np.array_equal(seg, s)
+    # the nearest edge of the sphere-cone union (computed in float32 on the device): where
+    # float64 picks another edge, the two are at the same distance up to float32 rounding
+    pts = np.asarray(mesh.points, np.float64)
+    d, s = vv.exact_sdf(tree, pts)
+    assert (seg == s).mean() > 0.97
+    a, b, ra, rb, ids = tree_segments(tree)
+    row = np.searchsorted(ids, seg)
+    d_seg = np.array([sphere_cone_distance(p[None], a[k], b[k], ra[k], rb[k])[0]
+                      for p, k in zip(pts, row)])
+    assert np.abs(d_seg - d).max() < 1e-5
+    # Radius: the labelled edge's radius at the vertex's projection on its axis
+    dv = b[row] - a[row]
+    u = np.clip(np.einsum("ij,ij->i", pts - a[row], dv) / np.einsum("ij,ij->i", dv, dv), 0, 1)
+    assert np.allclose(rad, ra[row] + u * (rb[row] - ra[row]), atol=1e-5)
+
+
+def test_labels_are_the_nearest_edge_on_a_random_tree():
+    """The device labels (``conv_label``) on a 300-edge tree with thin vessels: the nearest
+    edge of the exact union at every vertex, up to float32 rounding of near ties."""
+    tree = vv.samples.liver_tree(n_edges=300, seed=3)
+    mesh = convolution_surface(tree, spacing=0.5)
+    pts = np.asarray(mesh.points, np.float64)
+    seg = np.asarray(mesh.point_data["segment"])
+    d, s = vv.exact_sdf(tree, pts)
+    assert mesh.n_points > 20000 and (seg == s).mean() > 0.97
+    a, b, ra, rb, ids = tree_segments(tree)
+    row = np.searchsorted(ids, seg)
+    bad = np.flatnonzero(seg != s)
+    d_seg = np.array([sphere_cone_distance(pts[i][None], a[k], b[k], ra[k], rb[k])[0]
+                      for i, k in zip(bad, row[bad])])
+    assert len(bad) == 0 or np.abs(d_seg - d[bad]).max() < 1e-4
 
 
 def test_union_distance_is_exact():

@@ -50,11 +50,16 @@ Choices made here (documented, and the parameters of :func:`convolution_surface`
   one ``float16``; ``erfc`` by the Numerical Recipes Chebyshev fit, relative error < 1.2e-7, and
   ``exp`` written with operators because PoCL's built-ins are calls). :func:`convolution_field`
   is the float64 numpy reference of the same equations (``scipy.special.erf``).
-* **Polygonisation**: VTK's flying edges (``vtkFlyingEdges3D``) at ``iso``.
+* **Polygonisation**: marching cubes on the device (:mod:`vesselvtk.cl.contour`) with VTK's
+  case table, over the active cells and their neighbours only: the triangles, vertices and
+  normals of ``vtkFlyingEdges3D`` at ``iso`` (``tests/test_contour.py``), without reading the
+  field back.
 * **Point data** on the mesh: ``segment`` is the id of the exactly nearest sphere-cone of the
-  tree (by :func:`vesselvtk.geometry.union_distance`), not the largest contributing kernel, so
-  it agrees with the SDF's ``segment``; ``Radius`` is the tree's radius interpolated along that
-  edge at the vertex's projection (clamped to the edge).
+  tree (``conv_label`` in ``kernels/convolution.cl``: the edges listed in the vertex's cell
+  give an upper bound, then cluster pruning over all edges; float32, so where two edges are
+  at the same distance up to rounding either may be chosen), not the largest contributing
+  kernel, so it agrees with the SDF's ``segment``; ``Radius`` is the tree's radius
+  interpolated along that edge at the vertex's projection (clamped to the edge).
 """
 
 from __future__ import annotations
@@ -67,7 +72,7 @@ import time
 import numpy as np
 
 from .cl import nd_range
-from .geometry import dot3, label_points, tree_segments
+from .geometry import dot3, segment_clusters, tree_segments
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -372,32 +377,13 @@ def convolution_field_cl(tree, points, *, iso=0.5, cutoff=1e-3, radius="branch",
     return res[:n].astype(np.float64)
 
 
-def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=0.5,
-                       cutoff=1e-3, radius="branch", device=None, timings=None):
-    """The convolution field sampled on a grid, computed by the OpenCL kernel.
-
-    Parameters are those of :func:`convolution_surface`.
-
-    Returns
-    -------
-    pyvista.ImageData
-        Point data ``"field"`` (float32, ``iso`` on the surface, larger inside).
-
-    Examples
-    --------
-    >>> import vesselvtk as vv
-    >>> from vesselvtk.convolution import convolution_volume
-    >>> t = vv.VesselTree([[0, 0, 0], [10, 0, 0]], [1.0, 1.0], [-1, 0])
-    >>> img = convolution_volume(t, resolution=32)
-    >>> img.dimensions
-    (32, 16, 16)
-    """
+def _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, device, tim):
+    """The convolution field on the grid, enqueued into a device buffer (see
+    :func:`convolution_volume`); returns the grid, the cell lists and the buffers."""
     import pyopencl as cl
-    import pyvista as pv
 
-    from .cl import get_runtime, profile_ms
+    from .cl import get_runtime
 
-    tim = {} if timings is None else timings
     t0 = time.perf_counter()
     a, b, r, edge = convolution_segments(tree, radius=radius)
     rc = cutoff_radius(r, iso, cutoff)
@@ -428,17 +414,50 @@ def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=
     field_buf = cl.Buffer(ctx, mf.READ_WRITE, nb)
     ev_fill = rt.zero(field_buf, nb)
     ev_k = None
+    bufs = {"cells": upload(cells), "counts": upload(counts), "lists": upload(lists)}
     if len(cells):
         k = rt.kernel(rt.program("convolution.cl"), "conv_field")
-        ev_k = k(q, *nd_range((4 * len(cells),)), upload(rec), upload(cells), upload(counts),
-                 upload(lists), np.int32(len(cells)), np.int32(dims[0]), np.int32(dims[1]),
+        ev_k = k(q, *nd_range((4 * len(cells),)), upload(rec), bufs["cells"], bufs["counts"],
+                 bufs["lists"], np.int32(len(cells)), np.int32(dims[0]), np.int32(dims[1]),
                  *(np.float32(v) for v in h), field_buf, wait_for=[ev_fill])
-    field = np.empty(nvox, np.float32)
-    cl.enqueue_copy(q, field, field_buf, wait_for=[ev_k or ev_fill])
+    return dict(rt=rt, field=field_buf, events=(ev_fill, ev_k), done=ev_k or ev_fill,
+                origin=origin, h=h, dims=dims, cells=cells, edge=edge, bufs=bufs, t1=t1)
+
+
+def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=0.5,
+                       cutoff=1e-3, radius="branch", device=None, timings=None):
+    """The convolution field sampled on a grid, computed by the OpenCL kernel.
+
+    Parameters are those of :func:`convolution_surface`.
+
+    Returns
+    -------
+    pyvista.ImageData
+        Point data ``"field"`` (float32, ``iso`` on the surface, larger inside).
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.convolution import convolution_volume
+    >>> t = vv.VesselTree([[0, 0, 0], [10, 0, 0]], [1.0, 1.0], [-1, 0])
+    >>> img = convolution_volume(t, resolution=32)
+    >>> img.dimensions
+    (32, 16, 16)
+    """
+    import pyopencl as cl
+    import pyvista as pv
+
+    from .cl import profile_ms
+
+    tim = {} if timings is None else timings
+    st = _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, device, tim)
+    dims = st["dims"]
+    field = np.empty(dims[0] * dims[1] * dims[2], np.float32)
+    cl.enqueue_copy(st["rt"].queue, field, st["field"], wait_for=[st["done"]])
     t2 = time.perf_counter()
-    tim["kernel_ms"] = profile_ms(ev_fill, ev_k)
-    tim["field_wall_ms"] = (t2 - t1) * 1e3
-    img = pv.ImageData(dimensions=dims, spacing=tuple(h), origin=tuple(origin))
+    tim["kernel_ms"] = profile_ms(*st["events"])
+    tim["field_wall_ms"] = (t2 - st["t1"]) * 1e3
+    img = pv.ImageData(dimensions=dims, spacing=tuple(st["h"]), origin=tuple(st["origin"]))
     img.point_data["field"] = field
     img.set_active_scalars("field")
     return img
@@ -476,9 +495,10 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
     device : optional
         OpenCL device (see :func:`vesselvtk.cl.get_runtime`).
     timings : dict, optional
-        Filled with the stages' times in ms and sizes (``bin_ms``, ``kernel_ms``,
-        ``field_wall_ms``, ``contour_ms``, ``label_ms``, ``total_ms``, ``segments``,
-        ``active_cells``, ``pairs``).
+        Filled with the stages' times in ms and sizes (``bin_ms``, ``kernel_ms`` (the
+        field's kernels), ``field_wall_ms``, ``contour_ms``, ``contour_kernel_ms``,
+        ``label_ms``, ``label_kernel_ms``, ``kernels_ms`` (all device time), ``total_ms``,
+        ``segments``, ``active_cells``, ``pairs``).
     progress_bar : bool, default False
         Show a progress bar over the stages (field, contour, labels; ``tqdm``).
 
@@ -497,27 +517,91 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
     >>> sorted(set(mesh.point_data["segment"].tolist()))
     [1, 2, 3]
     """
+    import pyvista as pv
+
+    from .cl import profile_ms
+    from .cl.contour import marching_cubes, read_mesh
+
     tim = {} if timings is None else timings
     bar = progress(3, "convolution surface", enabled=progress_bar)
     t0 = time.perf_counter()
-    img = convolution_volume(tree, resolution, spacing=spacing, padding=padding, iso=iso,
-                             cutoff=cutoff, radius=radius, device=device, timings=tim)
+    st = _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, device, tim)
+    rt, h, cells = st["rt"], st["h"], st["cells"]
+    st["done"].wait()
     bar.update(1)
     t1 = time.perf_counter()
-    mesh = img.contour([float(iso)], scalars="field", method="flying_edges",
-                       compute_normals=True, compute_scalars=False)
+    tim["kernel_ms"] = profile_ms(*st["events"])
+    tim["field_wall_ms"] = (t1 - st["t1"]) * 1e3
+    mc = marching_cubes(rt, st["field"], st["dims"], cells[:, :3], iso, h)
+    ev_label = None
+    if label and mc["n_points"]:
+        ev_label, seg_buf, rad_buf = _enqueue_labels(tree, st, mc)
+    pos, nrm, tri = read_mesh(rt, mc)
     bar.update(1)
     t2 = time.perf_counter()
     tim["contour_ms"] = (t2 - t1) * 1e3
+    tim["contour_kernel_ms"] = mc["kernel_ms"]()
+    points = pos.astype(np.float64) + st["origin"]
+    if hasattr(pv.PolyData, "from_regular_faces"):
+        mesh = pv.PolyData.from_regular_faces(points.astype(np.float32), tri)
+    else:  # older pyvista
+        mesh = pv.PolyData(points.astype(np.float32),
+                           np.column_stack([np.full(len(tri), 3, np.int64), tri]).ravel())
+    arrays = {"Normals": nrm}
     if label:
-        seg, rad = label_points(tree, mesh.points)
-        mesh.point_data["segment"] = seg.astype(np.int32)
-        mesh.point_data["Radius"] = rad.astype(np.float32)
+        seg = np.empty(mc["n_points"], np.int32)
+        rad = np.empty(mc["n_points"], np.float32)
+        if ev_label is not None:
+            import pyopencl as cl
+
+            cl.enqueue_copy(rt.queue, seg, seg_buf, wait_for=[ev_label])
+            cl.enqueue_copy(rt.queue, rad, rad_buf).wait()
+        arrays.update(segment=seg, Radius=rad)
+    pd = mesh.GetPointData()  # (VTK's own calls: an empty surface keeps empty arrays)
+    for name, arr in arrays.items():
+        pd.AddArray(pv.convert_array(arr, name=name, deep=True))
+    pd.SetActiveNormals("Normals")
     bar.update(1)
     bar.close()
     t3 = time.perf_counter()
     tim["label_ms"] = (t3 - t2) * 1e3
+    tim["label_kernel_ms"] = profile_ms(ev_label)
+    tim["kernels_ms"] = tim["kernel_ms"] + tim["contour_kernel_ms"] + tim["label_kernel_ms"]
     tim["total_ms"] = (t3 - t0) * 1e3
-    tim["dims"] = img.dimensions
-    tim["spacing"] = float(img.spacing[0])
+    tim["dims"] = st["dims"]
+    tim["spacing"] = float(h[0])
     return mesh
+
+
+def _enqueue_labels(tree, st, mc):
+    """Enqueue the vertex labels (``conv_label`` in ``kernels/convolution.cl``): the exactly
+    nearest edge of the tree's sphere-cone union at each vertex (float32, on the device)."""
+    import pyopencl as cl
+
+    rt, h, dims = st["rt"], st["h"], st["dims"]
+    ctx, q = rt.context, rt.queue
+    mf = cl.mem_flags
+    a, b, ra, rb, ids = tree_segments(tree)
+    diag = float(np.linalg.norm(h))
+    eps = 1e-4 * diag + 4e-6 * float(np.max(np.asarray(dims) * h))  # float32 rounding
+    cl_ = segment_clusters(a, b, ra, rb, ids, st["origin"], eps, tree.n_nodes)
+    nc = np.asarray(dims) // CELL
+    cellmap = np.full(int(np.prod(nc)), -1, np.int32)
+    cells = st["cells"]
+    cellmap[cells[:, 0] + nc[0] * (cells[:, 1] + nc[1] * cells[:, 2])] = np.arange(len(cells))
+
+    def upload(x):
+        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(x))
+
+    nv = mc["n_points"]
+    seg_buf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * nv)
+    rad_buf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * nv)
+    bufs = st["bufs"]
+    ev = rt.kernel(rt.program("convolution.cl"), "conv_label")(
+        q, *nd_range((-(-nv // 16),)), mc["pos"], np.int32(nv), upload(cl_["records"]),
+        upload(cl_["spheres"]), upload(cl_["clusters"]), np.int32(len(cl_["clusters"])),
+        np.int32(len(ids)), upload(cl_["index"]), upload(cellmap), bufs["cells"],
+        bufs["counts"], bufs["lists"], upload(st["edge"].astype(np.int32)),
+        *(np.int32(v) for v in nc), *(np.float32(1.0 / (CELL * v)) for v in h), seg_buf,
+        rad_buf, wait_for=mc["events"])
+    return ev, seg_buf, rad_buf

@@ -29,7 +29,7 @@ from .errors import TreeError
 
 __all__ = ["exact_sdf", "ray_sphere_cone", "sphere_cone_distance", "tree_segments",
            "union_distance", "label_points", "as_points", "column_bounds", "segment_boxes",
-           "dot3", "cross3"]
+           "dot3", "cross3", "segment_records", "segment_clusters"]
 
 #: Default number of (point, edge) pairs evaluated at once by :func:`exact_sdf`
 #: (about 20 float64 temporaries each: ~100 MB).
@@ -131,6 +131,112 @@ def tree_segments(tree):
         raise TreeError("parent index out of range", nodes=np.flatnonzero(parents >= n))
     par = parents[ids]
     return points[par], points[ids], radii[par], radii[ids], ids
+
+
+def segment_records(a, b, ra, rb, ids, origin):
+    """Pack segments into the kernels' float16 records (see ``kernels/sphere_cone.h``).
+
+    Coordinates are made local (``- origin``) in float64 before the cast to float32.
+    The larger sphere becomes end ``a``; an edge where one sphere contains the other (or
+    of zero length) becomes that sphere.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.geometry import segment_records
+    >>> rec = segment_records([[0, 0, 0]], [[10, 0, 0]], [1.0], [2.0], [1], np.zeros(3))
+    >>> rec[0, :3].tolist(), float(rec[0, 6]), rec[0, 15:].view(np.int32).tolist()
+    ([10.0, 0.0, 0.0], 10.0, [1])
+    """
+    a = np.asarray(a, np.float64) - origin
+    b = np.asarray(b, np.float64) - origin
+    ra = np.asarray(ra, np.float64)
+    rb = np.asarray(rb, np.float64)
+    swap = rb > ra
+    if swap.any():
+        a[swap], b[swap] = b[swap], a[swap].copy()
+        ra, rb = np.maximum(ra, rb), np.minimum(ra, rb)
+    d = b - a
+    s = np.sqrt(np.einsum("ij,ij->i", d, d))
+    rd = ra - rb  # >= 0
+    aa = np.abs(a)  # the largest coordinate, column by column (axis-1 reductions are slow)
+    scale = np.maximum(np.maximum(np.maximum(aa[:, 0], aa[:, 1]), aa[:, 2]), 1.0)
+    regular = (s > rd) & (s > 1e-12 * scale)
+    rec = np.zeros((len(ids), 16), np.float32)
+    rec[:, 0:3] = a
+    rec[:, 7] = ra
+    if regular.all():  # the common case: no selects
+        l = np.sqrt(s * s - rd * rd)
+        rec[:, 3:6] = d / s[:, None]
+        rec[:, 6], rec[:, 8], rec[:, 9], rec[:, 10] = s, rb, rd / s, l / s
+        rec[:, 11], rec[:, 12] = l * l, rd * rd
+    else:
+        s1 = np.where(regular, s, 1.0)
+        rec[:, 3:6] = np.where(regular[:, None], d / s1[:, None], np.array([1.0, 0.0, 0.0]))
+        l = np.sqrt(np.maximum(s1 * s1 - rd * rd, 0.0))
+        rec[:, 6] = np.where(regular, s, 0.0)
+        rec[:, 8] = np.where(regular, rb, ra)
+        rec[:, 9] = np.where(regular, rd / s1, 1.0)
+        rec[:, 10] = np.where(regular, l / s1, 0.0)
+        rec[:, 11] = np.where(regular, l * l, 0.0)
+        rec[:, 12] = np.where(regular, rd * rd, 1.0)
+    rec[:, 15] = np.asarray(ids, np.int32).view(np.float32)
+    return rec
+
+
+def segment_clusters(a, b, ra, rb, ids, origin, eps: float, n_nodes: int) -> dict:
+    """The segments' records in a Morton order of their midpoints, grouped in clusters of 16
+    with bounding spheres: what the kernels' cluster pruning walks (``kernels/clusters.h``).
+
+    A segment's sphere (centre: its midpoint, radius: half its length plus its larger
+    radius) holds its sphere-cone; a cluster's sphere holds its members' spheres. Both are
+    grown by ``eps`` (the float32 rounding of the distances in the kernels) and a relative
+    1e-5, so a segment or cluster whose sphere is farther than a bound from a point cannot
+    come nearer.
+
+    Returns a dict: ``records`` (N, 16) float32 (:func:`segment_records`, in Morton order),
+    ``spheres`` (N, 4) and ``clusters`` (ceil(N / 16), 4) float32 (centre, radius; local
+    coordinates ``- origin``), ``index`` (``n_nodes``,) int32: the row of each edge id (-1
+    for the root).
+
+    Examples
+    --------
+    >>> import numpy as np, vesselvtk as vv
+    >>> from vesselvtk.geometry import segment_clusters, tree_segments
+    >>> t = vv.VesselTree([[0, 0, 0], [10, 0, 0], [20, 0, 0]], [1.0, 1.0, 1.0], [-1, 0, 1])
+    >>> c = segment_clusters(*tree_segments(t), np.zeros(3), 1e-4, t.n_nodes)
+    >>> c["clusters"].shape, c["index"].tolist()
+    ((1, 4), [-1, 0, 1])
+    """
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    n = len(ids)
+    mid = 0.5 * (a + b) - origin
+    rho = ((0.5 * np.linalg.norm(b - a, axis=1) + np.maximum(ra, rb)) * (1 + 1e-5) + 1e-4
+           + eps)
+    # clusters of 16 segments consecutive along a Morton order of their midpoints
+    qm = np.clip((mid - mid.min(0)) / max(float(np.ptp(mid, axis=0).max()), 1e-9)
+                 * 1023, 0, 1023).astype(np.int64)
+    code = np.zeros(n, np.int64)
+    for bit in range(10):
+        for k in range(3):
+            code |= ((qm[:, k] >> bit) & 1) << (3 * bit + k)
+    perm = np.argsort(code, kind="stable")
+    rec = segment_records(a, b, ra, rb, ids, origin)[perm]
+    sph = np.zeros((n, 4), np.float32)
+    sph[:, :3], sph[:, 3] = mid[perm], rho[perm]
+    starts = np.arange(0, n, 16)
+    pm, pr = mid[perm], rho[perm]
+    centre = 0.5 * (np.minimum.reduceat(pm, starts, axis=0)
+                    + np.maximum.reduceat(pm, starts, axis=0))
+    owner = np.arange(n) // 16
+    reach = np.linalg.norm(pm - centre[owner], axis=1) + pr
+    clus = np.zeros((len(starts), 4), np.float32)
+    clus[:, :3] = centre
+    clus[:, 3] = np.maximum.reduceat(reach, starts) * (1 + 1e-5) + 1e-4 + eps
+    index = np.full(int(n_nodes), -1, np.int32)
+    index[np.asarray(ids)[perm]] = np.arange(n, dtype=np.int32)
+    return {"records": rec, "spheres": sph, "clusters": clus, "index": index}
 
 
 def as_points(points, what: str = "points") -> np.ndarray:

@@ -67,7 +67,8 @@ import numpy as np
 from .cl import DeviceMemoryError, get_runtime, gib, nd_range
 from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
                           kernel_scalars, maxn_option, row_sizes)
-from .geometry import as_points, column_bounds, exact_sdf, segment_boxes, tree_segments
+from .geometry import (as_points, column_bounds, exact_sdf, segment_boxes, segment_clusters,
+                       segment_records, tree_segments)
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -81,49 +82,6 @@ _CLOSEST_KEEP = 1 << 21  # closest_segment keeps its device buffers for calls up
 
 class VolumeTooLargeError(DeviceMemoryError):
     """The requested volume would not fit in memory; raised before anything is allocated."""
-
-
-def segment_records(a, b, ra, rb, ids, origin):
-    """Pack segments into the kernels' float16 records (see ``kernels/sphere_cone.h``).
-
-    Coordinates are made local (``- origin``) in float64 before the cast to float32.
-    The larger sphere becomes end ``a``; an edge where one sphere contains the other (or
-    of zero length) becomes that sphere.
-    """
-    a = np.asarray(a, np.float64) - origin
-    b = np.asarray(b, np.float64) - origin
-    ra = np.asarray(ra, np.float64)
-    rb = np.asarray(rb, np.float64)
-    swap = rb > ra
-    if swap.any():
-        a[swap], b[swap] = b[swap], a[swap].copy()
-        ra, rb = np.maximum(ra, rb), np.minimum(ra, rb)
-    d = b - a
-    s = np.sqrt(np.einsum("ij,ij->i", d, d))
-    rd = ra - rb  # >= 0
-    aa = np.abs(a)  # the largest coordinate, column by column (axis-1 reductions are slow)
-    scale = np.maximum(np.maximum(np.maximum(aa[:, 0], aa[:, 1]), aa[:, 2]), 1.0)
-    regular = (s > rd) & (s > 1e-12 * scale)
-    rec = np.zeros((len(ids), 16), np.float32)
-    rec[:, 0:3] = a
-    rec[:, 7] = ra
-    if regular.all():  # the common case: no selects
-        l = np.sqrt(s * s - rd * rd)
-        rec[:, 3:6] = d / s[:, None]
-        rec[:, 6], rec[:, 8], rec[:, 9], rec[:, 10] = s, rb, rd / s, l / s
-        rec[:, 11], rec[:, 12] = l * l, rd * rd
-    else:
-        s1 = np.where(regular, s, 1.0)
-        rec[:, 3:6] = np.where(regular[:, None], d / s1[:, None], np.array([1.0, 0.0, 0.0]))
-        l = np.sqrt(np.maximum(s1 * s1 - rd * rd, 0.0))
-        rec[:, 6] = np.where(regular, s, 0.0)
-        rec[:, 8] = np.where(regular, rb, ra)
-        rec[:, 9] = np.where(regular, rd / s1, 1.0)
-        rec[:, 10] = np.where(regular, l / s1, 0.0)
-        rec[:, 11] = np.where(regular, l * l, 0.0)
-        rec[:, 12] = np.where(regular, rd * rd, 1.0)
-    rec[:, 15] = np.asarray(ids, np.int32).view(np.float32)
-    return rec
 
 
 def _aligned_empty(n, dtype, align=4096):
@@ -752,30 +710,8 @@ class SkeletonSDF(DeviceBuild):
         diag = self.voxel_diagonal
         extent = float(np.max(np.asarray(self.dims) * self.spacing))
         eps = 1e-4 * diag + 4e-6 * extent             # float32 rounding of the distances
-        mid = 0.5 * (a + b) - self.origin
-        rho = (0.5 * np.linalg.norm(b - a, axis=1) + np.maximum(ra, rb)) * (1 + 1e-5) + 1e-4 + eps
-        # clusters of 16 segments consecutive along a Morton order of their midpoints
-        qm = np.clip((mid - mid.min(0)) / max(float(np.ptp(mid, axis=0).max()), 1e-9)
-                     * 1023, 0, 1023).astype(np.int64)
-        code = np.zeros(n, np.int64)
-        for bit in range(10):
-            for k in range(3):
-                code |= ((qm[:, k] >> bit) & 1) << (3 * bit + k)
-        perm = np.argsort(code, kind="stable")
-        rec = segment_records(a, b, ra, rb, ids, self.origin)[perm]
-        sph = np.zeros((n, 4), np.float32)
-        sph[:, :3], sph[:, 3] = mid[perm], rho[perm]
-        starts = np.arange(0, n, 16)
-        pm, pr = mid[perm], rho[perm]
-        centre = 0.5 * (np.minimum.reduceat(pm, starts, axis=0)
-                        + np.maximum.reduceat(pm, starts, axis=0))
-        owner = np.arange(n) // 16
-        reach = np.linalg.norm(pm - centre[owner], axis=1) + pr
-        clus = np.zeros((len(starts), 4), np.float32)
-        clus[:, :3] = centre
-        clus[:, 3] = np.maximum.reduceat(reach, starts) * (1 + 1e-5) + 1e-4 + eps
-        index = np.full(len(self.tree.points), -1, np.int32)
-        index[ids[perm]] = np.arange(n, dtype=np.int32)
+        cl_ = segment_clusters(a, b, ra, rb, ids, self.origin, eps, len(self.tree.points))
+        rec, sph, clus, index = (cl_[k] for k in ("records", "spheres", "clusters", "index"))
 
         def buf(arr):
             return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=arr)
@@ -785,7 +721,7 @@ class SkeletonSDF(DeviceBuild):
         ncells = ncx * ncy * ncz
         rp = 2.0 * diag * (1 + 1e-5)                 # the cell box's half diagonal
         pad = np.float32(2.0 * rp + 4.0 * eps)
-        common = (segs, sph_buf, clus_buf, np.int32(len(starts)), np.int32(n))
+        common = (segs, sph_buf, clus_buf, np.int32(len(clus)), np.int32(n))
         built = cl.Buffer(ctx, mf.READ_WRITE, ncells)
         cl.enqueue_fill_buffer(q, built, np.uint8(0), 0, ncells)
         st = self._closest = dict(

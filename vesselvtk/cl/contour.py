@@ -53,10 +53,14 @@ def processed_cells(cells, dims) -> tuple[np.ndarray, np.ndarray]:
     """
     nc = np.asarray(dims, np.int64) // CELL
     c = np.asarray(cells, np.int64).reshape(-1, 3)
-    off = np.array([[i & 1, i >> 1 & 1, i >> 2 & 1] for i in range(8)], np.int64)
-    cand = (c[:, None, :] - off[None]).reshape(-1, 3)
-    cand = cand[np.all(cand >= 0, axis=1)]
-    lin = np.unique(cand[:, 0] + nc[0] * (cand[:, 1] + nc[1] * cand[:, 2]))
+    mark = np.zeros(tuple(nc[::-1]), bool)        # (z, y, x)
+    mark[c[:, 2], c[:, 1], c[:, 0]] = True
+    for ax in range(3):                           # grown by one cell towards -x, -y, -z
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[ax], hi[ax] = slice(None, -1), slice(1, None)
+        mark[tuple(lo)] |= mark[tuple(hi)]
+    lin = np.flatnonzero(mark)
     procs = np.zeros((len(lin), 4), np.int32)
     procs[:, 0] = lin % nc[0]
     procs[:, 1] = (lin // nc[0]) % nc[1]
@@ -106,7 +110,7 @@ def marching_cubes(rt, field, dims, cells, iso: float, spacing,
     counts = [cla.empty(q, n + 1, np.uint32) for _ in range(2)]
     offs = [cla.empty(q, n + 1, np.uint32) for _ in range(2)]
     ev_c = rt.kernel(prg, "mc_classify")(
-        q, *nd_range((n,)), field, procs_buf, np.int32(n), *geo, info, counts[0].data,
+        q, *nd_range((n // 4,)), field, procs_buf, np.int32(n), *geo, info, counts[0].data,
         counts[1].data, wait_for=wait_for)
     ev_s = []
     totals = np.zeros(2, np.uint32)

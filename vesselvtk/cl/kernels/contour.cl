@@ -14,7 +14,7 @@
  * processed.
  *
  *   mc_classify: info[g] = edge mask | case << 3, vcount[g] = crossing edges, tcount[g] =
- *                triangles of the cube (MC_NTRI[case]).
+ *                triangles of the cube (MC_NTRI[case]); a row of 4 voxels a work-item.
  *   (host: exclusive scans of vcount and tcount -> voff, toff; the totals)
  *   mc_emit:     the vertices of voxel g's crossing edges at voff[g] + rank (rank: set mask
  *                bits below the axis), position p = v + t e_a with t = (iso - f(v)) /
@@ -33,30 +33,44 @@
     const int z = 4 * pc_.z + (((g) >> 4) & 3);                                         \
     const long at = x + (long)nx * (y + (long)ny * z);
 
+/* one work-item: the 4 voxels of a row of a processed cell (work-item w: cell w >> 4, row
+ * y = 4 cy + (w & 3), z = 4 cz + (w >> 2 & 3)), as int4 lanes; their items are 4w .. 4w + 3 */
+#define MC_ROW(AT, OK, OUT, NEXT) do {                                                  \
+    const long r_ = (OK) ? (AT) : at0;                                                  \
+    OUT = (OK) ? (*(__global const float4*)(f + r_) >= iso) & 1 : (int4)(0);           \
+    const int n_ = ix ? f[r_ + 4] >= iso : OUT.s3;                                      \
+    NEXT = (int4)(OUT.s123, n_);                                                        \
+} while (0)
+
 __kernel void mc_classify(__global const float* f, __global const int4* procs,
                           const int nitems, const int nx, const int ny, const int nz,
-                          const float iso, __global ushort* info, __global uint* vcount,
-                          __global uint* tcount)
+                          const float iso, __global ushort4* info, __global uint4* vcount,
+                          __global uint4* tcount)
 {
-    const int g = get_global_id(0);
-    if (g >= nitems) return;
-    MC_VOXEL(g)
-    const long sx = 1, sy = nx, sz = (long)nx * ny;
-    const int ix = x + 1 < nx, iy = y + 1 < ny, iz = z + 1 < nz;
-    const int b0 = f[at] >= iso;
-    const int bx = ix && f[at + sx] >= iso;
-    const int by = iy && f[at + sy] >= iso;
-    const int bz = iz && f[at + sz] >= iso;
-    const int mask = (ix && bx != b0) | ((iy && by != b0) << 1) | ((iz && bz != b0) << 2);
-    int cs = 0;
-    if (ix && iy && iz) {
-        cs = b0 | (bx << 1) | ((f[at + sx + sy] >= iso) << 3) | (by << 2) | (bz << 4)
-           | ((f[at + sx + sz] >= iso) << 5) | ((f[at + sy + sz] >= iso) << 6)
-           | ((f[at + sx + sy + sz] >= iso) << 7);
-    }
-    info[g] = (ushort)(mask | (cs << 3));
-    vcount[g] = (mask & 1) + ((mask >> 1) & 1) + (mask >> 2);
-    tcount[g] = MC_NTRI[cs];
+    const int w = get_global_id(0);
+    if (4 * w >= nitems) return;
+    const int4 pc = procs[w >> 4];
+    const int x = 4 * pc.x, y = 4 * pc.y + (w & 3), z = 4 * pc.z + ((w >> 2) & 3);
+    const long sy = nx, sz = (long)nx * ny;
+    const long at0 = x + (long)nx * (y + (long)ny * z);
+    const int ix = x + 4 < nx, iy = y + 1 < ny, iz = z + 1 < nz;
+    /* corner bits: b = this row, bx = the row shifted by +x (the last lane's +x neighbour
+     * is the next cell's first voxel; past the grid it repeats the lane: no x edge) */
+    int4 b, bx, by, bxy, bz, bxz, byz, bxyz;
+    MC_ROW(at0, 1, b, bx);
+    MC_ROW(at0 + sy, iy, by, bxy);
+    MC_ROW(at0 + sz, iz, bz, bxz);
+    MC_ROW(at0 + sy + sz, iy && iz, byz, bxyz);
+    const int4 lastx = (int4)(0, 0, 0, !ix);          /* lanes without a +x neighbour */
+    const int4 ex = (b != bx) & 1, ey = iy ? (b != by) & 1 : (int4)(0);
+    const int4 ez = iz ? (b != bz) & 1 : (int4)(0);
+    const int4 mask = ex | (ey << 1) | (ez << 2);
+    int4 cs = b | (bx << 1) | (by << 2) | (bxy << 3) | (bz << 4) | (bxz << 5) | (byz << 6)
+            | (bxyz << 7);
+    cs = (iy && iz) ? (lastx != 0 ? (int4)(0) : cs) : (int4)(0);
+    info[w] = convert_ushort4(mask | (cs << 3));
+    vcount[w] = convert_uint4(ex + ey + ez);
+    tcount[w] = (uint4)(MC_NTRI[cs.x], MC_NTRI[cs.y], MC_NTRI[cs.z], MC_NTRI[cs.w]);
 }
 
 /* grad f at voxel (X, Y, Z) (index AT), central differences, one-sided on the faces */

@@ -141,3 +141,77 @@ __kernel void conv_points(__global const float16* segs, const int nseg,
     }
     out[i] = acc;
 }
+
+/* The labels of the convolution surface's vertices: the exactly nearest edge of the tree's
+ * sphere-cone union (SDF semantics, sphere_cone.h; not the largest contributing kernel).
+ * 16 vertices a work-item (grid-local positions pos, 3 floats a vertex). Each vertex first
+ * takes as its upper bound B the nearest of the edges whose kernel pieces are listed in its
+ * cell (cellmap: the active index of a grid cell or -1; cells, counts, lists as conv_field;
+ * piece_edge: a piece's edge id), then the cluster pruning over all edges (clusters.h: segs,
+ * spheres, clusters are the tree's exact records in Morton order, index maps an edge id to
+ * its record) visits every edge that can come within B: the result is the nearest edge up
+ * to float32 rounding, the lowest id among equal distances; radius: that edge's radius at
+ * the vertex's projection on its axis (linear between the end radii, clamped to the edge). */
+#include "clusters.h"
+
+__kernel void conv_label(__global const float* pos, const int nv,
+                         __global const float16* segs, __global const float4* spheres,
+                         __global const float4* clusters, const int nclusters, const int nseg,
+                         __global const int* index, __global const int* cellmap,
+                         __global const int4* cells, __global const int* counts,
+                         __global const int* lists, __global const int* piece_edge,
+                         const int ncx, const int ncy, const int ncz, const float ix,
+                         const float iy, const float iz, __global int* label,
+                         __global float* radius)
+{
+    const int i0 = 16 * (int)get_global_id(0);
+    if (i0 >= nv) return;
+    float px[16] __attribute__((aligned(64))), py[16] __attribute__((aligned(64)));
+    float pz[16] __attribute__((aligned(64))), b[16] __attribute__((aligned(64)));
+    int bs[16] __attribute__((aligned(64))), bj[16] __attribute__((aligned(64)));
+    for (int l = 0; l < 16; ++l) {
+        const int i = i0 + l < nv ? i0 + l : nv - 1;   /* (lanes past the end repeat the last) */
+        const float x = pos[3 * i], y = pos[3 * i + 1], z = pos[3 * i + 2];
+        px[l] = x; py[l] = y; pz[l] = z;
+        const int cx = clamp((int)(x * ix), 0, ncx - 1), cy = clamp((int)(y * iy), 0, ncy - 1);
+        const int cz = clamp((int)(z * iz), 0, ncz - 1);
+        const int ai = cellmap[cx + ncx * (cy + ncy * cz)];
+        float best = VV_BIG;
+        int bid = 0x7fffffff, brec = 0;
+        if (ai >= 0) {
+            const int k0 = cells[ai].w, k1 = k0 + counts[ai];
+            for (int k = k0; k < k1; ++k) {
+                const int e = piece_edge[lists[k]], r = index[e];
+                const float16 S = segs[r];
+                float d;
+                SC_DIST(float, int, VV_SQRT1, S, x, y, z, d);
+                if (d < best || (d == best && e < bid)) { best = d; bid = e; brec = r; }
+            }
+        }
+        b[l] = best; bs[l] = bid; bj[l] = brec;
+    }
+    /* (private arrays as vectors: vload16 / vstore16 are calls on PoCL) */
+    const float16 PX = *(float16*)px, PY = *(float16*)py, PZ = *(float16*)pz;
+    float16 B = *(float16*)b;
+    int16 BS = *(int16*)bs, BJ = *(int16*)bj;
+    float16 R = B;
+    VISIT_NEAR(PX, PY, PZ, R, j, S, d, {
+        const int16 id = (int16)(as_int(S.sf));
+        const int16 m = (d < B) | ((d == B) & (id < BS));
+        B = m ? d : B;
+        BS = m ? id : BS;
+        BJ = m ? (int16)(j) : BJ;
+        R = B;
+    });
+    *(int16*)bs = BS;
+    *(int16*)bj = BJ;
+    const int n = nv - i0 < 16 ? nv - i0 : 16;
+    for (int l = 0; l < n; ++l) {
+        /* the edge's radius at the vertex's projection on its axis, clamped to the edge */
+        const float16 S = segs[bj[l]];
+        const float t = (px[l] - S.s0) * S.s3 + (py[l] - S.s1) * S.s4 + (pz[l] - S.s2) * S.s5;
+        const float u = S.s6 > 0.0f ? clamp(t / S.s6, 0.0f, 1.0f) : 0.0f;
+        label[i0 + l] = bs[l];
+        radius[i0 + l] = S.s7 + u * (S.s8 - S.s7);
+    }
+}
