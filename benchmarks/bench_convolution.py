@@ -5,7 +5,8 @@ surface of a 6000-edge tree in MeVisLab against 102 ms for its 128^3 SDF on a GT
 ratio of about 25. This script measures, in one run and on the same OpenCL device, for the
 1000- and 6000-edge samples at 128^3:
 
-* convolution surface: binning (numpy), field kernel, marching cubes on the device
+* convolution surface: binning (boxes on the host, lists on the device; ``bin_ms``), the
+  device time of the binning and field kernels (``kernel_ms``), marching cubes on the device
   (``contour_ms``), the surface without labels (``conv_ms``), and with the ``segment`` /
   ``Radius`` labels (``labelled_ms``; ``label_ms`` = the difference);
 * SDF: ``SkeletonSDF`` build with readback of the volume (``sdf_ms``; device time of its
@@ -103,7 +104,7 @@ def main(argv=None):
         tree = vv.samples.liver_tree(n_edges=n)
         rows[n] = bench_tree(tree, args.resolution, args.repeat, args.device)
 
-    head = (f"{'edges':>6} {'conv surf':>10} {'(bin':>7} {'kernel':>7} {'read':>6} {'contour)':>9}"
+    head = (f"{'edges':>6} {'conv surf':>10} {'(bin':>7} {'kernels':>8} {'contour)':>9}"
             f" {'labels':>7} {'SDF+read':>9} {'(kernels)':>9} {'SDF mesh':>9} {'conv/SDF':>9}"
             f" {'kernel ratio':>12}")
     lines = [f"convolution surface vs SDF at {args.resolution}^3 on {rt.description}",
@@ -111,8 +112,8 @@ def main(argv=None):
              "(SDF build + readback + mesh); paper: 2.5 s / 102 ms = 24.5 (6000 edges)",
              head, "-" * len(head)]
     for n, r in rows.items():
-        lines.append(f"{n:>6} {r['conv_ms']:>10.1f} {r['bin_ms']:>7.1f} {r['kernel_ms']:>7.1f} "
-                     f"{r['field_wall_ms'] - r['kernel_ms']:>6.1f} {r['contour_ms']:>9.1f} "
+        lines.append(f"{n:>6} {r['conv_ms']:>10.1f} {r['bin_ms']:>7.1f} {r['kernel_ms']:>8.1f} "
+                     f"{r['contour_ms']:>9.1f} "
                      f"{r['label_ms']:>7.1f} {r['sdf_ms']:>9.1f} {r['sdf_kernel_ms']:>9.1f} "
                      f"{r['sdf_mesh_ms']:>9.1f} {r['ratio_surface']:>9.2f} {r['ratio_kernel']:>12.2f}")
     lines.append("")

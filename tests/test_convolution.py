@@ -243,3 +243,63 @@ def test_compare_command(tmp_path):
         assert mesh.n_points > 0
         for arr in ("error", "segment", "Radius"):
             assert arr in mesh.point_data
+
+
+@pytest.mark.parametrize("n_edges, resolution", [(300, 96), (1000, 200)])
+def test_device_binning_matches_the_host_reference(n_edges, resolution):
+    """The cell lists binned on the device hold every entry of the numpy reference
+    (``_bin``), in its order, plus at most a few at the threshold's float32 margin, and the
+    field built from them is bit for bit the field built from the reference's lists."""
+    import pyopencl as cl
+
+    from vesselvtk import convolution as C
+    from vesselvtk.cl import get_runtime, nd_range
+
+    rt = get_runtime()
+    prg = rt.program("convolution.cl")
+    tree = vv.samples.liver_tree(n_edges=n_edges, seed=4)
+    a, b, r, edge = convolution_segments(tree)
+    rc = cutoff_radius(r, 0.5, 1e-3)
+    origin, h, dims = C._grid(a, b, r, resolution, None, None)
+    cells, counts, lists = C._bin(a, b, rc, origin, h, dims)
+    thr = (rc + 1.5 * float(np.linalg.norm(h))) * (1 + 1e-5) + 1e-4 * float(h[0])
+    rec = C._records(a, b, r, edge, origin, rc, thr)
+    mf = cl.mem_flags
+
+    def up(x):
+        return cl.Buffer(rt.context, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                         hostbuf=np.ascontiguousarray(x))
+
+    rec_buf = up(rec)
+    c2, n2, lists_buf, ev = C._bin_on_device(rt, prg, rec_buf, a, b, thr, origin, h, dims)
+    l2 = np.empty(int(n2.sum()), np.int32)
+    cl.enqueue_copy(rt.queue, l2, lists_buf, wait_for=[ev[-1]])
+    assert np.array_equal(c2[:, :3], cells[:, :3])
+    extra = 0
+    for (cx, cy, cz, s0), n0, s1, n1 in zip(cells, counts, c2[:, 3], n2):
+        ref, dev = lists[s0:s0 + n0], l2[s1:s1 + n1]
+        assert np.all(np.diff(dev) > 0) and np.isin(ref, dev).all()
+        extra += n1 - n0
+    assert extra <= 1e-3 * len(lists)
+
+    def field(cl_cells, cl_counts, cl_lists):
+        nvox = dims[0] * dims[1] * dims[2]
+        out = cl.Buffer(rt.context, mf.READ_WRITE, 4 * nvox)
+        cl.enqueue_fill_buffer(rt.queue, out, np.float32(0), 0, 4 * nvox)
+        rt.kernel(prg, "conv_field")(
+            rt.queue, *nd_range((4 * len(cells),)), rec_buf, cl_cells, cl_counts, cl_lists,
+            np.int32(len(cells)), np.int32(dims[0]), np.int32(dims[1]),
+            *(np.float32(v) for v in h), out)
+        f = np.empty(nvox, np.float32)
+        cl.enqueue_copy(rt.queue, f, out)
+        return f
+
+    f_ref = field(up(cells), up(counts), up(lists))
+    f_dev = field(up(c2), up(n2), lists_buf)
+    assert f_ref.max() > 0.5 and np.array_equal(f_ref, f_dev)
+
+
+def test_too_fine_a_grid_is_refused_before_allocating():
+    tree = vv.samples.liver_tree(n_edges=60, seed=1)
+    with pytest.raises(MemoryError, match=r"convolution grid \(\d+, \d+, \d+\) needs [\d.]+ GiB"):
+        convolution_surface(tree, spacing=0.01)

@@ -45,7 +45,10 @@ Choices made here (documented, and the parameters of :func:`convolution_surface`
 * **Binning**: the grid is cut into cells of 4^3 voxels; a segment is listed in every cell
   whose centre lies within ``R_c + 1.5 |h|`` of it (``|h|`` the voxel diagonal), so every voxel
   of the cell inside the support finds the segment. Only cells with a list are evaluated and
-  the cost grows with the band around the vessels, not with voxels x segments.
+  the cost grows with the band around the vessels, not with voxels x segments. The lists are
+  built on the device (``bin_count``, a scan, ``bin_fill``, sorted per cell; only the offsets
+  come back); ``_bin`` is their numpy reference (``tests/test_convolution.py``: the same
+  entries in the same order, bit-identical field).
 * **Evaluation**: the OpenCL kernel ``cl/kernels/convolution.cl`` (16 voxels per work-item as
   one ``float16``; ``erfc`` by the Numerical Recipes Chebyshev fit, relative error < 1.2e-7, and
   ``exp`` written with operators because PoCL's built-ins are calls). :func:`convolution_field`
@@ -265,7 +268,8 @@ def _grid(a, b, r, resolution, spacing, padding):
 
 
 def _bin(a, b, rc, origin, h, dims):
-    """Cell lists: a segment is listed in each cell whose centre is within rc + 1.5|h|.
+    """Cell lists: a segment is listed in each cell whose centre is within rc + 1.5|h|
+    (float64, the reference of :func:`_bin_on_device`).
 
     Returns ``cells`` (K, 4) int32 (cx, cy, cz, list start), ``counts`` (K,) int32 and the
     concatenated ``lists`` (int32 segment indices), cells ordered by z, y, x.
@@ -326,7 +330,43 @@ def _bin(a, b, rc, origin, h, dims):
     return cells, counts.astype(np.int32), seg.astype(np.int32)
 
 
-def _records(a, b, r, edge, origin, rc):
+def _bin_on_device(rt, prg, rec_buf, a, b, thr, origin, h, dims):
+    """The cell lists of :func:`_bin` built on the device (``bin_count``, the scan,
+    ``bin_fill``, ``conv_sort_lists`` in ``kernels/convolution.cl``), with the threshold
+    ``thr`` per segment (grown past float32 rounding: the lists hold at least ``_bin``'s
+    entries, in the same order). Only the offsets come back, for the active cells.
+
+    Returns ``cells`` (K, 4) int32 (cx, cy, cz, list start), ``counts`` (K,) int32, the
+    device buffer of the lists and the events (the last: the lists are sorted).
+    """
+    from .cl.cellgrid import bin_into_cells, cell_ranges
+
+    nc = tuple(int(v) for v in np.asarray(dims) // CELL)
+    la, lb = a - origin, b - origin
+    boxes, hitoff, n_hits = cell_ranges(np.minimum(la, lb) - thr[:, None],
+                                        np.maximum(la, lb) + thr[:, None], h, nc)
+    ncells = nc[0] * nc[1] * nc[2]
+    rt.check_memory(f"the convolution surface's cell lists ({n_hits:,} candidate cells)",
+                    20 * n_hits + 9 * ncells, 4 * n_hits,
+                    hint="lower the resolution or increase the spacing")
+    lists = bin_into_cells(rt, prg, rec_buf, len(a), boxes, hitoff, n_hits, nc, h, 0.0, -1.0)
+    ev_sort = rt.kernel(prg, "conv_sort_lists")(
+        rt.queue, *nd_range((ncells,)), lists.offsets, np.int32(ncells), lists.lists,
+        wait_for=[lists.events["bin_fill"][0]])
+    offsets = lists.offsets_array().astype(np.int64)
+    counts = np.diff(offsets)
+    active = np.flatnonzero(counts)
+    cells = np.empty((len(active), 4), np.int32)
+    cells[:, 0] = active % nc[0]
+    cells[:, 1] = (active // nc[0]) % nc[1]
+    cells[:, 2] = active // (nc[0] * nc[1])
+    cells[:, 3] = offsets[active]
+    ev = lists.events
+    events = [*ev["upload"], *ev["bin_count"], *ev["scan"], *ev["bin_fill"], ev_sort]
+    return cells, counts[active].astype(np.int32), lists.lists, events
+
+
+def _records(a, b, r, edge, origin, rc, thr=None):
     la = a - origin
     dv = b - a
     length = np.linalg.norm(dv, axis=1)
@@ -340,6 +380,8 @@ def _records(a, b, r, edge, origin, rc):
     rec[:, 8] = np.sqrt(d)
     rec[:, 9] = (rc * (1 + 1e-6)) ** 2
     rec[:, 10] = r
+    if thr is not None:
+        rec[:, 11] = thr
     rec[:, 15] = edge.astype(np.int32).view(np.float32)
     return rec
 
@@ -392,17 +434,10 @@ def _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, devic
     if nvox * 4 > 8 * 2 ** 30:
         raise MemoryError(f"convolution grid {dims} needs {nvox * 4 / 2**30:.1f} GiB; "
                           "lower the resolution or increase the spacing")
-    cells, counts, lists = _bin(a, b, rc, origin, h, dims)
-    rec = _records(a, b, r, edge, origin, rc)
-    t1 = time.perf_counter()
-    tim["segments"] = len(rec)
-    tim["active_cells"] = len(cells)
-    tim["pairs"] = int(counts.sum()) * CELL ** 3
-    tim["bin_ms"] = (t1 - t0) * 1e3
-
     rt = get_runtime(device)
     ctx, q = rt.context, rt.queue
     mf = cl.mem_flags
+    prg = rt.program("convolution.cl")
 
     def upload(x):
         x = np.ascontiguousarray(x)
@@ -410,17 +445,32 @@ def _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, devic
             x = np.zeros(4, x.dtype)
         return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x)
 
+    # the binning threshold, grown past float32 rounding (see bin_count in convolution.cl)
+    thr = (rc + 1.5 * float(np.linalg.norm(h))) * (1 + 1e-5) + 1e-4 * float(h[0])
+    rec = _records(a, b, r, edge, origin, rc, thr)
+    rec_buf = upload(rec)
+    cells, counts, lists_buf, bin_events = _bin_on_device(rt, prg, rec_buf, a, b, thr, origin,
+                                                          h, dims)
+    t1 = time.perf_counter()
+    tim["segments"] = len(rec)
+    tim["active_cells"] = len(cells)
+    tim["pairs"] = int(counts.sum()) * CELL ** 3
+    tim["bin_ms"] = (t1 - t0) * 1e3
+
     nb = -(-nvox * 4 // 64) * 64   # whole 64-byte words: one zeroing kernel
+    rt.check_memory(f"a convolution grid of {dims[0]} x {dims[1]} x {dims[2]} voxels", nb, nb,
+                    hint="lower the resolution or increase the spacing")
     field_buf = cl.Buffer(ctx, mf.READ_WRITE, nb)
     ev_fill = rt.zero(field_buf, nb)
     ev_k = None
-    bufs = {"cells": upload(cells), "counts": upload(counts), "lists": upload(lists)}
+    bufs = {"cells": upload(cells), "counts": upload(counts), "lists": lists_buf}
     if len(cells):
-        k = rt.kernel(rt.program("convolution.cl"), "conv_field")
-        ev_k = k(q, *nd_range((4 * len(cells),)), upload(rec), bufs["cells"], bufs["counts"],
-                 bufs["lists"], np.int32(len(cells)), np.int32(dims[0]), np.int32(dims[1]),
-                 *(np.float32(v) for v in h), field_buf, wait_for=[ev_fill])
-    return dict(rt=rt, field=field_buf, events=(ev_fill, ev_k), done=ev_k or ev_fill,
+        ev_k = rt.kernel(prg, "conv_field")(
+            q, *nd_range((4 * len(cells),)), rec_buf, bufs["cells"], bufs["counts"],
+            bufs["lists"], np.int32(len(cells)), np.int32(dims[0]), np.int32(dims[1]),
+            *(np.float32(v) for v in h), field_buf, wait_for=[ev_fill, bin_events[-1]])
+    return dict(rt=rt, field=field_buf, events=(*bin_events, ev_fill, ev_k),
+                done=ev_k or ev_fill,
                 origin=origin, h=h, dims=dims, cells=cells, edge=edge, bufs=bufs, t1=t1)
 
 
@@ -527,18 +577,20 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
     t0 = time.perf_counter()
     st = _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, device, tim)
     rt, h, cells = st["rt"], st["h"], st["cells"]
-    st["done"].wait()
+    # while the field's kernels run: the labels' inputs on the host, then the contour
+    lab = _label_inputs(tree, st) if label else None
     bar.update(1)
     t1 = time.perf_counter()
-    tim["kernel_ms"] = profile_ms(*st["events"])
     tim["field_wall_ms"] = (t1 - st["t1"]) * 1e3
-    mc = marching_cubes(rt, st["field"], st["dims"], cells[:, :3], iso, h)
+    mc = marching_cubes(rt, st["field"], st["dims"], cells[:, :3], iso, h,
+                        wait_for=[st["done"]])
     ev_label = None
-    if label and mc["n_points"]:
-        ev_label, seg_buf, rad_buf = _enqueue_labels(tree, st, mc)
+    if lab is not None and mc["n_points"]:
+        ev_label, seg_buf, rad_buf = _enqueue_labels(rt, lab, mc)
     pos, nrm, tri = read_mesh(rt, mc)
     bar.update(1)
     t2 = time.perf_counter()
+    tim["kernel_ms"] = profile_ms(*st["events"])
     tim["contour_ms"] = (t2 - t1) * 1e3
     tim["contour_kernel_ms"] = mc["kernel_ms"]()
     points = pos.astype(np.float64) + st["origin"]
@@ -573,35 +625,43 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
     return mesh
 
 
-def _enqueue_labels(tree, st, mc):
-    """Enqueue the vertex labels (``conv_label`` in ``kernels/convolution.cl``): the exactly
-    nearest edge of the tree's sphere-cone union at each vertex (float32, on the device)."""
+def _label_inputs(tree, st):
+    """The device inputs of ``conv_label`` for the grid of ``st`` (:func:`_device_field`):
+    the tree's exact records in clusters (:func:`vesselvtk.geometry.segment_clusters`) and
+    the map from grid cells to the active cells whose lists give the first bound."""
     import pyopencl as cl
 
-    rt, h, dims = st["rt"], st["h"], st["dims"]
-    ctx, q = rt.context, rt.queue
-    mf = cl.mem_flags
+    rt, h, dims, cells = st["rt"], st["h"], st["dims"], st["cells"]
     a, b, ra, rb, ids = tree_segments(tree)
     diag = float(np.linalg.norm(h))
     eps = 1e-4 * diag + 4e-6 * float(np.max(np.asarray(dims) * h))  # float32 rounding
-    cl_ = segment_clusters(a, b, ra, rb, ids, st["origin"], eps, tree.n_nodes)
+    clu = segment_clusters(a, b, ra, rb, ids, st["origin"], eps, tree.n_nodes)
     nc = np.asarray(dims) // CELL
     cellmap = np.full(int(np.prod(nc)), -1, np.int32)
-    cells = st["cells"]
     cellmap[cells[:, 0] + nc[0] * (cells[:, 1] + nc[1] * cells[:, 2])] = np.arange(len(cells))
 
     def upload(x):
-        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(x))
+        return cl.Buffer(rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                         hostbuf=np.ascontiguousarray(x))
+
+    bufs = st["bufs"]
+    return (upload(clu["records"]), upload(clu["spheres"]), upload(clu["clusters"]),
+            np.int32(len(clu["clusters"])), np.int32(len(ids)), upload(clu["index"]),
+            upload(cellmap), bufs["cells"], bufs["counts"], bufs["lists"],
+            upload(st["edge"].astype(np.int32)), *(np.int32(v) for v in nc),
+            *(np.float32(1.0 / (CELL * v)) for v in h))
+
+
+def _enqueue_labels(rt, lab, mc):
+    """Enqueue the vertex labels (``conv_label`` in ``kernels/convolution.cl``): the exactly
+    nearest edge of the tree's sphere-cone union at each vertex and its radius there
+    (float32, on the device); ``lab`` from :func:`_label_inputs`."""
+    import pyopencl as cl
 
     nv = mc["n_points"]
-    seg_buf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * nv)
-    rad_buf = cl.Buffer(ctx, mf.WRITE_ONLY, 4 * nv)
-    bufs = st["bufs"]
+    seg_buf = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, 4 * nv)
+    rad_buf = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, 4 * nv)
     ev = rt.kernel(rt.program("convolution.cl"), "conv_label")(
-        q, *nd_range((-(-nv // 16),)), mc["pos"], np.int32(nv), upload(cl_["records"]),
-        upload(cl_["spheres"]), upload(cl_["clusters"]), np.int32(len(cl_["clusters"])),
-        np.int32(len(ids)), upload(cl_["index"]), upload(cellmap), bufs["cells"],
-        bufs["counts"], bufs["lists"], upload(st["edge"].astype(np.int32)),
-        *(np.int32(v) for v in nc), *(np.float32(1.0 / (CELL * v)) for v in h), seg_buf,
+        rt.queue, *nd_range((-(-nv // 16),)), mc["pos"], np.int32(nv), *lab, seg_buf,
         rad_buf, wait_for=mc["events"])
     return ev, seg_buf, rad_buf

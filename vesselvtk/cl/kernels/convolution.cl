@@ -25,7 +25,7 @@
  *
  * Segment record (float16), grid-local coordinates (voxel (i,j,k) at (i hx, j hy, k hz)):
  *   s0 s1 s2 a;  s3 s4 s5 e (unit);  s6 L;  s7 d;  s8 sqrt(d);  s9 Rc^2;  sa r;
- *   sb..se unused;  sf edge id (as_int bits).
+ *   sb the binning threshold;  sc..se unused;  sf edge id (as_int bits).
  * Grid: dims are multiples of 4; cell (cx, cy, cz) holds voxels 4cx..4cx+3 etc. The host
  * lists per active cell the segments whose support reaches the cell; one work-item is one
  * z-slice of one active cell: 4 x 4 voxels (x fastest) as the 16 lanes.
@@ -90,6 +90,49 @@
                                          : cv_g - 0.5f * (cv_A + cv_B));              \
     ACC += cv_D2 <= (S).s9 ? cv_v : 0.0f;                                             \
 } while (0)
+
+/* Binning on the device (vesselvtk.cl.cellgrid.bin_into_cells): a segment is listed in
+ * every cell whose centre lies within its threshold (record field sb: R_c + 1.5 |h|, grown
+ * by more than the float32 rounding, so the lists hold at least the host reference's
+ * (convolution._bin) entries; an extra entry adds exact zeros: the field kernel tests R_c per
+ * voxel). bin_count: one work-item a segment over the cells of its box (cell_edt.h), the
+ * distance from a cell centre to the segment's axis piece; bin_fill (cell_edt.h) scatters;
+ * conv_sort_lists puts each cell's list in segment order (atomic slots come in any order;
+ * sorted, the sums and so the field are the same on every run). */
+#include "vv_builtins.h"
+#include "cell_edt.h"
+
+__kernel void bin_count(__global const float16* segs, const int nseg, BIN_COUNT_ARGS)
+{
+    const int i = get_global_id(0);
+    if (i >= nseg) return;
+    const float16 S = segs[i];
+#define PIECE_DIST(PX, PY, PZ, D) do {                                                  \
+    const float16 wx_ = (PX) - S.s0, wy_ = (PY) - S.s1, wz_ = (PZ) - S.s2;              \
+    float16 t_ = wx_ * S.s3 + wy_ * S.s4 + wz_ * S.s5;                                  \
+    t_ = t_ < 0.0f ? 0.0f : t_;                                                         \
+    t_ = t_ > S.s6 ? S.s6 : t_;                                                         \
+    const float16 qx_ = wx_ - t_ * S.s3, qy_ = wy_ - t_ * S.s4, qz_ = wz_ - t_ * S.s5;  \
+    D = VV_SQRT16(qx_ * qx_ + qy_ * qy_ + qz_ * qz_); } while (0)
+#define AS_IS(X) (X)
+    BIN_COUNT_CELLS(PIECE_DIST, S.sb, -1.0f, AS_IS);
+#undef PIECE_DIST
+#undef AS_IS
+}
+
+__kernel void conv_sort_lists(__global const uint* offsets, const int ncells,
+                              __global int* lists)
+{
+    const int c = get_global_id(0);
+    if (c >= ncells) return;
+    const int a = offsets[c], b = offsets[c + 1];
+    for (int i = a + 1; i < b; ++i) {      /* insertion sort: the lists are short */
+        const int v = lists[i];
+        int j = i - 1;
+        while (j >= a && lists[j] > v) { lists[j + 1] = lists[j]; --j; }
+        lists[j + 1] = v;
+    }
+}
 
 /* One work-item: z-slice (gid % 4) of active cell (gid / 4).
  * cells: active cell coordinates (cx, cy, cz, list start); counts: list length. */
