@@ -218,9 +218,13 @@ def segment_clusters(a, b, ra, rb, ids, origin, eps: float, n_nodes: int) -> dic
     qm = np.clip((mid - mid.min(0)) / max(float(np.ptp(mid, axis=0).max()), 1e-9)
                  * 1023, 0, 1023).astype(np.int64)
     code = np.zeros(n, np.int64)
-    for bit in range(10):
-        for k in range(3):
-            code |= ((qm[:, k] >> bit) & 1) << (3 * bit + k)
+    for k in range(3):  # bit b of axis k to bit 3 b + k (the magic-number bit spread)
+        v = np.ascontiguousarray(qm[:, k])
+        v = (v | (v << 16)) & 0x030000FF
+        v = (v | (v << 8)) & 0x0300F00F
+        v = (v | (v << 4)) & 0x030C30C3
+        v = (v | (v << 2)) & 0x09249249
+        code |= v << k
     perm = np.argsort(code, kind="stable")
     rec = segment_records(a, b, ra, rb, ids, origin)[perm]
     sph = np.zeros((n, 4), np.float32)
