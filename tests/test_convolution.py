@@ -303,3 +303,9 @@ def test_too_fine_a_grid_is_refused_before_allocating():
     tree = vv.samples.liver_tree(n_edges=60, seed=1)
     with pytest.raises(MemoryError, match=r"convolution grid \(\d+, \d+, \d+\) needs [\d.]+ GiB"):
         convolution_surface(tree, spacing=0.01)
+
+
+def test_a_tree_of_zero_length_edges_is_refused():
+    tree = vv.VesselTree([[1, 2, 3], [1, 2, 3]], [1.0, 1.0], [-1, 0])
+    with pytest.raises(ValueError, match="every edge of the tree has zero length"):
+        convolution_surface(tree)

@@ -428,6 +428,9 @@ def _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, devic
 
     t0 = time.perf_counter()
     a, b, r, edge = convolution_segments(tree, radius=radius)
+    if len(a) == 0:
+        raise ValueError("every edge of the tree has zero length: a convolution surface "
+                         "needs at least one edge between two distinct positions")
     rc = cutoff_radius(r, iso, cutoff)
     origin, h, dims = _grid(a, b, r, resolution, spacing, padding)
     nvox = dims[0] * dims[1] * dims[2]
