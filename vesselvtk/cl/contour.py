@@ -3,10 +3,10 @@ already in a device buffer, over only the cells of 4^3 voxels that can hold it, 
 case table (``kernels/mc_cases.h``), so the triangles are those of ``vtkFlyingEdges3D``
 (the same cases, vertices, winding; shared vertices, normals from the gradient).
 
-Three launches and two scans: classify every voxel of the processed cells (edge mask,
-cube case, counts), exclusive scans of the vertex and triangle counts, then one kernel
-writes each voxel's vertices and its cube's triangles. Only the totals come back to the
-host before the outputs are allocated.
+Two kernels and two scans: classify every voxel of the processed cells (edge mask, cube
+case, counts; a row of 4 voxels a work-item), exclusive scans of the vertex and triangle
+counts, then one kernel writes each voxel's vertices and its cube's triangles. Only the
+totals come back to the host before the outputs are allocated.
 
 Examples
 --------
@@ -102,7 +102,10 @@ def marching_cubes(rt, field, dims, cells, iso: float, spacing,
                            "nrm": None, "tri": None, "kernel_ms": lambda: 0.0}
     if n == 0:
         return out
-    rt.check_memory(f"marching cubes over {len(procs)} cells", 18 * n, 4 * n)
+    if n >= 2 ** 31 // 3:  # the kernels index voxels and vertices with 32-bit integers
+        raise ValueError(f"marching cubes takes fewer than {2 ** 31 // 3 // 64:,} cells of "
+                         f"4^3 voxels at once, got {len(procs):,}: use a coarser grid")
+    rt.check_memory(f"marching cubes over {len(procs):,} cells", 18 * n, 4 * n)
     geo = (np.int32(nx), np.int32(ny), np.int32(nz), np.float32(iso))
     procs_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=procs)
     cmap_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=cellmap)
