@@ -100,32 +100,39 @@ def _blobs(dims, seed, centre_margin=2):
     return f.astype(np.float32)
 
 
-def _device_contour(f, dims, spacing, iso, cells=None):
+def _device_contour(f, dims, spacing, iso, cells=None, below=False):
     import pyopencl as cl
 
     from vesselvtk.cl import get_runtime
     from vesselvtk.cl.contour import marching_cubes, read_mesh
 
     rt = get_runtime()
-    if cells is None:  # the cells holding values >= iso
-        nc = np.asarray(dims) // 4
-        cmax = f.reshape(nc[2], 4, nc[1], 4, nc[0], 4).max(axis=(1, 3, 5))
-        cells = np.argwhere(cmax >= iso)[:, ::-1]
     buf = cl.Buffer(rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                     hostbuf=np.ascontiguousarray(f))
+    if cells is None:  # the cells holding values on one side of iso (numpy)
+        nc = -(-np.asarray(dims) // 4)
+        pad = np.full(tuple(4 * nc[::-1]), np.inf if below else -np.inf, np.float32)
+        pad[:dims[2], :dims[1], :dims[0]] = f
+        blocks = pad.reshape(nc[2], 4, nc[1], 4, nc[0], 4)
+        cells = (blocks.min(axis=(1, 3, 5)) < iso) if below else \
+            (blocks.max(axis=(1, 3, 5)) >= iso)
     return read_mesh(rt, marching_cubes(rt, buf, dims, cells, iso, spacing))
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_marching_cubes_is_flying_edges(seed):
+@pytest.mark.parametrize("seed, dims, below", [(0, (24, 20, 16), False),
+                                               (1, (24, 20, 16), True),
+                                               (2, (23, 18, 13), False),
+                                               (3, (21, 17, 10), True)])
+def test_marching_cubes_is_flying_edges(seed, dims, below):
     """Same vertices (float32 rounding), normals, triangles and winding as VTK's flying
-    edges, on fields that also cross the grid's faces (one-sided gradients there)."""
+    edges, on fields that also cross the grid's faces (one-sided gradients there), with
+    dims that are multiples of 4 or not (partial cells), from the cells of either side."""
     import pyvista as pv
     from scipy.spatial import cKDTree
 
-    dims, h, iso = (24, 20, 16), (0.5, 0.7, 0.3), 0.5
+    h, iso = (0.5, 0.7, 0.3), 0.5
     f = _blobs(dims, seed)
-    pos, nrm, tri = _device_contour(f, dims, h, iso)
+    pos, nrm, tri = _device_contour(f, dims, h, iso, below=below)
     img = pv.ImageData(dimensions=dims, spacing=h)
     img.point_data["f"] = f.ravel()
     ref = img.contour([iso], scalars="f", method="flying_edges", compute_normals=True,
@@ -160,7 +167,58 @@ def test_marching_cubes_edge_cases():
     e1, e2 = pos[tri[:, 1]] - pos[tri[:, 0]], pos[tri[:, 2]] - pos[tri[:, 0]]
     centre = pos[tri].mean(axis=1) - 4.0
     assert np.all(np.einsum("ij,ij->i", np.cross(e1, e2), centre) > 0)
-    with pytest.raises(ValueError, match="multiples of 4, got \\(10, 12, 12\\)"):
+    with pytest.raises(ValueError, match="at least 2 voxels along each axis, got \\(1, 12, 12\\)"):
         from vesselvtk.cl import get_runtime
         from vesselvtk.cl.contour import marching_cubes
-        marching_cubes(get_runtime(), None, (10, 12, 12), [[0, 0, 0]], 0.5, (1, 1, 1))
+        marching_cubes(get_runtime(), None, (1, 12, 12), [[0, 0, 0]], 0.5, (1, 1, 1))
+
+
+def test_marked_cells_of_either_side():
+    import pyopencl as cl
+
+    from vesselvtk.cl import get_runtime
+    from vesselvtk.cl.contour import marked_cells
+
+    rt = get_runtime()
+    dims = (21, 17, 10)
+    f = _blobs(dims, 5)
+    buf = cl.Buffer(rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                    hostbuf=f)
+    nc = -(-np.asarray(dims) // 4)
+    for below in (True, False):
+        pad = np.full(tuple(4 * nc[::-1]), np.inf if below else -np.inf, np.float32)
+        pad[:dims[2], :dims[1], :dims[0]] = f
+        blocks = pad.reshape(nc[2], 4, nc[1], 4, nc[0], 4)
+        ref = (blocks.min(axis=(1, 3, 5)) < 0.5) if below else (blocks.max(axis=(1, 3, 5)) >= 0.5)
+        got = marked_cells(rt, buf, dims, 0.5, below=below)
+        assert got.shape == tuple(nc[::-1]) and 0 < got.sum() < got.size
+        assert np.array_equal(got, ref)
+
+
+@pytest.mark.parametrize("level", [0.0, 0.8])
+def test_sdf_mesh_is_flying_edges_of_the_volume(level):
+    """SkeletonSDF.to_mesh (the device contour of its buffer, dims not multiples of 4) gives
+    VTK's flying edges of its volume: the same vertices, triangles, normals and segments."""
+    from scipy.spatial import cKDTree
+
+    import vesselvtk as vv
+    from vesselvtk.sdf import sdf_mesh
+
+    tree = vv.samples.liver_tree(n_edges=120, seed=2)
+    sdf = vv.SkeletonSDF(tree, resolution=150)
+    assert any(d % 4 for d in sdf.dims)
+    mesh = sdf.to_mesh(level)
+    ref = sdf_mesh(sdf.volume, level)           # an image: VTK's flying edges on the host
+    assert mesh.n_points == ref.n_points > 2000 and mesh.n_cells == ref.n_cells
+    dist, idx = cKDTree(np.asarray(ref.points)).query(np.asarray(mesh.points))
+    assert dist.max() < 1e-4 and len(np.unique(idx)) == len(idx)
+    assert np.abs(np.asarray(mesh.point_data["Normals"])
+                  - np.asarray(ref.point_data["Normals"])[idx]).max() < 1e-4
+    assert np.array_equal(mesh.point_data["segment"], ref.point_data["segment"][idx])
+
+    def canon(t):
+        return tuple(np.roll(t, -int(np.argmin(t))))
+
+    ours = sorted(canon(idx[t]) for t in mesh.regular_faces)
+    theirs = sorted(canon(t) for t in ref.regular_faces)
+    assert ours == theirs

@@ -570,10 +570,8 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
     >>> sorted(set(mesh.point_data["segment"].tolist()))
     [1, 2, 3]
     """
-    import pyvista as pv
-
     from .cl import profile_ms
-    from .cl.contour import marching_cubes, read_mesh
+    from .cl.contour import marching_cubes, read_mesh, to_polydata
 
     tim = {} if timings is None else timings
     bar = progress(3, "convolution surface", enabled=progress_bar)
@@ -597,12 +595,7 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
     tim["contour_ms"] = (t2 - t1) * 1e3
     tim["contour_kernel_ms"] = mc["kernel_ms"]()
     points = pos.astype(np.float64) + st["origin"]
-    if hasattr(pv.PolyData, "from_regular_faces"):
-        mesh = pv.PolyData.from_regular_faces(points.astype(np.float32), tri)
-    else:  # older pyvista
-        mesh = pv.PolyData(points.astype(np.float32),
-                           np.column_stack([np.full(len(tri), 3, np.int64), tri]).ravel())
-    arrays = {"Normals": nrm}
+    arrays = {}
     if label:
         seg = np.empty(mc["n_points"], np.int32)
         rad = np.empty(mc["n_points"], np.float32)
@@ -612,10 +605,7 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
             cl.enqueue_copy(rt.queue, seg, seg_buf, wait_for=[ev_label])
             cl.enqueue_copy(rt.queue, rad, rad_buf).wait()
         arrays.update(segment=seg, Radius=rad)
-    pd = mesh.GetPointData()  # (VTK's own calls: an empty surface keeps empty arrays)
-    for name, arr in arrays.items():
-        pd.AddArray(pv.convert_array(arr, name=name, deep=True))
-    pd.SetActiveNormals("Normals")
+    mesh = to_polydata(points, nrm, tri, **arrays)
     bar.update(1)
     bar.close()
     t3 = time.perf_counter()

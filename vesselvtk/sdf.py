@@ -517,7 +517,8 @@ class SkeletonSDF(DeviceBuild):
     def to_mesh(self, level=0.0):
         """The zero level set (or the ``level`` offset surface) as a ``pyvista.PolyData``.
 
-        VTK flying edges of :attr:`volume`; point data ``segment`` from the nearest voxel.
+        The triangles of VTK's flying edges on :attr:`volume`, made on the device
+        (:func:`sdf_mesh`); point data ``segment`` from the nearest voxel.
         Save it with ``mesh.save("vessels.vtp")`` or ``.stl``.
 
         Examples
@@ -923,7 +924,8 @@ class SkeletonSDF(DeviceBuild):
 
 
 def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0) -> "pv.PolyData":
-    """The zero level set of a SkeletonSDF volume as a mesh (VTK flying edges).
+    """The zero level set of a SkeletonSDF volume as a mesh (the triangles of VTK's flying
+    edges: computed on the device for a SkeletonSDF, by VTK for an image).
 
     Parameters
     ----------
@@ -948,14 +950,37 @@ def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0) ->
     >>> mesh.point_data["segment"][:3]                          # doctest: +SKIP
     pyvista_ndarray([1, 1, 1], dtype=int32)
     """
-    img = sdf_or_volume._image() if isinstance(sdf_or_volume, SkeletonSDF) else sdf_or_volume
+    if isinstance(sdf_or_volume, SkeletonSDF):
+        return _device_mesh(sdf_or_volume, float(level))
+    img = sdf_or_volume
     mesh = img.contour([float(level)], scalars="sdf", method="flying_edges",
                        compute_normals=True, compute_scalars=False)
     if "segment" in img.point_data and mesh.n_points:
-        dims = np.asarray(img.dimensions)
-        idx = np.rint((np.asarray(mesh.points) - np.asarray(img.origin))
-                      / np.asarray(img.spacing)).astype(np.int64)
-        idx = np.clip(idx, 0, dims - 1)
-        flat = idx[:, 0] + dims[0] * (idx[:, 1] + dims[1] * idx[:, 2])
-        mesh.point_data["segment"] = np.asarray(img.point_data["segment"])[flat].astype(np.int32)
+        mesh.point_data["segment"] = _voxel_segment(img, mesh.points)
     return mesh
+
+
+def _voxel_segment(img, points):
+    """The ``segment`` of the voxel nearest to each point (int32)."""
+    dims = np.asarray(img.dimensions)
+    idx = np.rint((np.asarray(points) - np.asarray(img.origin))
+                  / np.asarray(img.spacing)).astype(np.int64)
+    idx = np.clip(idx, 0, dims - 1)
+    flat = idx[:, 0] + dims[0] * (idx[:, 1] + dims[1] * idx[:, 2])
+    return np.asarray(img.point_data["segment"])[flat].astype(np.int32)
+
+
+def _device_mesh(sdf, level):
+    """:func:`sdf_mesh` of a SkeletonSDF on its device buffer: the cells holding voxels
+    below ``level`` found on the device, marching cubes with VTK's case table over them
+    (:mod:`vesselvtk.cl.contour`: the triangles, vertices and normals of flying edges on the
+    volume), only the mesh read back; ``segment`` from the nearest voxel as on the host."""
+    from .cl.contour import marching_cubes, marked_cells, read_mesh, to_polydata
+
+    rt = sdf.runtime
+    dims = tuple(int(v) for v in sdf.out_dims)
+    cells = marked_cells(rt, sdf.sdf_buf, dims, level, below=True, wait_for=[sdf._done])
+    mc = marching_cubes(rt, sdf.sdf_buf, dims, cells, level, sdf.spacing)
+    pos, nrm, tri = read_mesh(rt, mc)
+    points = (pos.astype(np.float64) + np.asarray(sdf.out_origin)).astype(np.float32)
+    return to_polydata(points, nrm, tri, segment=_voxel_segment(sdf._image(), points))

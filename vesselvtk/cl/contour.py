@@ -1,7 +1,8 @@
 """Marching cubes on the device (``kernels/contour.cl``): the iso-surface of a scalar grid
-already in a device buffer, over only the cells of 4^3 voxels that can hold it, with VTK's
-case table (``kernels/mc_cases.h``), so the triangles are those of ``vtkFlyingEdges3D``
-(the same cases, vertices, winding; shared vertices, normals from the gradient).
+(any size) already in a device buffer, over only the cells of 4^3 voxels that can hold
+it, with VTK's case table (``kernels/mc_cases.h``), so the triangles are those of
+``vtkFlyingEdges3D`` (the same cases, vertices, winding; shared vertices, normals from the
+gradient).
 
 Two kernels and two scans: classify every voxel of the processed cells (edge mask, cube
 case, counts; a row of 4 voxels a work-item), exclusive scans of the vertex and triangle
@@ -32,14 +33,17 @@ import numpy as np
 
 from .runtime import nd_range, profile_ms
 
-__all__ = ["marching_cubes", "read_mesh", "processed_cells"]
+__all__ = ["marching_cubes", "read_mesh", "processed_cells", "marked_cells", "to_polydata"]
 
 CELL = 4
 
 
 def processed_cells(cells, dims) -> tuple[np.ndarray, np.ndarray]:
-    """The cells a cube touching ``cells`` (K, 3: cell indices of the voxels that may be at
-    or above the iso-value) can start in: ``cells`` and their neighbours at -1 in x, y, z.
+    """The cells a cube touching ``cells`` can start in: ``cells`` and their neighbours at
+    -1 in x, y, z. ``cells``: the marked cells of 4^3 voxels (the last ones along an axis
+    may be partial), as (K, 3) cell indices or a bool array (ncz, ncy, ncx); mark those
+    holding a value at or above the iso-value, or those holding a value below it (a cube
+    with triangles has a corner on each side: mark the rarer side).
 
     Returns ``procs`` (P, 4) int32 (cx, cy, cz, 0; z, y, x order) and ``cellmap``, the
     processed index of every grid cell or -1 (int32, x fastest).
@@ -51,10 +55,14 @@ def processed_cells(cells, dims) -> tuple[np.ndarray, np.ndarray]:
     >>> len(procs), int(cmap[1 + 2 * (1 + 2 * 1)]), int((cmap >= 0).sum())
     (8, 7, 8)
     """
-    nc = np.asarray(dims, np.int64) // CELL
-    c = np.asarray(cells, np.int64).reshape(-1, 3)
-    mark = np.zeros(tuple(nc[::-1]), bool)        # (z, y, x)
-    mark[c[:, 2], c[:, 1], c[:, 0]] = True
+    nc = -(-np.asarray(dims, np.int64) // CELL)
+    c = np.asarray(cells)
+    if c.dtype == bool:
+        mark = c.reshape(tuple(nc[::-1])).copy()
+    else:
+        c = c.astype(np.int64).reshape(-1, 3)
+        mark = np.zeros(tuple(nc[::-1]), bool)        # (z, y, x)
+        mark[c[:, 2], c[:, 1], c[:, 0]] = True
     for ax in range(3):                           # grown by one cell towards -x, -y, -z
         lo = [slice(None)] * 3
         hi = [slice(None)] * 3
@@ -70,12 +78,45 @@ def processed_cells(cells, dims) -> tuple[np.ndarray, np.ndarray]:
     return procs, cellmap
 
 
+def marked_cells(rt, field, dims, iso: float, below: bool = True,
+                 wait_for=None) -> np.ndarray:
+    """The cells of 4^3 voxels of the float32 grid in the device buffer ``field`` that hold
+    a value below ``iso`` (or at or above it: ``below=False``), found on the device
+    (``mc_mark``): the ``cells`` argument of :func:`marching_cubes` when the host does not
+    know them. One pass over the grid; returns a bool array (ncz, ncy, ncx).
+
+    Examples
+    --------
+    >>> import numpy as np, pyopencl as cl
+    >>> from vesselvtk.cl import get_runtime
+    >>> from vesselvtk.cl.contour import marked_cells
+    >>> rt = get_runtime()
+    >>> f = np.ones((6, 5, 9), np.float32); f[1, 2, 7] = -1.0     # (z, y, x): voxel (7, 2, 1)
+    >>> buf = cl.Buffer(rt.context, cl.mem_flags.COPY_HOST_PTR, hostbuf=f)
+    >>> np.argwhere(marked_cells(rt, buf, (9, 5, 6), 0.0)).tolist()  # (cz, cy, cx)
+    [[0, 0, 1]]
+    """
+    import pyopencl as cl
+
+    nx, ny, nz = (int(v) for v in dims)
+    nc = [-(-v // CELL) for v in (nx, ny, nz)]
+    ncells = nc[0] * nc[1] * nc[2]
+    out = np.empty(ncells, np.uint8)
+    buf = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY, max(ncells, 1))
+    ev = rt.kernel(rt.program("contour.cl"), "mc_mark")(
+        rt.queue, *nd_range((ncells,)), field, np.int32(nx), np.int32(ny), np.int32(nz),
+        *(np.int32(v) for v in nc), np.float32(iso), np.int32(bool(below)), buf,
+        wait_for=wait_for)
+    cl.enqueue_copy(rt.queue, out, buf, wait_for=[ev]).wait()
+    return out.reshape(nc[2], nc[1], nc[0]).astype(bool)
+
+
 def marching_cubes(rt, field, dims, cells, iso: float, spacing,
                    wait_for=None) -> dict[str, Any]:
     """Enqueue marching cubes of the float32 grid in the device buffer ``field`` (``dims``
-    = (nx, ny, nz), multiples of 4, x fastest) at ``iso``, over the cells that a cube
-    touching ``cells`` can start in (:func:`processed_cells`: give every cell of 4^3 voxels
-    that holds a value at or above ``iso``).
+    = (nx, ny, nz), x fastest) at ``iso``, over the cells that a cube touching ``cells``
+    can start in (:func:`processed_cells`: give the cells of 4^3 voxels holding a value at
+    or above ``iso``, or those holding one below it; :func:`marked_cells` finds either).
 
     Returns a dict: device buffers ``pos`` and ``nrm`` (float32, 3 a vertex; positions in
     grid-local coordinates, voxel (i, j, k) at (i, j, k) * spacing; unit normals pointing
@@ -91,8 +132,8 @@ def marching_cubes(rt, field, dims, cells, iso: float, spacing,
     import pyopencl.array as cla
 
     nx, ny, nz = (int(v) for v in dims)
-    if nx % CELL or ny % CELL or nz % CELL:
-        raise ValueError(f"marching_cubes needs dims that are multiples of 4, got {dims}")
+    if min(nx, ny, nz) < 2:
+        raise ValueError(f"marching_cubes needs at least 2 voxels along each axis, got {dims}")
     procs, cellmap = processed_cells(cells, dims)
     ctx, q = rt.context, rt.queue
     mf = cl.mem_flags
@@ -135,8 +176,8 @@ def marching_cubes(rt, field, dims, cells, iso: float, spacing,
     tri = cl.Buffer(ctx, mf.READ_WRITE, max(12 * nt, 12))
     ev_e = rt.kernel(prg, "mc_emit")(
         q, *nd_range((n,)), field, procs_buf, np.int32(n), *geo,
-        *(np.float32(h) for h in spacing), cmap_buf, np.int32(nx // CELL),
-        np.int32(ny // CELL), info, offs[0].data, offs[1].data, pos, nrm, tri)
+        *(np.float32(h) for h in spacing), cmap_buf, np.int32(-(-nx // CELL)),
+        np.int32(-(-ny // CELL)), info, offs[0].data, offs[1].data, pos, nrm, tri)
     out.update(pos=pos, nrm=nrm, tri=tri, events=[ev_e],
                kernel_ms=lambda: profile_ms(ev_c, *ev_s, ev_e))
     return out
@@ -164,3 +205,32 @@ def read_mesh(rt, mc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cl.enqueue_copy(q, tri, mc["tri"], wait_for=mc["events"])
     q.finish()
     return pos, nrm, tri
+
+
+def to_polydata(points, normals, triangles, **point_data):
+    """A ``pyvista.PolyData`` of triangles with point data ``Normals`` (the active normals)
+    and the given arrays, empty ones included (an empty surface keeps its arrays, as VTK's
+    contour filters give them).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from vesselvtk.cl.contour import to_polydata
+    >>> m = to_polydata(np.eye(3), np.eye(3), np.array([[0, 1, 2]]), segment=np.ones(3))
+    >>> m.n_cells, m.point_data.active_normals_name, sorted(m.point_data.keys())
+    (1, 'Normals', ['Normals', 'segment'])
+    """
+    import pyvista as pv
+
+    points = np.asarray(points, np.float32)
+    tri = np.asarray(triangles, np.int64).reshape(-1, 3)
+    if hasattr(pv.PolyData, "from_regular_faces"):
+        mesh = pv.PolyData.from_regular_faces(points, tri)
+    else:  # older pyvista
+        mesh = pv.PolyData(points, np.column_stack([np.full(len(tri), 3, np.int64),
+                                                    tri]).ravel())
+    pd = mesh.GetPointData()   # VTK's own calls: pyvista refuses empty arrays
+    for name, arr in {"Normals": normals, **point_data}.items():
+        pd.AddArray(pv.convert_array(np.ascontiguousarray(arr), name=name, deep=True))
+    pd.SetActiveNormals("Normals")
+    return mesh

@@ -9,9 +9,10 @@
  * grid edges from v to v + x, v + y, v + z (bit a of its edge mask: the edge crosses the
  * iso-value, one end >= iso, the other below) and the cube whose lowest corner it is.
  * cellmap[cell] is the processed index of a grid cell, or -1: the host processes every cell
- * that a cube touching a cell with scalars at or above iso can start in (the cells of values
- * >= iso and their neighbours at -1 in each axis), so every owner of a crossing edge is
- * processed.
+ * that a cube touching a marked cell can start in (the marked cells and their neighbours at
+ * -1 in each axis), where the marked cells are those holding values at or above iso, or
+ * those holding values below it (a crossing edge or a cube with triangles has a corner on
+ * each side), so every owner of a crossing edge is processed. mc_mark finds them.
  *
  *   mc_classify: info[g] = edge mask | case << 3, vcount[g] = crossing edges, tcount[g] =
  *                triangles of the cube (MC_NTRI[case]); a row of 4 voxels a work-item.
@@ -34,11 +35,16 @@
     const long at = x + (long)nx * (y + (long)ny * z);
 
 /* one work-item: the 4 voxels of a row of a processed cell (work-item w: cell w >> 4, row
- * y = 4 cy + (w & 3), z = 4 cz + (w >> 2 & 3)), as int4 lanes; their items are 4w .. 4w + 3 */
+ * y = 4 cy + (w & 3), z = 4 cz + (w >> 2 & 3)), as int4 lanes; their items are 4w .. 4w + 3.
+ * The grid's last cells may be partial (dims need not be multiples of 4): lanes past nx,
+ * rows past ny or nz get nothing; the loads are clamped to the row (hi: the last voxel's
+ * offset in it). */
 #define MC_ROW(AT, OK, OUT, NEXT) do {                                                  \
     const long r_ = (OK) ? (AT) : at0;                                                  \
-    OUT = (OK) ? (*(__global const float4*)(f + r_) >= iso) & 1 : (int4)(0);           \
-    const int n_ = ix ? f[r_ + 4] >= iso : OUT.s3;                                      \
+    const float4 v_ = (float4)(f[r_], f[r_ + (hi < 1 ? hi : 1)],                         \
+                               f[r_ + (hi < 2 ? hi : 2)], f[r_ + (hi < 3 ? hi : 3)]);   \
+    OUT = (OK) ? (v_ >= iso) & 1 : (int4)(0);                                           \
+    const int n_ = (OK) && hi >= 4 ? f[r_ + 4] >= iso : 0;                              \
     NEXT = (int4)(OUT.s123, n_);                                                        \
 } while (0)
 
@@ -51,26 +57,54 @@ __kernel void mc_classify(__global const float* f, __global const int4* procs,
     if (4 * w >= nitems) return;
     const int4 pc = procs[w >> 4];
     const int x = 4 * pc.x, y = 4 * pc.y + (w & 3), z = 4 * pc.z + ((w >> 2) & 3);
+    if (y >= ny || z >= nz) {
+        info[w] = (ushort4)(0); vcount[w] = (uint4)(0); tcount[w] = (uint4)(0);
+        return;
+    }
     const long sy = nx, sz = (long)nx * ny;
     const long at0 = x + (long)nx * (y + (long)ny * z);
-    const int ix = x + 4 < nx, iy = y + 1 < ny, iz = z + 1 < nz;
+    const int hi = nx - 1 - x;                 /* >= 0: lanes 0 .. min(3, hi) are voxels */
+    const int iy = y + 1 < ny, iz = z + 1 < nz;
     /* corner bits: b = this row, bx = the row shifted by +x (the last lane's +x neighbour
-     * is the next cell's first voxel; past the grid it repeats the lane: no x edge) */
+     * is the next cell's first voxel) */
     int4 b, bx, by, bxy, bz, bxz, byz, bxyz;
     MC_ROW(at0, 1, b, bx);
     MC_ROW(at0 + sy, iy, by, bxy);
     MC_ROW(at0 + sz, iz, bz, bxz);
     MC_ROW(at0 + sy + sz, iy && iz, byz, bxyz);
-    const int4 lastx = (int4)(0, 0, 0, !ix);          /* lanes without a +x neighbour */
-    const int4 ex = (b != bx) & 1, ey = iy ? (b != by) & 1 : (int4)(0);
-    const int4 ez = iz ? (b != bz) & 1 : (int4)(0);
+    const int4 lane = (int4)(0, 1, 2, 3);
+    const int4 vox = (lane <= hi) & 1;         /* the lane is a voxel of the grid */
+    const int4 hasx = (lane < hi) & 1;         /* ... with a +x neighbour */
+    const int4 ex = (b != bx) & hasx, ey = iy ? (b != by) & vox : (int4)(0);
+    const int4 ez = iz ? (b != bz) & vox : (int4)(0);
     const int4 mask = ex | (ey << 1) | (ez << 2);
     int4 cs = b | (bx << 1) | (by << 2) | (bxy << 3) | (bz << 4) | (bxz << 5) | (byz << 6)
             | (bxyz << 7);
-    cs = (iy && iz) ? (lastx != 0 ? (int4)(0) : cs) : (int4)(0);
+    cs = (iy && iz) ? (hasx != 0 ? cs : (int4)(0)) : (int4)(0);
     info[w] = convert_ushort4(mask | (cs << 3));
     vcount[w] = convert_uint4(ex + ey + ez);
     tcount[w] = (uint4)(MC_NTRI[cs.x], MC_NTRI[cs.y], MC_NTRI[cs.z], MC_NTRI[cs.w]);
+}
+
+/* per cell of 4^3 voxels: 1 where it holds a voxel below iso (BELOW) or at or above it
+ * (the cells to give marching_cubes: those of the rarer side) */
+__kernel void mc_mark(__global const float* f, const int nx, const int ny, const int nz,
+                      const int ncx, const int ncy, const int ncz, const float iso,
+                      const int below, __global uchar* mark)
+{
+    const int c = get_global_id(0);
+    if (c >= ncx * ncy * ncz) return;
+    const int cx = c % ncx, cy = (c / ncx) % ncy, cz = c / (ncx * ncy);
+    const int x0 = 4 * cx, y0 = 4 * cy, z0 = 4 * cz;
+    const int x1 = x0 + 4 < nx ? x0 + 4 : nx, y1 = y0 + 4 < ny ? y0 + 4 : ny;
+    const int z1 = z0 + 4 < nz ? z0 + 4 : nz;
+    int hit = 0;
+    for (int z = z0; z < z1; ++z)
+        for (int y = y0; y < y1; ++y) {
+            const long r = (long)nx * (y + (long)ny * z);
+            for (int x = x0; x < x1; ++x) hit |= below ? f[r + x] < iso : f[r + x] >= iso;
+        }
+    mark[c] = (uchar)hit;
 }
 
 /* grad f at voxel (X, Y, Z) (index AT), central differences, one-sided on the faces */
