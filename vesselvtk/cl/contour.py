@@ -146,23 +146,25 @@ def marching_cubes(rt, field, dims, cells, iso: float, spacing,
     if n >= 2 ** 31 // 3:  # the kernels index voxels and vertices with 32-bit integers
         raise ValueError(f"marching cubes takes fewer than {2 ** 31 // 3 // 64:,} cells of "
                          f"4^3 voxels at once, got {len(procs):,}: use a coarser grid")
-    rt.check_memory(f"marching cubes over {len(procs):,} cells", 18 * n, 4 * n)
+    rt.check_memory(f"marching cubes over {len(procs):,} cells", 6 * n, 2 * n)
     geo = (np.int32(nx), np.int32(ny), np.int32(nz), np.float32(iso))
     procs_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=procs)
     cmap_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=cellmap)
     info = cl.Buffer(ctx, mf.READ_WRITE, 2 * n)
-    counts = [cla.empty(q, n + 1, np.uint32) for _ in range(2)]
-    offs = [cla.empty(q, n + 1, np.uint32) for _ in range(2)]
+    nrow = n // 4                   # the counts and offsets are per row of 4 voxels
+    counts = [cla.empty(q, nrow + 1, np.uint32) for _ in range(2)]
+    offs = [cla.empty(q, nrow + 1, np.uint32) for _ in range(2)]
     ev_c = rt.kernel(prg, "mc_classify")(
-        q, *nd_range((n // 4,)), field, procs_buf, np.int32(n), *geo, info, counts[0].data,
+        q, *nd_range((nrow,)), field, procs_buf, np.int32(n), *geo, info, counts[0].data,
         counts[1].data, wait_for=wait_for)
     ev_s = []
     totals = np.zeros(2, np.uint32)
     for k in range(2):
-        cl.enqueue_fill_buffer(q, counts[k].data, np.uint32(0), 4 * n, 4, wait_for=[ev_c])
-        ev_s.append(rt.exclusive_scan(counts[k], offs[k], n + 1))
+        cl.enqueue_fill_buffer(q, counts[k].data, np.uint32(0), 4 * nrow, 4, wait_for=[ev_c])
+        ev_s.append(rt.exclusive_scan(counts[k], offs[k], nrow + 1))
     for k in range(2):
-        cl.enqueue_copy(q, totals[k:k + 1], offs[k].data, src_offset=4 * n, wait_for=[ev_s[k]])
+        cl.enqueue_copy(q, totals[k:k + 1], offs[k].data, src_offset=4 * nrow,
+                        wait_for=[ev_s[k]])
     q.finish()
     nv, nt = int(totals[0]), int(totals[1])
     out.update(n_points=nv, n_triangles=nt)
@@ -175,7 +177,7 @@ def marching_cubes(rt, field, dims, cells, iso: float, spacing,
     nrm = cl.Buffer(ctx, mf.READ_WRITE, max(12 * nv, 12))
     tri = cl.Buffer(ctx, mf.READ_WRITE, max(12 * nt, 12))
     ev_e = rt.kernel(prg, "mc_emit")(
-        q, *nd_range((n,)), field, procs_buf, np.int32(n), *geo,
+        q, *nd_range((nrow,)), field, procs_buf, np.int32(n), *geo,
         *(np.float32(h) for h in spacing), cmap_buf, np.int32(-(-nx // CELL)),
         np.int32(-(-ny // CELL)), info, offs[0].data, offs[1].data, pos, nrm, tri)
     out.update(pos=pos, nrm=nrm, tri=tri, events=[ev_e],

@@ -14,16 +14,19 @@
  * those holding values below it (a crossing edge or a cube with triangles has a corner on
  * each side), so every owner of a crossing edge is processed. mc_mark finds them.
  *
- *   mc_classify: info[g] = edge mask | case << 3, vcount[g] = crossing edges, tcount[g] =
- *                triangles of the cube (MC_NTRI[case]); a row of 4 voxels a work-item.
- *   (host: exclusive scans of vcount and tcount -> voff, toff; the totals)
- *   mc_emit:     the vertices of voxel g's crossing edges at voff[g] + rank (rank: set mask
- *                bits below the axis), position p = v + t e_a with t = (iso - f(v)) /
+ *   mc_classify: a row of 4 voxels (items 4 w .. 4 w + 3) a work-item: info[g] = edge
+ *                mask | case << 3 per voxel, vcount[w] = the row's crossing edges,
+ *                tcount[w] = the triangles of its cubes (MC_NTRI[case]).
+ *   (host: exclusive scans of vcount and tcount -> voff, toff per row; the totals)
+ *   mc_emit:     a row a work-item: the vertices of each voxel's crossing edges in order
+ *                from voff[w] (a voxel's: the row's offset, the lanes before it, its own
+ *                set mask bits below the axis), position p = v + t e_a with t = (iso - f(v)) /
  *                (f(v + e_a) - f(v)) in grid-local coordinates (voxel (i, j, k) at
  *                (i hx, j hy, k hz)), normal = -grad f there (central differences at both
  *                ends, one-sided at the grid's faces, linearly interpolated, unit): it points
  *                to lower values, out of the surface of a field larger inside; and the
- *                triangles of its cube at toff[g], each edge's vertex found from its owner.
+ *                triangles of its cubes from toff[w], each edge's vertex found from its
+ *                owner.
  */
 #include "mc_cases.h"
 #include "vv_builtins.h"
@@ -50,15 +53,15 @@
 
 __kernel void mc_classify(__global const float* f, __global const int4* procs,
                           const int nitems, const int nx, const int ny, const int nz,
-                          const float iso, __global ushort4* info, __global uint4* vcount,
-                          __global uint4* tcount)
+                          const float iso, __global ushort4* info, __global uint* vcount,
+                          __global uint* tcount)
 {
     const int w = get_global_id(0);
     if (4 * w >= nitems) return;
     const int4 pc = procs[w >> 4];
     const int x = 4 * pc.x, y = 4 * pc.y + (w & 3), z = 4 * pc.z + ((w >> 2) & 3);
     if (y >= ny || z >= nz) {
-        info[w] = (ushort4)(0); vcount[w] = (uint4)(0); tcount[w] = (uint4)(0);
+        info[w] = (ushort4)(0); vcount[w] = 0; tcount[w] = 0;
         return;
     }
     const long sy = nx, sz = (long)nx * ny;
@@ -82,8 +85,9 @@ __kernel void mc_classify(__global const float* f, __global const int4* procs,
             | (bxyz << 7);
     cs = (iy && iz) ? (hasx != 0 ? cs : (int4)(0)) : (int4)(0);
     info[w] = convert_ushort4(mask | (cs << 3));
-    vcount[w] = convert_uint4(ex + ey + ez);
-    tcount[w] = (uint4)(MC_NTRI[cs.x], MC_NTRI[cs.y], MC_NTRI[cs.z], MC_NTRI[cs.w]);
+    const int4 nv = ex + ey + ez;
+    vcount[w] = (uint)(nv.x + nv.y + nv.z + nv.w);
+    tcount[w] = (uint)(MC_NTRI[cs.x] + MC_NTRI[cs.y] + MC_NTRI[cs.z] + MC_NTRI[cs.w]);
 }
 
 /* per cell of 4^3 voxels: 1 where it holds a voxel below iso (BELOW) or at or above it
@@ -117,6 +121,9 @@ __kernel void mc_mark(__global const float* f, const int nx, const int ny, const
     GZ = (f[(AT) + hi_z] - f[(AT) - lo_z]) / ((float)((hi_z + lo_z) / sz) * hz);       \
 } while (0)
 
+/* the number of crossing edges of an edge mask (3 bits) */
+#define MC_NV(M) (((M) & 1) + (((M) >> 1) & 1) + ((M) >> 2))
+
 __kernel void mc_emit(__global const float* f, __global const int4* procs, const int nitems,
                       const int nx, const int ny, const int nz, const float iso,
                       const float hx, const float hy, const float hz,
@@ -125,47 +132,55 @@ __kernel void mc_emit(__global const float* f, __global const int4* procs, const
                       __global const uint* toff, __global float* pos, __global float* nrm,
                       __global int* tri)
 {
-    const int g = get_global_id(0);
-    if (g >= nitems) return;
-    const int inf = info[g];
-    const int mask = inf & 7, cs = inf >> 3;
-    if (!mask && !MC_NTRI[cs]) return;
-    MC_VOXEL(g)
+    const int w = get_global_id(0);            /* a row: items 4 w .. 4 w + 3 */
+    if (4 * w >= nitems) return;
+    if (voff[w + 1] == voff[w] && toff[w + 1] == toff[w]) return;
     const long sy = nx, sz = (long)nx * ny;
-    if (mask) {
-        const float f0 = f[at];
-        float g0x, g0y, g0z;
-        MC_GRAD(x, y, z, at, g0x, g0y, g0z);
-        uint o = voff[g];
-        for (int a = 0; a < 3; ++a) {
-            if (!((mask >> a) & 1)) continue;
-            const int x1 = x + (a == 0), y1 = y + (a == 1), z1 = z + (a == 2);
-            const long at1 = at + (a == 0 ? 1 : (a == 1 ? sy : sz));
-            const float f1 = f[at1];
-            const float t = (iso - f0) / (f1 - f0);
-            float g1x, g1y, g1z;
-            MC_GRAD(x1, y1, z1, at1, g1x, g1y, g1z);
-            const float gx = g0x + t * (g1x - g0x), gy = g0y + t * (g1y - g0y);
-            const float gz = g0z + t * (g1z - g0z);
-            const float gn = VV_SQRT1(gx * gx + gy * gy + gz * gz);
-            const float s = gn > 0.0f ? -1.0f / gn : 0.0f;
-            pos[3 * o] = (x + (a == 0) * t) * hx;
-            pos[3 * o + 1] = (y + (a == 1) * t) * hy;
-            pos[3 * o + 2] = (z + (a == 2) * t) * hz;
-            nrm[3 * o] = gx * s;
-            nrm[3 * o + 1] = gy * s;
-            nrm[3 * o + 2] = gz * s;
-            ++o;
+    uint o = voff[w], t0 = toff[w];
+    for (int l = 0; l < 4; ++l) {
+        const int g = 4 * w + l;
+        const int inf = info[g];
+        const int mask = inf & 7, cs = inf >> 3;
+        const int nt = MC_NTRI[cs];
+        if (!mask && !nt) continue;
+        MC_VOXEL(g)
+        if (mask) {
+            const float f0 = f[at];
+            float g0x, g0y, g0z;
+            MC_GRAD(x, y, z, at, g0x, g0y, g0z);
+            for (int a = 0; a < 3; ++a) {
+                if (!((mask >> a) & 1)) continue;
+                const int x1 = x + (a == 0), y1 = y + (a == 1), z1 = z + (a == 2);
+                const long at1 = at + (a == 0 ? 1 : (a == 1 ? sy : sz));
+                const float f1 = f[at1];
+                const float t = (iso - f0) / (f1 - f0);
+                float g1x, g1y, g1z;
+                MC_GRAD(x1, y1, z1, at1, g1x, g1y, g1z);
+                const float gx = g0x + t * (g1x - g0x), gy = g0y + t * (g1y - g0y);
+                const float gz = g0z + t * (g1z - g0z);
+                const float gn = VV_SQRT1(gx * gx + gy * gy + gz * gz);
+                const float s = gn > 0.0f ? -1.0f / gn : 0.0f;
+                pos[3 * o] = (x + (a == 0) * t) * hx;
+                pos[3 * o + 1] = (y + (a == 1) * t) * hy;
+                pos[3 * o + 2] = (z + (a == 2) * t) * hz;
+                nrm[3 * o] = gx * s;
+                nrm[3 * o + 1] = gy * s;
+                nrm[3 * o + 2] = gz * s;
+                ++o;
+            }
         }
-    }
-    const int nt = MC_NTRI[cs];
-    const uint t0 = toff[g];
-    for (int k = 0; k < 3 * nt; ++k) {
-        const uchar4 e = MC_EDGE[MC_TRI[cs][k]];
-        const int ox = x + e.x, oy = y + e.y, oz = z + e.z;
-        const int pi = cellmap[(ox >> 2) + ncx * ((oy >> 2) + ncy * (oz >> 2))];
-        const int og = (pi << 6) | (ox & 3) | ((oy & 3) << 2) | ((oz & 3) << 4);
-        const int below = info[og] & ((1 << e.w) - 1);   /* the owner's edges before e.w */
-        tri[3 * t0 + k] = (int)(voff[og] + (below & 1) + (below >> 1));
+        for (int k = 0; k < 3 * nt; ++k) {
+            const uchar4 e = MC_EDGE[MC_TRI[cs][k]];
+            const int ox = x + e.x, oy = y + e.y, oz = z + e.z;
+            const int pi = cellmap[(ox >> 2) + ncx * ((oy >> 2) + ncy * (oz >> 2))];
+            const int og = (pi << 6) | (ox & 3) | ((oy & 3) << 2) | ((oz & 3) << 4);
+            /* the owner's vertex: its row's offset, the vertices of the lanes before it in
+             * the row, its own edges before axis e.w */
+            uint v = voff[og >> 2];
+            for (int q = og & ~3; q < og; ++q) v += MC_NV(info[q] & 7);
+            const int before = info[og] & ((1 << e.w) - 1);
+            tri[3 * t0 + k] = (int)(v + (before & 1) + (before >> 1));
+        }
+        t0 += nt;
     }
 }
