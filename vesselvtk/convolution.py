@@ -595,7 +595,7 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
     tim["contour_ms"] = (t2 - t1) * 1e3
     tim["contour_kernel_ms"] = mc["kernel_ms"]()
     points = pos.astype(np.float64) + st["origin"]
-    arrays = {}
+    arrays: dict[str, np.ndarray] = {}
     if label:
         seg = np.empty(mc["n_points"], np.int32)
         rad = np.empty(mc["n_points"], np.float32)

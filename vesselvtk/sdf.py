@@ -972,14 +972,25 @@ def _voxel_segment(img, points):
 
 def _device_mesh(sdf, level):
     """:func:`sdf_mesh` of a SkeletonSDF on its device buffer: the cells holding voxels
-    below ``level`` found on the device, marching cubes with VTK's case table over them
+    below ``level`` (the build's core cells near the surface, else found on the device),
+    marching cubes with VTK's case table over them
     (:mod:`vesselvtk.cl.contour`: the triangles, vertices and normals of flying edges on the
     volume), only the mesh read back; ``segment`` from the nearest voxel as on the host."""
     from .cl.contour import marching_cubes, marked_cells, read_mesh, to_polydata
 
     rt = sdf.runtime
     dims = tuple(int(v) for v in sdf.out_dims)
-    cells = marked_cells(rt, sdf.sdf_buf, dims, level, below=True, wait_for=[sdf._done])
+    if sdf.extent is None and level <= 0.25 * sdf.voxel_diagonal:
+        # the build's core cells (a segment within 2 |h| of the centre) hold every voxel
+        # below the level: d_e(v) < level gives d_e(centre) < level + 1.5 |h|
+        import pyopencl as cl
+
+        ncx, ncy, ncz = sdf.cell_dims
+        core = np.empty(ncx * ncy * ncz, np.uint8)
+        cl.enqueue_copy(rt.queue, core, sdf._cells.core, wait_for=[sdf._done]).wait()
+        cells = core.reshape(ncz, ncy, ncx).astype(bool)
+    else:
+        cells = marked_cells(rt, sdf.sdf_buf, dims, level, below=True, wait_for=[sdf._done])
     mc = marching_cubes(rt, sdf.sdf_buf, dims, cells, level, sdf.spacing)
     pos, nrm, tri = read_mesh(rt, mc)
     points = (pos.astype(np.float64) + np.asarray(sdf.out_origin)).astype(np.float32)

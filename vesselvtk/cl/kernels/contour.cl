@@ -103,12 +103,21 @@ __kernel void mc_mark(__global const float* f, const int nx, const int ny, const
     const int x1 = x0 + 4 < nx ? x0 + 4 : nx, y1 = y0 + 4 < ny ? y0 + 4 : ny;
     const int z1 = z0 + 4 < nz ? z0 + 4 : nz;
     int hit = 0;
-    for (int z = z0; z < z1; ++z)
-        for (int y = y0; y < y1; ++y) {
-            const long r = (long)nx * (y + (long)ny * z);
-            for (int x = x0; x < x1; ++x) hit |= below ? f[r + x] < iso : f[r + x] >= iso;
+    if (x1 - x0 == 4 && y1 - y0 == 4 && z1 - z0 == 4) {   /* a whole cell: fixed trip counts */
+        for (int k = 0; k < 16; ++k) {
+            const long r = x0 + (long)nx * (y0 + (k & 3) + (long)ny * (z0 + (k >> 2)));
+            const float4 v = (float4)(f[r], f[r + 1], f[r + 2], f[r + 3]);
+            const int4 m = below ? v < iso : v >= iso;
+            hit |= m.x | m.y | m.z | m.w;
         }
-    mark[c] = (uchar)hit;
+    } else {
+        for (int z = z0; z < z1; ++z)
+            for (int y = y0; y < y1; ++y) {
+                const long r = (long)nx * (y + (long)ny * z);
+                for (int x = x0; x < x1; ++x) hit |= below ? f[r + x] < iso : f[r + x] >= iso;
+            }
+    }
+    mark[c] = (uchar)(hit != 0);
 }
 
 /* grad f at voxel (X, Y, Z) (index AT), central differences, one-sided on the faces */
