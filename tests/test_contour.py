@@ -222,3 +222,18 @@ def test_sdf_mesh_is_flying_edges_of_the_volume(level):
     ours = sorted(canon(idx[t]) for t in mesh.regular_faces)
     theirs = sorted(canon(t) for t in ref.regular_faces)
     assert ours == theirs
+
+
+def test_sdf_mesh_of_an_extent():
+    """A piece of a grid (SkeletonSDF(extent=...), the ParaView ranks' pieces): its device
+    mesh is VTK's flying edges of its own volume."""
+    import vesselvtk as vv
+    from vesselvtk.sdf import SkeletonSDF, sdf_mesh
+
+    tree = vv.samples.liver_tree(n_edges=300, seed=1)
+    for e in [(0, 44, 0, 60, 0, 52), (17, 71, 3, 33, 9, 41)]:
+        part = SkeletonSDF(tree, dims=(90, 61, 53), extent=e)
+        mesh, ref = part.to_mesh(), sdf_mesh(part.volume)
+        assert mesh.n_points == ref.n_points > 500 and mesh.n_cells == ref.n_cells
+        assert np.allclose(np.sort(np.asarray(mesh.points), axis=0),
+                           np.sort(np.asarray(ref.points), axis=0), atol=1e-4)
