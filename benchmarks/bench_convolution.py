@@ -10,7 +10,8 @@ ratio of about 25. This script measures, in one run and on the same OpenCL devic
   (``contour_ms``), the surface without labels (``conv_ms``), and with the ``segment`` /
   ``Radius`` labels (``labelled_ms``; ``label_ms`` = the difference);
 * SDF: ``SkeletonSDF`` build with readback of the volume (``sdf_ms``; device time of its
-  kernels ``sdf_kernel_ms``) and its zero level set by flying edges (``sdf_mesh_ms``).
+  kernels ``sdf_kernel_ms``) and its zero level set (``sdf_mesh_ms``; by the device
+  contour, :mod:`vesselvtk.cl.contour`).
 
 Times are the median of ``--repeat`` runs after one warm-up; the VM's speed drifts, so the
 ratios of the same run are what to quote. Usage::
