@@ -980,7 +980,8 @@ def _device_mesh(sdf, level):
 
     rt = sdf.runtime
     dims = tuple(int(v) for v in sdf.out_dims)
-    if sdf.extent is None and level <= 0.25 * sdf.voxel_diagonal:
+    same_cells = tuple(sdf.cell_dims) == tuple(-(-d // 4) for d in dims)
+    if sdf.extent is None and same_cells and level <= 0.25 * sdf.voxel_diagonal:
         # the build's core cells (a segment within 2 |h| of the centre) hold every voxel
         # below the level: d_e(v) < level gives d_e(centre) < level + 1.5 |h|
         import pyopencl as cl
