@@ -75,7 +75,7 @@ import time
 import numpy as np
 
 from .cl import nd_range
-from .geometry import dot3, segment_clusters, tree_segments
+from .geometry import column_bounds, dot3, segment_clusters, tree_segments
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -247,8 +247,7 @@ def _grid(a, b, r, resolution, spacing, padding):
     voxels along the longest axis, cubic voxels; then each axis is rounded up to a multiple
     of 4 voxels (so a few more voxels than ``resolution`` on some axes).
     """
-    pts = np.concatenate([a, b])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo, hi = column_bounds(np.concatenate([a, b]))
     pad = 2.0 * float(r.max()) if padding is None else float(padding)
     lo, hi = lo - pad, hi + pad
     ext = hi - lo

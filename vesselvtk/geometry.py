@@ -215,8 +215,8 @@ def segment_clusters(a, b, ra, rb, ids, origin, eps: float, n_nodes: int) -> dic
     rho = ((0.5 * np.linalg.norm(b - a, axis=1) + np.maximum(ra, rb)) * (1 + 1e-5) + 1e-4
            + eps)
     # clusters of 16 segments consecutive along a Morton order of their midpoints
-    qm = np.clip((mid - mid.min(0)) / max(float(np.ptp(mid, axis=0).max()), 1e-9)
-                 * 1023, 0, 1023).astype(np.int64)
+    lo, hi = column_bounds(mid)
+    qm = np.clip((mid - lo) / max(float((hi - lo).max()), 1e-9) * 1023, 0, 1023).astype(np.int64)
     code = np.zeros(n, np.int64)
     for k in range(3):  # bit b of axis k to bit 3 b + k (the magic-number bit spread)
         v = np.ascontiguousarray(qm[:, k])
@@ -231,8 +231,9 @@ def segment_clusters(a, b, ra, rb, ids, origin, eps: float, n_nodes: int) -> dic
     sph[:, :3], sph[:, 3] = mid[perm], rho[perm]
     starts = np.arange(0, n, 16)
     pm, pr = mid[perm], rho[perm]
-    centre = 0.5 * (np.minimum.reduceat(pm, starts, axis=0)
-                    + np.maximum.reduceat(pm, starts, axis=0))
+    pmt = np.ascontiguousarray(pm.T)   # (reductions along rows of three are slow)
+    centre = 0.5 * (np.minimum.reduceat(pmt, starts, axis=1)
+                    + np.maximum.reduceat(pmt, starts, axis=1)).T
     owner = np.arange(n) // 16
     reach = np.linalg.norm(pm - centre[owner], axis=1) + pr
     clus = np.zeros((len(starts), 4), np.float32)
