@@ -100,6 +100,16 @@ def _blobs(dims, seed, centre_margin=2):
     return f.astype(np.float32)
 
 
+def _marked_reference(f, dims, iso, below):
+    """numpy: the cells of 4^3 voxels (ncz, ncy, ncx; the last ones partial) holding a value
+    below ``iso`` (``below``) or at or above it."""
+    nc = -(-np.asarray(dims) // 4)
+    pad = np.full(tuple(4 * nc[::-1]), np.inf if below else -np.inf, np.float32)
+    pad[:dims[2], :dims[1], :dims[0]] = f
+    blocks = pad.reshape(nc[2], 4, nc[1], 4, nc[0], 4)
+    return (blocks.min(axis=(1, 3, 5)) < iso) if below else (blocks.max(axis=(1, 3, 5)) >= iso)
+
+
 def _device_contour(f, dims, spacing, iso, cells=None, below=False):
     import pyopencl as cl
 
@@ -109,13 +119,8 @@ def _device_contour(f, dims, spacing, iso, cells=None, below=False):
     rt = get_runtime()
     buf = cl.Buffer(rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                     hostbuf=np.ascontiguousarray(f))
-    if cells is None:  # the cells holding values on one side of iso (numpy)
-        nc = -(-np.asarray(dims) // 4)
-        pad = np.full(tuple(4 * nc[::-1]), np.inf if below else -np.inf, np.float32)
-        pad[:dims[2], :dims[1], :dims[0]] = f
-        blocks = pad.reshape(nc[2], 4, nc[1], 4, nc[0], 4)
-        cells = (blocks.min(axis=(1, 3, 5)) < iso) if below else \
-            (blocks.max(axis=(1, 3, 5)) >= iso)
+    if cells is None:
+        cells = _marked_reference(f, dims, iso, below)
     return read_mesh(rt, marching_cubes(rt, buf, dims, cells, iso, spacing))
 
 
@@ -186,10 +191,7 @@ def test_marked_cells_of_either_side():
                     hostbuf=f)
     nc = -(-np.asarray(dims) // 4)
     for below in (True, False):
-        pad = np.full(tuple(4 * nc[::-1]), np.inf if below else -np.inf, np.float32)
-        pad[:dims[2], :dims[1], :dims[0]] = f
-        blocks = pad.reshape(nc[2], 4, nc[1], 4, nc[0], 4)
-        ref = (blocks.min(axis=(1, 3, 5)) < 0.5) if below else (blocks.max(axis=(1, 3, 5)) >= 0.5)
+        ref = _marked_reference(f, dims, 0.5, below)
         got = marked_cells(rt, buf, dims, 0.5, below=below)
         assert got.shape == tuple(nc[::-1]) and 0 < got.sum() < got.size
         assert np.array_equal(got, ref)

@@ -271,7 +271,7 @@ def test_device_binning_matches_the_host_reference(n_edges, resolution):
                          hostbuf=np.ascontiguousarray(x))
 
     rec_buf = up(rec)
-    c2, n2, lists_buf, ev = C._bin_on_device(rt, prg, rec_buf, a, b, thr, origin, h, dims)
+    c2, n2, lists_buf, _, ev = C._bin_on_device(rt, prg, rec_buf, a, b, thr, origin, h, dims)
     l2 = np.empty(int(n2.sum()), np.int32)
     cl.enqueue_copy(rt.queue, l2, lists_buf, wait_for=[ev[-1]])
     assert np.array_equal(c2[:, :3], cells[:, :3])

@@ -69,13 +69,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import functools
 import math
 import time
 
 import numpy as np
 
 from .cl import nd_range
-from .geometry import column_bounds, dot3, segment_clusters, tree_segments
+from .geometry import column_bounds, dot3, float32_margin, segment_clusters, tree_segments
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -239,6 +240,17 @@ def convolution_field(tree, points, *, iso=0.5, cutoff=1e-3, radius="branch",
 # grid, binning and the device evaluation
 
 
+def _upload(ctx, x):
+    """A read-only device copy of the array ``x`` (an empty array as 4 zeros: OpenCL has
+    no empty buffers)."""
+    import pyopencl as cl
+
+    x = np.ascontiguousarray(x)
+    if x.size == 0:
+        x = np.zeros(4, x.dtype)
+    return cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=x)
+
+
 def _grid(a, b, r, resolution, spacing, padding):
     """Origin, spacing, dims (multiples of CELL) around the kernel segments.
 
@@ -336,7 +348,8 @@ def _bin_on_device(rt, prg, rec_buf, a, b, thr, origin, h, dims):
     entries, in the same order). Only the offsets come back, for the active cells.
 
     Returns ``cells`` (K, 4) int32 (cx, cy, cz, list start), ``counts`` (K,) int32, the
-    device buffer of the lists and the events (the last: the lists are sorted).
+    device buffers of the lists and of every cell's offsets (uint32, ncells + 1) and the
+    events (the last: the lists are sorted).
     """
     from .cl.cellgrid import bin_into_cells, cell_ranges
 
@@ -362,7 +375,7 @@ def _bin_on_device(rt, prg, rec_buf, a, b, thr, origin, h, dims):
     cells[:, 3] = offsets[active]
     ev = lists.events
     events = [*ev["upload"], *ev["bin_count"], *ev["scan"], *ev["bin_fill"], ev_sort]
-    return cells, counts[active].astype(np.int32), lists.lists, events
+    return cells, counts[active].astype(np.int32), lists.lists, lists.offsets, events
 
 
 def _records(a, b, r, edge, origin, rc, thr=None):
@@ -407,8 +420,7 @@ def convolution_field_cl(tree, points, *, iso=0.5, cutoff=1e-3, radius="branch",
     rt = get_runtime(device)
     mf = cl.mem_flags
     ctx = rt.context
-    bufs = [cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(x))
-            for x in (rec, q[:, 0].copy(), q[:, 1].copy(), q[:, 2].copy())]
+    bufs = [_upload(ctx, x) for x in (rec, q[:, 0], q[:, 1], q[:, 2])]
     out = cl.Buffer(ctx, mf.WRITE_ONLY, m * 4)
     k = rt.kernel(rt.program("convolution.cl"), "conv_points")
     k(rt.queue, *nd_range((m // 16,)), bufs[0], np.int32(len(rec)), bufs[1], bufs[2], bufs[3],
@@ -441,18 +453,13 @@ def _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, devic
     mf = cl.mem_flags
     prg = rt.program("convolution.cl")
 
-    def upload(x):
-        x = np.ascontiguousarray(x)
-        if x.size == 0:
-            x = np.zeros(4, x.dtype)
-        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=x)
-
+    upload = functools.partial(_upload, ctx)
     # the binning threshold, grown past float32 rounding (see bin_count in convolution.cl)
     thr = (rc + 1.5 * float(np.linalg.norm(h))) * (1 + 1e-5) + 1e-4 * float(h[0])
     rec = _records(a, b, r, edge, origin, rc, thr)
     rec_buf = upload(rec)
-    cells, counts, lists_buf, bin_events = _bin_on_device(rt, prg, rec_buf, a, b, thr, origin,
-                                                          h, dims)
+    cells, counts, lists_buf, offsets_buf, bin_events = _bin_on_device(
+        rt, prg, rec_buf, a, b, thr, origin, h, dims)
     t1 = time.perf_counter()
     tim["segments"] = len(rec)
     tim["active_cells"] = len(cells)
@@ -465,7 +472,8 @@ def _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, devic
     field_buf = cl.Buffer(ctx, mf.READ_WRITE, nb)
     ev_fill = rt.zero(field_buf, nb)
     ev_k = None
-    bufs = {"cells": upload(cells), "counts": upload(counts), "lists": lists_buf}
+    bufs = {"cells": upload(cells), "counts": upload(counts), "lists": lists_buf,
+            "offsets": offsets_buf}
     if len(cells):
         ev_k = rt.kernel(prg, "conv_field")(
             q, *nd_range((4 * len(cells),)), rec_buf, bufs["cells"], bufs["counts"],
@@ -620,27 +628,17 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
 def _label_inputs(tree, st):
     """The device inputs of ``conv_label`` for the grid of ``st`` (:func:`_device_field`):
     the tree's exact records in clusters (:func:`vesselvtk.geometry.segment_clusters`) and
-    the map from grid cells to the active cells whose lists give the first bound."""
-    import pyopencl as cl
-
-    rt, h, dims, cells = st["rt"], st["h"], st["dims"], st["cells"]
+    the binning's cell lists, which give the first bound."""
+    rt, h, dims = st["rt"], st["h"], st["dims"]
     a, b, ra, rb, ids = tree_segments(tree)
-    diag = float(np.linalg.norm(h))
-    eps = 1e-4 * diag + 4e-6 * float(np.max(np.asarray(dims) * h))  # float32 rounding
-    clu = segment_clusters(a, b, ra, rb, ids, st["origin"], eps, tree.n_nodes)
-    nc = np.asarray(dims) // CELL
-    cellmap = np.full(int(np.prod(nc)), -1, np.int32)
-    cellmap[cells[:, 0] + nc[0] * (cells[:, 1] + nc[1] * cells[:, 2])] = np.arange(len(cells))
-
-    def upload(x):
-        return cl.Buffer(rt.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                         hostbuf=np.ascontiguousarray(x))
-
+    clu = segment_clusters(a, b, ra, rb, ids, st["origin"], float32_margin(h, dims),
+                           tree.n_nodes)
+    up = functools.partial(_upload, rt.context)
     bufs = st["bufs"]
-    return (upload(clu["records"]), upload(clu["spheres"]), upload(clu["clusters"]),
-            np.int32(len(clu["clusters"])), np.int32(len(ids)), upload(clu["index"]),
-            upload(cellmap), bufs["cells"], bufs["counts"], bufs["lists"],
-            upload(st["edge"].astype(np.int32)), *(np.int32(v) for v in nc),
+    return (up(clu["records"]), up(clu["spheres"]), up(clu["clusters"]),
+            np.int32(len(clu["clusters"])), np.int32(len(ids)), up(clu["index"]),
+            bufs["offsets"], bufs["lists"], up(st["edge"].astype(np.int32)),
+            *(np.int32(v) for v in np.asarray(dims) // CELL),
             *(np.float32(1.0 / (CELL * v)) for v in h))
 
 

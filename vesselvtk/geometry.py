@@ -29,7 +29,8 @@ from .errors import TreeError
 
 __all__ = ["exact_sdf", "ray_sphere_cone", "sphere_cone_distance", "tree_segments",
            "union_distance", "label_points", "as_points", "column_bounds", "segment_boxes",
-           "dot3", "cross3", "segment_records", "segment_clusters"]
+           "dot3", "cross3", "segment_records", "segment_clusters",
+           "float32_margin"]
 
 #: Default number of (point, edge) pairs evaluated at once by :func:`exact_sdf`
 #: (about 20 float64 temporaries each: ~100 MB).
@@ -182,6 +183,20 @@ def segment_records(a, b, ra, rb, ids, origin):
         rec[:, 12] = np.where(regular, rd * rd, 1.0)
     rec[:, 15] = np.asarray(ids, np.int32).view(np.float32)
     return rec
+
+
+def float32_margin(spacing, dims) -> float:
+    """The float32 rounding margin of the kernels' distances on a grid (local coordinates):
+    1e-4 of a voxel diagonal plus 4e-6 of the grid's extent.
+
+    Examples
+    --------
+    >>> from vesselvtk.geometry import float32_margin
+    >>> round(float32_margin([1.0, 1.0, 1.0], (100, 50, 50)), 6)
+    0.000573
+    """
+    h = np.asarray(spacing, np.float64)
+    return 1e-4 * float(np.linalg.norm(h)) + 4e-6 * float(np.max(np.asarray(dims) * h))
 
 
 def segment_clusters(a, b, ra, rb, ids, origin, eps: float, n_nodes: int) -> dict:

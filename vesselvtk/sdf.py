@@ -67,8 +67,8 @@ import numpy as np
 from .cl import DeviceMemoryError, get_runtime, gib, nd_range
 from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
                           kernel_scalars, maxn_option, row_sizes)
-from .geometry import (as_points, column_bounds, exact_sdf, segment_boxes, segment_clusters,
-                       segment_records, tree_segments)
+from .geometry import (as_points, column_bounds, exact_sdf, float32_margin, segment_boxes,
+                       segment_clusters, segment_records, tree_segments)
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -710,7 +710,7 @@ class SkeletonSDF(DeviceBuild):
         n = len(ids)
         diag = self.voxel_diagonal
         extent = float(np.max(np.asarray(self.dims) * self.spacing))
-        eps = 1e-4 * diag + 4e-6 * extent             # float32 rounding of the distances
+        eps = float32_margin(self.spacing, self.dims)  # float32 rounding of the distances
         cl_ = segment_clusters(a, b, ra, rb, ids, self.origin, eps, len(self.tree.points))
         rec, sph, clus, index = (cl_[k] for k in ("records", "spheres", "clusters", "index"))
 

@@ -189,10 +189,10 @@ __kernel void conv_points(__global const float16* segs, const int nseg,
  * sphere-cone union (SDF semantics, sphere_cone.h; not the largest contributing kernel).
  * 16 vertices a work-item (grid-local positions pos, 3 floats a vertex). Each vertex first
  * takes as its upper bound B the nearest of the edges whose kernel pieces are listed in its
- * cell (cellmap: the active index of a grid cell or -1; cells, counts, lists as conv_field;
- * piece_edge: a piece's edge id), then the cluster pruning over all edges (clusters.h: segs,
- * spheres, clusters are the tree's exact records in Morton order, index maps an edge id to
- * its record) visits every edge that can come within B: the result is the nearest edge up
+ * cell (offsets: the binning's list offsets of every grid cell, lists[offsets[c] ..
+ * offsets[c + 1]]; piece_edge: a piece's edge id), then the cluster pruning over all edges
+ * (clusters.h: segs, spheres, clusters are the tree's exact records in Morton order, index
+ * maps an edge id to its record) visits every edge that can come within B: the result is the nearest edge up
  * to float32 rounding, the lowest id among equal distances; radius: that edge's radius at
  * the vertex's projection on its axis (linear between the end radii, clamped to the edge). */
 #include "clusters.h"
@@ -200,8 +200,7 @@ __kernel void conv_points(__global const float16* segs, const int nseg,
 __kernel void conv_label(__global const float* pos, const int nv,
                          __global const float16* segs, __global const float4* spheres,
                          __global const float4* clusters, const int nclusters, const int nseg,
-                         __global const int* index, __global const int* cellmap,
-                         __global const int4* cells, __global const int* counts,
+                         __global const int* index, __global const uint* offsets,
                          __global const int* lists, __global const int* piece_edge,
                          const int ncx, const int ncy, const int ncz, const float ix,
                          const float iy, const float iz, __global int* label,
@@ -218,18 +217,15 @@ __kernel void conv_label(__global const float* pos, const int nv,
         px[l] = x; py[l] = y; pz[l] = z;
         const int cx = clamp((int)(x * ix), 0, ncx - 1), cy = clamp((int)(y * iy), 0, ncy - 1);
         const int cz = clamp((int)(z * iz), 0, ncz - 1);
-        const int ai = cellmap[cx + ncx * (cy + ncy * cz)];
+        const int c = cx + ncx * (cy + ncy * cz);
         float best = VV_BIG;
         int bid = 0x7fffffff, brec = 0;
-        if (ai >= 0) {
-            const int k0 = cells[ai].w, k1 = k0 + counts[ai];
-            for (int k = k0; k < k1; ++k) {
-                const int e = piece_edge[lists[k]], r = index[e];
-                const float16 S = segs[r];
-                float d;
-                SC_DIST(float, int, VV_SQRT1, S, x, y, z, d);
-                if (d < best || (d == best && e < bid)) { best = d; bid = e; brec = r; }
-            }
+        for (uint k = offsets[c]; k < offsets[c + 1]; ++k) {
+            const int e = piece_edge[lists[k]], r = index[e];
+            const float16 S = segs[r];
+            float d;
+            SC_DIST(float, int, VV_SQRT1, S, x, y, z, d);
+            if (d < best || (d == best && e < bid)) { best = d; bid = e; brec = r; }
         }
         b[l] = best; bs[l] = bid; bj[l] = brec;
     }
