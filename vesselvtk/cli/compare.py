@@ -104,7 +104,7 @@ def compare_command(path, resolution=128, write_prefix=None, *, spacing=None, de
 
     Reads the tree, builds the convolution surface (:func:`vesselvtk.convolution_surface`)
     and the SDF's zero level set (:class:`vesselvtk.SkeletonSDF`,
-    :func:`vesselvtk.convolution.sdf_mesh`) on grids of the same resolution, compares both
+    :func:`vesselvtk.sdf.sdf_mesh`) on grids of the same resolution, compares both
     with :func:`compare_surface` and returns the table of :func:`format_comparison`.
 
     Parameters

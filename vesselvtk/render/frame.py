@@ -229,7 +229,7 @@ class FramePipeline:
     iterations : int, default: 4
     pattern_where : callable or (N,) bool array_like, optional
         Where the pattern is drawn: ``f(segment_ids) -> bool array`` or a per-edge mask (e.g.
-        edges closer than 15 mm to a tumour, :func:`vesselvtk.render.cli_pattern.edge_selection`);
+        edges closer than 15 mm to a tumour, :func:`vesselvtk.render.selection.edge_selection`);
         default everywhere on the vessels.
     colors : (N, 3) array_like, optional
         RGB per edge id in [0, 1] (:func:`vesselvtk.render.shading.edge_colors`); default a
