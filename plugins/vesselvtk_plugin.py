@@ -406,14 +406,24 @@ class VesselSDF(_Algorithm):
 @_grid_properties(device=True)
 class VesselSurface(_Algorithm):
     """The zero level set of the exact distance (SkeletonSDF.to_mesh): a closed triangle
-    surface with point array ``segment``."""
+    surface with point array ``segment``. Keep Thin Vessels draws the vessels thinner than a
+    voxel one voxel thick (``min_radius="voxel"``) instead of losing them."""
 
     label = "Vessel Surface"
 
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, nOutputPorts=1,
                                         outputType="vtkPolyData")
-        self._resolution, self._spacing, self._device = 128, 0.0, ""
+        self._resolution, self._spacing, self._device, self._keep = 128, 0.0, "", 0
+
+    @smproperty.xml("""<IntVectorProperty name="KeepThinVessels" command="SetKeepThinVessels"
+                        number_of_elements="1" default_values="0">
+                        <BooleanDomain name="bool"/>
+                        <Documentation>Draw the vessels thinner than a voxel one voxel
+                        thick (else the exact level set, which loses them).</Documentation>
+                        </IntVectorProperty>""")
+    def SetKeepThinVessels(self, keep):
+        self._set("_keep", int(keep))
 
     @_guarded
     def RequestData(self, request, inInfo, outInfo):
@@ -421,7 +431,7 @@ class VesselSurface(_Algorithm):
             return 1
         kw = _grid_kwargs(self._resolution, self._spacing, -1.0, self._device)
         sdf = _vv().SkeletonSDF(_tree(self._input(inInfo)), **kw)
-        return self._output(outInfo, sdf.to_mesh())
+        return self._output(outInfo, sdf.to_mesh(min_radius="voxel" if self._keep else None))
 
 
 @smproxy.filter(name="VesselConvolutionSurface", label="Vessel Convolution Surface")

@@ -239,3 +239,60 @@ def test_sdf_mesh_of_an_extent():
         assert mesh.n_points == ref.n_points > 500 and mesh.n_cells == ref.n_cells
         assert np.allclose(np.sort(np.asarray(mesh.points), axis=0),
                            np.sort(np.asarray(ref.points), axis=0), atol=1e-4)
+
+
+def test_thin_vessels_warn_or_stay_one_voxel_thick():
+    """The exact level set on a grid loses the vessels thinner than its voxels: the 1000-edge
+    sample at resolution 128 (1.74 mm voxels, radii down to 0.3 mm) gives hundreds of pieces
+    and edges without a vertex, and a warning says so; ``min_radius="voxel"`` meshes the tree
+    with its radii raised to a voxel on the same grid: one connected surface, every thin edge
+    present, the mesh of ``SkeletonSDF(thickened tree, same grid)``. A tree whose radii all
+    exceed a voxel gets neither a warning nor another mesh."""
+    import warnings
+
+    import pyvista as pv
+
+    import vesselvtk as vv
+    from vesselvtk.sdf import sdf_mesh
+
+    tree = vv.samples.liver_tree(n_edges=1000)
+    sdf = vv.SkeletonSDF(tree, resolution=128)
+    h = float(np.max(sdf.spacing))
+    edges = np.flatnonzero(tree.parents >= 0)
+    thin = edges[np.maximum(tree.radii[edges], tree.radii[tree.parents[edges]]) < h]
+    assert thin.size > 500
+    with pytest.warns(UserWarning, match=r"(\d+) of 1000 edges have no surface in the mesh: "
+                      r"their radius \(down to 0.3\) is under the grid's voxel size 1.74") as rec:
+        exact = sdf.to_mesh()
+    lost = np.setdiff1d(thin, exact.point_data["segment"])
+    assert lost.size > 300 and str(lost.size) in str(rec[0].message)
+    assert exact.connectivity().point_data["RegionId"].max() > 100
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        kept = sdf.to_mesh(min_radius="voxel")
+    assert kept.connectivity().point_data["RegionId"].max() == 0      # one surface
+    assert np.setdiff1d(thin, kept.point_data["segment"]).size == 0
+    grid = pv.ImageData(dimensions=sdf.dims, spacing=sdf.spacing, origin=sdf.origin)
+    ref = vv.SkeletonSDF(tree.copy(radii=np.maximum(tree.radii, h)), reference_image=grid)
+    ref_mesh = ref.to_mesh()
+    np.testing.assert_array_equal(kept.points, ref_mesh.points)
+    np.testing.assert_array_equal(kept.point_data["segment"], ref_mesh.point_data["segment"])
+    assert np.array_equal(sdf.tree.radii, tree.radii)                  # the input unchanged
+    # a number: the radius floor itself (0.8 voxel already joins the sample's pieces)
+    assert sdf.to_mesh(min_radius=0.8 * h).connectivity().point_data["RegionId"].max() == 0
+
+    thick = vv.VesselTree([[0, 0, 0], [10, 0, 0], [15, 5, 0]], [2.0, 1.5, 1.2], [-1, 0, 1])
+    sdf = vv.SkeletonSDF(thick, resolution=32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a, b = sdf.to_mesh(), sdf.to_mesh(min_radius="voxel")
+    np.testing.assert_array_equal(a.points, b.points)
+
+    for bad, msg in (("vox", 'min_radius must be a number or "voxel"'),
+                     (-1.0, "min_radius must be a finite number >= 0"),
+                     (float("nan"), "min_radius must be a finite number >= 0")):
+        with pytest.raises(ValueError, match=msg):
+            sdf.to_mesh(min_radius=bad)
+    with pytest.raises(ValueError, match="min_radius needs a SkeletonSDF"):
+        sdf_mesh(sdf.volume, min_radius=1.0)

@@ -119,6 +119,9 @@ def test_surfaces_layout_table_equal_the_library(vp, reader, swc):
     ref = vv.SkeletonSDF(tree, resolution=40).to_mesh()
     np.testing.assert_array_equal(m.points, ref.points)
     np.testing.assert_array_equal(m.point_data["segment"], ref.point_data["segment"])
+    m = _run(vp.VesselSurface(), reader, Resolution=40, KeepThinVessels=1)
+    ref = vv.SkeletonSDF(tree, resolution=40).to_mesh(min_radius="voxel")
+    np.testing.assert_array_equal(m.points, ref.points)
 
     c = _run(vp.VesselConvolutionSurface(), reader, Resolution=40)
     cref = vv.convolution_surface(tree, resolution=40)

@@ -514,12 +514,15 @@ class SkeletonSDF(DeviceBuild):
         """
         return self._image().copy(deep=True)
 
-    def to_mesh(self, level=0.0):
+    def to_mesh(self, level=0.0, *, min_radius=None):
         """The zero level set (or the ``level`` offset surface) as a ``pyvista.PolyData``.
 
         The triangles of VTK's flying edges on :attr:`volume`, made on the device
         (:func:`sdf_mesh`); point data ``segment`` from the nearest voxel.
-        Save it with ``mesh.save("vessels.vtp")`` or ``.stl``.
+        Save it with ``mesh.save("vessels.vtp")`` or ``.stl``. Vessels thinner than the
+        grid's voxels break up or vanish from a level set sampled on it (a warning says how
+        many edges got no vertex); ``min_radius="voxel"`` keeps them one voxel thick
+        (:func:`sdf_mesh`).
 
         Examples
         --------
@@ -529,7 +532,7 @@ class SkeletonSDF(DeviceBuild):
         >>> mesh.n_points > 0, sorted(set(mesh.point_data["segment"].tolist()))
         (True, [1])
         """
-        return sdf_mesh(self, level=level)
+        return _skeleton_mesh(self, float(level), min_radius, stacklevel=4)
 
     def save(self, filename):
         """Write :attr:`volume` to a VTK image file (``.vti``)."""
@@ -923,7 +926,8 @@ class SkeletonSDF(DeviceBuild):
         return seg, dist, bool(far[0])
 
 
-def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0) -> "pv.PolyData":
+def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0, *,
+             min_radius: "float | str | None" = None) -> "pv.PolyData":
     """The zero level set of a SkeletonSDF volume as a mesh (the triangles of VTK's flying
     edges: computed on the device for a SkeletonSDF, by VTK for an image).
 
@@ -934,6 +938,15 @@ def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0) ->
         ``"segment"``).
     level : float, default 0.0
         Iso-value of the signed distance (0: the vessel surface; > 0 an offset surface).
+    min_radius : float or "voxel", optional
+        Draw every edge at least this thick (a SkeletonSDF only): the mesh is the level set
+        of the tree with the radii ``max(r, min_radius)``, built again on the same grid and
+        device. ``"voxel"``: the grid's largest spacing. A level set sampled on a grid
+        loses the vessels thinner than its voxels (a tube of radius under half a voxel can
+        miss every voxel centre): the 1000-edge sample at resolution 128 (1.74 mm voxels)
+        gives 207 pieces and 371 edges without a vertex exactly, one connected surface
+        with ``min_radius`` from 0.8 voxel. Default: the exact level set, with a warning
+        when edges thinner than a voxel got no vertex (a whole grid only).
 
     Returns
     -------
@@ -951,13 +964,71 @@ def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0) ->
     pyvista_ndarray([1, 1, 1], dtype=int32)
     """
     if isinstance(sdf_or_volume, SkeletonSDF):
-        return _device_mesh(sdf_or_volume, float(level))
+        return _skeleton_mesh(sdf_or_volume, float(level), min_radius, stacklevel=4)
+    if min_radius is not None:
+        raise ValueError("min_radius needs a SkeletonSDF (an image has no tree to thicken)")
     img = sdf_or_volume
     mesh = img.contour([float(level)], scalars="sdf", method="flying_edges",
                        compute_normals=True, compute_scalars=False)
     if "segment" in img.point_data and mesh.n_points:
         mesh.point_data["segment"] = _voxel_segment(img, mesh.points)
     return mesh
+
+
+def _skeleton_mesh(sdf, level, min_radius, stacklevel):
+    """:func:`sdf_mesh` of a SkeletonSDF: the exact level set (warning where thin edges
+    vanished; ``stacklevel`` names the caller's caller) or that of the thickened tree."""
+    if min_radius is not None:
+        return _device_mesh(_thickened(sdf, min_radius), level)
+    mesh = _device_mesh(sdf, level)
+    _warn_vanished(sdf, mesh, level, stacklevel)
+    return mesh
+
+
+def _thickened(sdf, min_radius):
+    """``sdf`` itself, or the SDF of its tree with the radii ``max(r, min_radius)`` on the
+    same grid, extent and device (``min_radius="voxel"``: the largest spacing)."""
+    if isinstance(min_radius, str):
+        if min_radius != "voxel":
+            raise ValueError(f'min_radius must be a number or "voxel", got {min_radius!r}')
+        r = float(np.max(sdf.spacing))
+    else:
+        r = float(min_radius)
+        if not math.isfinite(r) or r < 0:
+            raise ValueError(f"min_radius must be a finite number >= 0, got {min_radius!r}")
+    radii = np.asarray(sdf.tree.radii, np.float64)
+    if radii.size == 0 or radii.min() >= r:
+        return sdf
+    import pyvista as pv
+
+    grid = pv.ImageData(dimensions=tuple(int(v) for v in sdf.dims), spacing=tuple(sdf.spacing),
+                        origin=tuple(sdf.origin))
+    return SkeletonSDF(sdf.tree.copy(radii=np.maximum(radii, r)), reference_image=grid,
+                       extent=sdf.extent, device=sdf.runtime.device)
+
+
+def _warn_vanished(sdf, mesh, level, stacklevel):
+    """Warn when edges thinner than a voxel (radius + ``level`` under the largest spacing)
+    have no vertex in ``mesh``, the exact level set of a whole grid (a piece's mesh lacks
+    the edges outside it anyway)."""
+    if sdf.extent is not None:
+        return
+    tree = sdf.tree
+    parents = np.asarray(tree.parents)
+    edges = np.flatnonzero(parents >= 0)
+    radii = np.asarray(tree.radii, np.float64)
+    h = float(np.max(sdf.spacing))
+    thin = edges[np.maximum(radii[edges], radii[parents[edges]]) + level < h]
+    if not thin.size:
+        return
+    seen = np.asarray(mesh.point_data["segment"]) if mesh.n_points else np.empty(0, np.int32)
+    lost = np.setdiff1d(thin, seen)
+    if lost.size:
+        warnings.warn(
+            f"{lost.size} of {edges.size} edges have no surface in the mesh: their radius "
+            f"(down to {radii.min():.3g}) is under the grid's voxel size {h:.3g}, and the thin "
+            f"vessels that remain may be broken into pieces; min_radius='voxel' keeps them "
+            f"one voxel thick, a finer spacing keeps them exact", stacklevel=stacklevel)
 
 
 def _voxel_segment(img, points):
