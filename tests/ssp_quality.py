@@ -31,7 +31,8 @@ def interior(g, cam, erode=3, min_cos=0.3, jump=3.0):
 
     A silhouette is the border with the background or with another surface piece: a
     neighbour whose position jumps by more than ``jump`` footprints (divided by the cosine of
-    the view angle, at least ``min_cos``), such as a vessel passing in front of another one.
+    the view angle, at least ``min_cos``, the larger of the two pixels'), such as a vessel
+    passing in front of another one.
     Differences across such borders do not measure the parameterization of either surface.
     """
     p = np.nan_to_num(g["position"])
@@ -40,8 +41,10 @@ def interior(g, cam, erode=3, min_cos=0.3, jump=3.0):
     cosv = np.abs(np.einsum("ijc,ijc->ij", np.nan_to_num(g["normal"]), view))
     reach = jump * footprint(g, cam) / np.maximum(cosv, min_cos)
     m = g["mask"].copy()
-    bx = np.linalg.norm(p[:, 1:] - p[:, :-1], axis=-1) > reach[:, 1:]
-    by = np.linalg.norm(p[1:] - p[:-1], axis=-1) > reach[1:]
+    # the stricter reach of the two pixels: a grazing pixel's long reach hid the border of
+    # a vessel in front of its sibling where they leave their junction
+    bx = np.linalg.norm(p[:, 1:] - p[:, :-1], axis=-1) > np.minimum(reach[:, 1:], reach[:, :-1])
+    by = np.linalg.norm(p[1:] - p[:-1], axis=-1) > np.minimum(reach[1:], reach[:-1])
     m[:, 1:] &= ~bx
     m[:, :-1] &= ~bx
     m[1:] &= ~by
