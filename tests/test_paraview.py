@@ -87,6 +87,7 @@ save(r, "tree.vtp")
 save(VesselSDF(Input=r, Resolution=40), "sdf.vti")
 save(VesselSDF(Input=r, Spacing=4.0, Padding=2.0), "sdf_spacing.vti")
 save(VesselSurface(Input=r, Resolution=40), "surface.vtp")
+save(VesselSurface(Input=r, Resolution=40, KeepThinVessels=1), "surface_thin.vtp")
 save(VesselConvolutionSurface(Input=r, Resolution=40), "convolution.vtp")
 save(VesselLayout(Input=r, Radial=1), "layout_radial.vtp")
 save(VesselLayout(Input=r, Weights=2, ReferencePoint=[10.0, -20.0, 5.0]), "layout_distance.vtp")
@@ -155,6 +156,11 @@ def test_pvpython_surfaces_equal_library(filters_run, tree):
     assert surf.n_points == ref.n_points > 200 and surf.n_cells == ref.n_cells
     np.testing.assert_allclose(surf.points, ref.points, atol=1e-4)
     np.testing.assert_array_equal(surf.point_data["segment"], ref.point_data["segment"])
+    # Keep Thin Vessels: the tree's radii raised to a voxel (one surface at 40 voxels)
+    thin = pv.read(out / "surface_thin.vtp")
+    tref = vv.SkeletonSDF(tree, resolution=40).to_mesh(min_radius="voxel")
+    assert thin.n_points == tref.n_points > surf.n_points and thin.n_cells == tref.n_cells
+    np.testing.assert_allclose(thin.points, tref.points, atol=1e-4)
     conv = pv.read(out / "convolution.vtp")
     cref = vv.convolution_surface(tree, resolution=40)
     assert conv.n_points == cref.n_points > 200
