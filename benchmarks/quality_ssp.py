@@ -26,7 +26,6 @@ Writes benchmarks/results/quality_ssp.json. No timing: a quality table, not a be
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import zlib
 from pathlib import Path
@@ -34,8 +33,10 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "tests"))
 
+from _reference import write_results  # noqa: E402
 from sdf_trees import random_tree  # noqa: E402
 from test_frame_defaults import _views, default_quality  # noqa: E402
 
@@ -96,9 +97,7 @@ def main(argv=None):
         v = np.array([r[k] for r in rows])
         print(f"{k:10s} median {np.median(v):.3f} max {v.max():.3f}, under 0.25 in "
               f"{int((v < 0.25).sum())} of {v.size} views")
-    res = HERE / "results"
-    res.mkdir(exist_ok=True)
-    (res / "quality_ssp.json").write_text(json.dumps(rows, indent=1))
+    write_results("quality_ssp", rows)
 
 
 if __name__ == "__main__":

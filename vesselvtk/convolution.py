@@ -140,7 +140,13 @@ def convolution_segments(tree, *, radius="branch", max_step=0.05, max_pieces=16)
     >>> len(r), float(r[0]).__round__(4)
     (16, 1.9688)
     """
-    pa, pb, ra, rb, ids = tree_segments(tree)
+    return _pieces(tree, tree_segments(tree), radius, max_step, max_pieces)
+
+
+def _pieces(tree, segments, radius, max_step=0.05, max_pieces=16):
+    """:func:`convolution_segments` from the tree's edges ``segments``
+    (:func:`vesselvtk.geometry.tree_segments`)."""
+    pa, pb, ra, rb, ids = segments
     rmax = float(max(ra.max(), rb.max()))
     floor = 1e-3 * rmax if rmax > 0 else 1e-3
     ra = np.maximum(ra, floor)
@@ -438,7 +444,8 @@ def _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, devic
     from .cl import get_runtime
 
     t0 = time.perf_counter()
-    a, b, r, edge = convolution_segments(tree, radius=radius)
+    segments = tree_segments(tree)
+    a, b, r, edge = _pieces(tree, segments, radius)
     if len(a) == 0:
         raise ValueError("every edge of the tree has zero length: a convolution surface "
                          "needs at least one edge between two distinct positions")
@@ -481,7 +488,8 @@ def _device_field(tree, resolution, spacing, padding, iso, cutoff, radius, devic
             *(np.float32(v) for v in h), field_buf, wait_for=[ev_fill, bin_events[-1]])
     return dict(rt=rt, field=field_buf, events=(*bin_events, ev_fill, ev_k),
                 done=ev_k or ev_fill,
-                origin=origin, h=h, dims=dims, cells=cells, edge=edge, bufs=bufs, t1=t1)
+                origin=origin, h=h, dims=dims, cells=cells, edge=edge, bufs=bufs, t1=t1,
+                segments=segments)
 
 
 def convolution_volume(tree, resolution=128, *, spacing=None, padding=None, iso=0.5,
@@ -630,7 +638,7 @@ def _label_inputs(tree, st):
     the tree's exact records in clusters (:func:`vesselvtk.geometry.segment_clusters`) and
     the binning's cell lists, which give the first bound."""
     rt, h, dims = st["rt"], st["h"], st["dims"]
-    a, b, ra, rb, ids = tree_segments(tree)
+    a, b, ra, rb, ids = st["segments"]
     clu = segment_clusters(a, b, ra, rb, ids, st["origin"], float32_margin(h, dims),
                            tree.n_nodes)
     up = functools.partial(_upload, rt.context)

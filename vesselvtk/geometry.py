@@ -242,10 +242,10 @@ def segment_clusters(a, b, ra, rb, ids, origin, eps: float, n_nodes: int) -> dic
         code |= v << k
     perm = np.argsort(code, kind="stable")
     rec = segment_records(a, b, ra, rb, ids, origin)[perm]
-    sph = np.zeros((n, 4), np.float32)
-    sph[:, :3], sph[:, 3] = mid[perm], rho[perm]
-    starts = np.arange(0, n, 16)
     pm, pr = mid[perm], rho[perm]
+    sph = np.zeros((n, 4), np.float32)
+    sph[:, :3], sph[:, 3] = pm, pr
+    starts = np.arange(0, n, 16)
     pmt = np.ascontiguousarray(pm.T)   # (reductions along rows of three are slow)
     centre = 0.5 * (np.minimum.reduceat(pmt, starts, axis=1)
                     + np.maximum.reduceat(pmt, starts, axis=1)).T

@@ -1013,12 +1013,9 @@ def _warn_vanished(sdf, mesh, level, stacklevel):
     the edges outside it anyway)."""
     if sdf.extent is not None:
         return
-    tree = sdf.tree
-    parents = np.asarray(tree.parents)
-    edges = np.flatnonzero(parents >= 0)
-    radii = np.asarray(tree.radii, np.float64)
+    _, _, ra, rb, edges = tree_segments(sdf.tree)
     h = float(np.max(sdf.spacing))
-    thin = edges[np.maximum(radii[edges], radii[parents[edges]]) + level < h]
+    thin = edges[np.maximum(ra, rb) + level < h]
     if not thin.size:
         return
     seen = np.asarray(mesh.point_data["segment"]) if mesh.n_points else np.empty(0, np.int32)
@@ -1026,7 +1023,7 @@ def _warn_vanished(sdf, mesh, level, stacklevel):
     if lost.size:
         warnings.warn(
             f"{lost.size} of {edges.size} edges have no surface in the mesh: their radius "
-            f"(down to {radii.min():.3g}) is under the grid's voxel size {h:.3g}, and the thin "
+            f"(down to {min(ra.min(), rb.min()):.3g}) is under the grid's voxel size {h:.3g}, and the thin "
             f"vessels that remain may be broken into pieces; min_radius='voxel' keeps them "
             f"one voxel thick, a finer spacing keeps them exact", stacklevel=stacklevel)
 
@@ -1051,7 +1048,7 @@ def _device_mesh(sdf, level):
 
     rt = sdf.runtime
     dims = tuple(int(v) for v in sdf.out_dims)
-    same_cells = tuple(sdf.cell_dims) == tuple(-(-d // 4) for d in dims)
+    same_cells = tuple(sdf.cell_dims) == tuple(-(-d // CELL) for d in dims)
     if sdf.extent is None and same_cells and level <= 0.25 * sdf.voxel_diagonal:
         # the build's core cells (a segment within 2 |h| of the centre) hold every voxel
         # below the level: d_e(v) < level gives d_e(centre) < level + 1.5 |h|

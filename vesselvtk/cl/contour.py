@@ -31,11 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from .cellgrid import CELL
 from .runtime import nd_range, profile_ms
 
 __all__ = ["marching_cubes", "read_mesh", "processed_cells", "marked_cells", "to_polydata"]
 
-CELL = 4
 
 
 def processed_cells(cells, dims) -> tuple[np.ndarray, np.ndarray]:
