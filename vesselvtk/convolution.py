@@ -151,9 +151,10 @@ def _pieces(tree, segments, radius, max_step=0.05, max_pieces=16):
     floor = 1e-3 * rmax if rmax > 0 else 1e-3
     ra = np.maximum(ra, floor)
     rb = np.maximum(rb, floor)
-    length = np.linalg.norm(pb - pa, axis=1)
-    keep = length > 1e-9 * max(1.0, rmax)
-    pa, pb, ra, rb, ids = pa[keep], pb[keep], ra[keep], rb[keep], ids[keep]
+    d = pb - pa
+    keep = np.einsum("ij,ij->i", d, d) > (1e-9 * max(1.0, rmax)) ** 2
+    if not keep.all():
+        pa, pb, ra, rb, ids, d = pa[keep], pb[keep], ra[keep], rb[keep], ids[keep], d[keep]
     if radius == "mean":
         return pa, pb, 0.5 * (ra + rb), ids
     if radius == "child":
@@ -169,17 +170,19 @@ def _pieces(tree, segments, radius, max_step=0.05, max_pieces=16):
                          f"got {radius!r}")
     n = np.ceil(np.abs(ra - rb) / (max_step * np.minimum(ra, rb)) - 1e-9).astype(np.int64)
     n = np.clip(n, 1, int(max_pieces))
-    piece = np.repeat(np.arange(len(n)), n)
-    start = np.cumsum(n) - n
-    k = np.arange(len(piece)) - start[piece]
-    u0 = k / n[piece]
-    u1 = (k + 1) / n[piece]
+
+    def each(x):   # a value of every edge, for each of its n pieces
+        return np.repeat(x, n, axis=0)
+    n_k = each(n)
+    k = np.arange(len(n_k)) - each(np.cumsum(n) - n)   # the piece's index on its edge
+    u0 = k / n_k
+    u1 = (k + 1) / n_k
     um = 0.5 * (u0 + u1)
-    d = pb - pa
-    a = pa[piece] + u0[:, None] * d[piece]
-    b = pa[piece] + u1[:, None] * d[piece]
-    r = ra[piece] + um * (rb[piece] - ra[piece])
-    return a, b, r, ids[piece]
+    pa_k, d_k, ra_k = each(pa), each(d), each(ra)
+    a = pa_k + u0[:, None] * d_k
+    b = pa_k + u1[:, None] * d_k
+    r = ra_k + um * (each(rb) - ra_k)
+    return a, b, r, each(ids)
 
 
 def convolution_field(tree, points, *, iso=0.5, cutoff=1e-3, radius="branch",
