@@ -222,6 +222,46 @@ def test_mesh_behind_a_vessel_is_hidden_in_front_visible(views):
     lv.render()
 
 
+def _vessel_pixels(lv):
+    """Pixels of the 3D half of the window that are not the white background."""
+    img = lv.plotter.screenshot(return_img=True)
+    return int((img[:, : img.shape[1] // 2, :3] < 250).any(-1).sum())
+
+
+def test_tree_far_from_the_origin_is_drawn():
+    # the traced frame's quad sits at the origin in model space; VTK's frustum culler used
+    # to drop it when the origin was out of view (the VMTK aorta, a neuron in nm: blank)
+    tree = vv.samples.liver_tree(n_edges=150, seed=0)
+    counts = []
+    for shift in ((0.0, 0.0, 0.0), (1000.0, -500.0, 200.0), (1e5, 0.0, 0.0)):
+        t = vv.VesselTree(tree.points + shift, tree.radii, tree.parents)
+        lv = LinkedViews(t, size=SIZE, off_screen=True, resolution=64)
+        counts.append(_vessel_pixels(lv))
+        lv.close()
+    assert counts[0] > 2000, counts
+    for c in counts[1:]:
+        assert abs(c - counts[0]) <= 0.01 * counts[0], counts
+
+
+def test_off_screen_by_default_without_a_display(tmp_path):
+    env = dict(os.environ)
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    code = textwrap.dedent("""
+        import pyvista as pv, vesselvtk as vv
+        pv.OFF_SCREEN = False
+        lv = vv.LinkedViews(vv.samples.liver_tree(n_edges=60), size=(256, 128),
+                            resolution=48)
+        print(lv.off_screen)
+        lv.screenshot("out.png")
+    """)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, cwd=tmp_path, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split()[0] == "True"
+    assert (tmp_path / "out.png").read_bytes()[:4] == b"\x89PNG"
+
+
 def test_pattern_where_in_both_views():
     tree = vv.samples.liver_tree(n_edges=120, seed=1)
     where = tree.radii < np.median(tree.radii)

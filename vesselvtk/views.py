@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -144,6 +145,21 @@ def branch_labels(tree, labels=None) -> dict:
 # ---------------------------------------------------------------------------------------
 # small helpers
 # ---------------------------------------------------------------------------------------
+def has_display() -> bool:
+    """Whether a window can open here: an X or Wayland display on Linux and the BSDs;
+    always on macOS and Windows, which have no ``DISPLAY``.
+
+    Examples
+    --------
+    >>> from vesselvtk.views import has_display
+    >>> isinstance(has_display(), bool)
+    True
+    """
+    if not sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def _size2(size):
     if np.isscalar(size):
         return (int(size), int(size))
@@ -290,7 +306,8 @@ class LinkedViews:
     organ : mesh or file name, optional
         Drawn very translucent in the 3D view.
     off_screen : bool, optional
-        Default: pyvista's ``OFF_SCREEN`` (True in tests and without a display).
+        Default: pyvista's ``OFF_SCREEN``, and True where no window can open
+        (:func:`has_display`).
     labels : dict of int to str, optional
         Branch names (edge id -> name); see :func:`branch_labels` for names the tree
         carries itself.
@@ -426,7 +443,7 @@ class LinkedViews:
         self._style = None
 
         if off_screen is None:
-            off_screen = bool(pv.OFF_SCREEN)
+            off_screen = bool(pv.OFF_SCREEN) or not has_display()
         self.off_screen = bool(off_screen)
         self.plotter = pv.Plotter(shape=(1, 2), window_size=size, off_screen=self.off_screen,
                                   border=False)
@@ -530,6 +547,10 @@ class LinkedViews:
         sp.AddFragmentShaderReplacement("//VTK::Light::Impl", False, _QUAD_FS, False)
         sp.AddFragmentShaderReplacement("//VTK::TCoord::Impl", True, "", False)
         ren.AddActor(actor)
+        # the quad is placed in clip space by its shader: VTK's frustum culler, which reads
+        # its model bounds (a 2-unit square at the origin), dropped it whenever the origin
+        # was out of view (a tree away from the origin drew nothing)
+        ren.GetCullers().RemoveAllItems()
         self.trace_actor = actor
         self._bounds = np.asarray(self.tree.surface_bounds, float)
         pl.subplot(0, 0)

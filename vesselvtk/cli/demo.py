@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 from .common import check_output
-from .view import has_display, split_surfaces
+from .view import split_surfaces
 
 __all__ = ["cmd_demo", "demo_views", "SCENARIOS"]
 
@@ -82,6 +82,8 @@ def demo_views(scenario="tumour", *, size=(1024, 512), linear=False, off_screen=
 
 
 def cmd_demo(args):
+    from ..views import has_display
+
     out = args.output
     headless = out is not None or not has_display()
     if out is None and headless:

@@ -13,17 +13,11 @@ Examples
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from .common import UsageError, check_output, read_input
 
-__all__ = ["cmd_view", "add_view_command", "views_from_args", "has_display", "split_surfaces"]
-
-
-def has_display() -> bool:
-    """Whether a window can open here (an X or Wayland display is set)."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+__all__ = ["cmd_view", "add_view_command", "views_from_args", "split_surfaces"]
 
 
 def split_surfaces(mesh):
@@ -106,6 +100,8 @@ def views_from_args(args, *, off_screen=None):
 
 
 def cmd_view(args):
+    from ..views import has_display
+
     out = args.screenshot
     if out is None and not has_display():
         out = "vesselvtk_view.png"
