@@ -339,6 +339,10 @@ def test_bad_input_is_named():
         LinkedViews(tree, mode="circle", off_screen=True, resolution=32)
     with pytest.raises(ValueError, match="--pattern-where must look like"):
         LinkedViews(tree, pattern_where="radius about 3", off_screen=True, resolution=32)
+    lv = LinkedViews(tree, size=(128, 64), off_screen=True, resolution=32)
+    lv.show()   # off screen it renders and returns, closing the window
+    with pytest.raises(RuntimeError, match="window is closed"):
+        lv.screenshot()
 
 
 def test_branch_labels_from_dict_point_data_and_swc(tmp_path):

@@ -51,7 +51,9 @@ _LAZY = {
     "mesh_sdf": "vesselvtk.triangle_sdf",
     "MeshSDF": "vesselvtk.triangle_sdf",
     "MeshError": "vesselvtk.triangle_sdf",
+    "scene": "vesselvtk.scene",
     "Scene": "vesselvtk.scene",
+    "expose": "vesselvtk.scene",
     "carve": "vesselvtk.scene",
     "transfer": "vesselvtk.scene",
     "sdf_union": "vesselvtk.scene",
@@ -62,7 +64,7 @@ _LAZY = {
 }
 
 _LAZY["distributed"] = "vesselvtk.distributed"  # issue 15: the SDF as Dask bricks (a module)
-_MODULES = {"samples", "analysis", "distributed"}  # names that are modules, not objects inside them
+_MODULES = {"samples", "analysis", "distributed", "scene"}  # names that are modules, not objects inside them
 
 __all__ = ["TreeError", "VesselTree", "NodeKind", "ReducedTree", "__version__", *_LAZY]
 

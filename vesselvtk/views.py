@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 import time
 from pathlib import Path
 
@@ -34,6 +33,7 @@ from .camera import Camera, default_camera
 from .layout import layout_tree
 from .render.background import layout_background
 from .render.frame import FramePipeline
+from .render.view3d import has_display
 from .render.selection import edge_selection, parse_where
 from .render.shading import colormap_colors
 from .analysis import path_distance, surface_distance
@@ -145,21 +145,6 @@ def branch_labels(tree, labels=None) -> dict:
 # ---------------------------------------------------------------------------------------
 # small helpers
 # ---------------------------------------------------------------------------------------
-def has_display() -> bool:
-    """Whether a window can open here: an X or Wayland display on Linux and the BSDs;
-    always on macOS and Windows, which have no ``DISPLAY``.
-
-    Examples
-    --------
-    >>> from vesselvtk.views import has_display
-    >>> isinstance(has_display(), bool)
-    True
-    """
-    if not sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
 def _size2(size):
     if np.isscalar(size):
         return (int(size), int(size))
@@ -307,7 +292,7 @@ class LinkedViews:
         Drawn very translucent in the 3D view.
     off_screen : bool, optional
         Default: pyvista's ``OFF_SCREEN``, and True where no window can open
-        (:func:`has_display`).
+        (:func:`~vesselvtk.render.view3d.has_display`).
     labels : dict of int to str, optional
         Branch names (edge id -> name); see :func:`branch_labels` for names the tree
         carries itself.
@@ -1335,6 +1320,10 @@ class LinkedViews:
     # -- rendering and interaction -----------------------------------------------------------
     def render(self):
         """Render the window now (re-tracing the 3D view if its camera changed)."""
+        if self.plotter.render_window is None:
+            raise RuntimeError("the LinkedViews window is closed (show() closes it when it "
+                               "returns, unless show(auto_close=False)): take screenshots "
+                               "before, or make a new LinkedViews")
         self._dirty = False
         self._ensure_style()
         self.plotter.render_window.Render()

@@ -82,7 +82,7 @@ def demo_views(scenario="tumour", *, size=(1024, 512), linear=False, off_screen=
 
 
 def cmd_demo(args):
-    from ..views import has_display
+    from ..render.view3d import has_display
 
     out = args.output
     headless = out is not None or not has_display()

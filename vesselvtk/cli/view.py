@@ -100,7 +100,7 @@ def views_from_args(args, *, off_screen=None):
 
 
 def cmd_view(args):
-    from ..views import has_display
+    from ..render.view3d import has_display
 
     out = args.screenshot
     if out is None and not has_display():

@@ -14,13 +14,16 @@ Examples
 
 from __future__ import annotations
 
+import os
+import sys
+
 import numpy as np
 
 from ..camera import Camera, as_camera, default_camera
 from .shading import edge_colors, shade
 from .trace import Tracer
 
-__all__ = ["render_image", "render_png", "save_png", "TracedView", "show"]
+__all__ = ["render_image", "render_png", "save_png", "TracedView", "show", "has_display"]
 
 
 def _as_sdf(tree_or_sdf, resolution=128, device=None):
@@ -134,6 +137,21 @@ def save_png(rgba, filename) -> str:
     return str(filename)
 
 
+def has_display() -> bool:
+    """Whether a window can open here: an X or Wayland display on Linux and the BSDs;
+    always on macOS and Windows, which have no ``DISPLAY``.
+
+    Examples
+    --------
+    >>> from vesselvtk.render.view3d import has_display
+    >>> isinstance(has_display(), bool)
+    True
+    """
+    if not sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 class TracedView:
     """A pyvista window showing the traced surface; it re-traces when the camera changes.
 
@@ -148,8 +166,9 @@ class TracedView:
     size : int or (w, h), default 512
     color_by, silhouette, contours, depth_shadows :
         As in :func:`render_png`.
-    off_screen : bool, default False
-        For scripts and tests.
+    off_screen : bool, optional
+        For scripts and tests. Default: pyvista's ``OFF_SCREEN``, and True where no window
+        can open (:func:`has_display`).
     plotter : pyvista.Plotter, optional
         Draw into this plotter instead of a new one.
 
@@ -174,7 +193,7 @@ class TracedView:
     """
 
     def __init__(self, tree_or_sdf, size=512, *, color_by="layout", silhouette=1.5,
-                 contours=False, depth_shadows=False, off_screen=False, plotter=None,
+                 contours=False, depth_shadows=False, off_screen=None, plotter=None,
                  resolution=128, device=None, azimuth=0.0, elevation=0.0, zoom=1.0):
         import pyvista as pv
         from vtkmodules.vtkRenderingCore import vtkActor2D, vtkImageMapper
@@ -184,6 +203,8 @@ class TracedView:
         self.options = dict(silhouette=silhouette, contours=contours,
                             depth_shadows=depth_shadows)
         size = _size2(size)
+        if off_screen is None:
+            off_screen = bool(pv.OFF_SCREEN) or not has_display()
         self.plotter = plotter if plotter is not None else pv.Plotter(
             off_screen=off_screen, window_size=size)
         pl = self.plotter
