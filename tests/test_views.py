@@ -51,7 +51,7 @@ def test_plotter_shape_and_graph(views):
     lv = views
     assert lv.plotter.shape == (1, 2)
     assert lv.plotter.renderers[0] is lv._ren3d and lv.plotter.renderers[1] is lv._ren2d
-    ref = lv.layout.to_polydata("radial")
+    ref = lv.layout.to_polydata("radial", root_length=0.05)   # the trunk drawn
     assert lv.graph.n_cells == lv.tree.n_edges
     np.testing.assert_array_equal(lv.graph.cell_data["segment"], ref.cell_data["segment"])
     np.testing.assert_allclose(lv.graph.points, ref.points)

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .camera import Camera, default_camera
-from .layout import layout_tree
+from .layout import DEFAULT_ROOT_LENGTH, layout_tree
 from .render.background import layout_background
 from .render.frame import FramePipeline
 from .render.view3d import has_display
@@ -727,7 +727,9 @@ class LinkedViews:
         import pyvista as pv
 
         w, h = self._view_size(self._ren2d)
-        self.graph = self.layout.to_polydata(self.mode)
+        # the trunk (root to its first branching) drawn in radial mode too, where the seed's
+        # mapping puts both its ends at the centre: visible, pickable, selectable
+        self.graph = self.layout.to_polydata(self.mode, root_length=DEFAULT_ROOT_LENGTH)
         g = self.graph
         g.cell_data["selected"] = np.zeros(g.n_cells, np.uint8)
         seg = np.asarray(g.cell_data["segment"], np.int64)
@@ -735,7 +737,8 @@ class LinkedViews:
         self._graph_lines = np.asarray(g.lines).reshape(-1, 3)[:, 1:]
         # background: a 3D position per pixel (pull-push, seed section 3.4) at half size
         bw, bh = max(w // 2, 16), max(h // 2, 16)
-        pos, mask, T = layout_background(self.layout, (bw, bh), self.mode)
+        pos, mask, T = layout_background(self.layout, (bw, bh), self.mode,
+                                         root_length=DEFAULT_ROOT_LENGTH)
         self._bg_pos, self._bg_mask, self._bg_T = pos, mask, T
         s = T[0, 0]
         lo = (np.array([-0.5, -0.5]) - T[:2, 2]) / s
