@@ -551,6 +551,17 @@ def test_brava_zero_radius_warns(shared_data):
     assert int((tree.n_children == 2).sum()) == 105
 
 
+def test_warnings_name_the_callers_line(tmp_path):
+    # a warning from deep inside the reader points at the user's line, not at the package
+    swc = tmp_path / "zero.swc"
+    swc.write_text("1 1 0 0 0 1.0 -1\n2 1 5 0 0 0 1\n3 1 0 5 0 1.0 1\n4 1 9 9 9 1.0 -1\n")
+    with pytest.warns(UserWarning) as record:
+        vv.read_tree(swc, forest="largest")
+    assert {w.filename for w in record} == {__file__}, [w.filename for w in record]
+    assert any("radii of 0" in str(w.message) for w in record)
+    assert any("2 roots" in str(w.message) for w in record)
+
+
 def test_navis_neuron_multifurcations_nm(shared_data, tmp_path):
     path = shared_data / "navis_neuron" / "722817260.swc"
     if not path.exists():

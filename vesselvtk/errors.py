@@ -2,9 +2,34 @@
 
 from __future__ import annotations
 
+import os
+import sys
+import warnings
 from collections.abc import Iterable
 
-__all__ = ["TreeError"]
+__all__ = ["TreeError", "warn"]
+
+_PACKAGE = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def warn(message: str, category: type[Warning] = UserWarning) -> None:
+    """``warnings.warn`` attributed to the first caller outside vesselvtk (the user's line,
+    however deep in the package the warning arises).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from vesselvtk.errors import warn
+    >>> with warnings.catch_warnings(record=True) as w:
+    ...     warnings.simplefilter("always")
+    ...     warn("look")
+    >>> str(w[0].message)
+    'look'
+    """
+    frame, level = sys._getframe(1), 2
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE):
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, category, stacklevel=level)
 
 
 def _short_list(ids: Iterable[int], limit: int = 10) -> str:

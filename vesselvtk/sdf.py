@@ -59,7 +59,6 @@ from typing import TYPE_CHECKING
 
 import functools
 import math
-import warnings
 import weakref
 
 import numpy as np
@@ -67,6 +66,7 @@ import numpy as np
 from .cl import DeviceMemoryError, get_runtime, gib, nd_range
 from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ranges,
                           kernel_scalars, maxn_option, row_sizes)
+from .errors import warn
 from .geometry import (as_points, column_bounds, exact_sdf, float32_margin, segment_boxes,
                        segment_clusters, segment_records, tree_segments)
 from .progress import progress
@@ -210,8 +210,7 @@ class SkeletonSDF(DeviceBuild):
                     raise
                 # a coarser grid over the same box: the tracer's cast kernel intersects
                 # the segments exactly, so the picture keeps every vessel
-                warnings.warn(f"{err}; building at twice the spacing instead (fit_memory)",
-                              stacklevel=2)
+                warn(f"{err}; building at twice the spacing instead (fit_memory)")
                 bb = self.bounds
                 self._grid(tree, a, b, ra, rb, None, None, bb, 2.0 * float(max(self.spacing)),
                            0.0, None)
@@ -532,7 +531,7 @@ class SkeletonSDF(DeviceBuild):
         >>> mesh.n_points > 0, sorted(set(mesh.point_data["segment"].tolist()))
         (True, [1])
         """
-        return _skeleton_mesh(self, float(level), min_radius, stacklevel=4)
+        return _skeleton_mesh(self, float(level), min_radius)
 
     def save(self, filename):
         """Write :attr:`volume` to a VTK image file (``.vti``)."""
@@ -964,7 +963,7 @@ def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0, *,
     pyvista_ndarray([1, 1, 1], dtype=int32)
     """
     if isinstance(sdf_or_volume, SkeletonSDF):
-        return _skeleton_mesh(sdf_or_volume, float(level), min_radius, stacklevel=4)
+        return _skeleton_mesh(sdf_or_volume, float(level), min_radius)
     if min_radius is not None:
         raise ValueError("min_radius needs a SkeletonSDF (an image has no tree to thicken)")
     img = sdf_or_volume
@@ -975,13 +974,13 @@ def sdf_mesh(sdf_or_volume: "SkeletonSDF | pv.ImageData", level: float = 0.0, *,
     return mesh
 
 
-def _skeleton_mesh(sdf, level, min_radius, stacklevel):
+def _skeleton_mesh(sdf, level, min_radius):
     """:func:`sdf_mesh` of a SkeletonSDF: the exact level set (warning where thin edges
-    vanished; ``stacklevel`` names the caller's caller) or that of the thickened tree."""
+    vanished) or that of the thickened tree."""
     if min_radius is not None:
         return _device_mesh(_thickened(sdf, min_radius), level)
     mesh = _device_mesh(sdf, level)
-    _warn_vanished(sdf, mesh, level, stacklevel)
+    _warn_vanished(sdf, mesh, level)
     return mesh
 
 
@@ -1007,7 +1006,7 @@ def _thickened(sdf, min_radius):
                        extent=sdf.extent, device=sdf.runtime.device)
 
 
-def _warn_vanished(sdf, mesh, level, stacklevel):
+def _warn_vanished(sdf, mesh, level):
     """Warn when edges thinner than a voxel (radius + ``level`` under the largest spacing)
     have no vertex in ``mesh``, the exact level set of a whole grid (a piece's mesh lacks
     the edges outside it anyway)."""
@@ -1021,11 +1020,11 @@ def _warn_vanished(sdf, mesh, level, stacklevel):
     seen = np.asarray(mesh.point_data["segment"]) if mesh.n_points else np.empty(0, np.int32)
     lost = np.setdiff1d(thin, seen)
     if lost.size:
-        warnings.warn(
+        warn(
             f"{lost.size} of {edges.size} edges have no surface in the mesh: their radius "
             f"(down to {min(ra.min(), rb.min()):.3g}) is under the grid's voxel size {h:.3g}, and the thin "
             f"vessels that remain may be broken into pieces; min_radius='voxel' keeps them "
-            f"one voxel thick, a finer spacing keeps them exact", stacklevel=stacklevel)
+            f"one voxel thick, a finer spacing keeps them exact")
 
 
 def _voxel_segment(img, points):

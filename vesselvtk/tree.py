@@ -8,13 +8,12 @@ the vessel surface is the union of all sphere-cones (Lichtenberg et al., VCBM 20
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from .errors import TreeError
+from .errors import TreeError, warn
 
 __all__ = ["VesselTree", "ReducedTree", "NodeKind", "DEFAULT_MIN_RADIUS_FRACTION"]
 
@@ -197,10 +196,8 @@ class VesselTree:
                     f"{roots.size} roots (a forest); pass forest='largest' to keep the largest tree",
                     roots)
             keep = self._largest_component(parents, roots, order)
-            warnings.warn(
-                f"{self._where()}{roots.size} roots: kept the largest tree "
-                f"({keep.size} of {n} nodes, root {int(parents.size and keep[0])})",
-                stacklevel=2)
+            warn(f"{self._where()}{roots.size} roots: kept the largest tree "
+                 f"({keep.size} of {n} nodes, root {int(parents.size and keep[0])})")
             remap = np.full(n, -1, dtype=np.int64)
             remap[keep] = np.arange(keep.size)
             points, radii = points[keep], radii[keep]
@@ -217,8 +214,7 @@ class VesselTree:
                 positive = radii[radii > 0]
                 min_radius = (DEFAULT_MIN_RADIUS_FRACTION * positive.min()) if positive.size else 1e-3
             radii = np.where(zero, float(min_radius), radii)
-            warnings.warn(f"{self._where()}{int(zero.sum())} radii of 0 raised to {min_radius:.4g}",
-                          stacklevel=2)
+            warn(f"{self._where()}{int(zero.sum())} radii of 0 raised to {min_radius:.4g}")
 
         self._points = points
         self._radii = radii
