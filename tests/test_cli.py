@@ -137,3 +137,69 @@ def test_sdf_command(capsys, swc, tmp_path):
     assert img.point_data["sdf"].min() < 0 < img.point_data["sdf"].max()
     code, _, err = run(capsys, "sdf", swc, "-o", tmp_path / "big.vti", "--resolution", "200000")
     assert code == 2 and "GiB" in err and not (tmp_path / "big.vti").exists()
+
+
+@pytest.fixture
+def samples(tmp_path):
+    """Copies of the shipped surfaces (a command must never change its inputs)."""
+    from vesselvtk.samples import sample_path
+
+    out = {}
+    for name in ("tumours.vtp", "access_path.vtp", "liver_surface.vtp"):
+        out[name.split(".")[0].split("_")[0]] = tmp_path / name
+        shutil.copy(sample_path(name), tmp_path / name)
+    return out
+
+
+def test_bad_requests_get_one_line_and_exit_2(capsys, swc, tmp_path, samples):
+    tum, path, liver = samples["tumours"], samples["access"], samples["liver"]
+    before = {p: p.read_bytes() for p in samples.values()}
+    single = tmp_path / "single.swc"
+    single.write_text("1 1 0 0 0 1 -1\n")
+    (tmp_path / "folder.png").mkdir()
+    cases = [
+        (("risk", swc, "--surface", tum, "-o", tum), "is an input"),
+        (("risk", swc, "--path", path, "-o", path.with_suffix(".vtp")), "is an input"),
+        (("risk", swc, "--surface", path), "has no polygons"),
+        (("risk", swc, "--surface", tum, "--top", -1), "--top must be >= 0"),
+        (("risk", swc, "--surface", tum, "--margin", "nan"), "--margin must be a finite"),
+        (("risk", single, "--surface", tum), "has no edges"),
+        (("risk", swc, "--surface", tum, "--organ", liver, "--carve", tmp_path / "c.png",
+          "--size", 0, 10), "--size must be between"),
+        (("render", swc, "-o", "/proc/x.png"), "cannot write in /proc"),
+        (("render", swc, "-o", tmp_path / "folder.png"), "is a folder"),
+        (("render", swc, "-o", tmp_path / "z.png", "--zoom", "nan"), "--zoom must be a finite"),
+        (("render", swc, "-o", tmp_path / "z.png", "--azimuth", "inf"), "--azimuth must be"),
+        (("sdf", swc, "-o", "/proc/x.vti"), "cannot write"),
+        (("convert", swc, "/proc/x.vtp"), "cannot write"),
+        (("compare", swc, "--write", "/proc/cmp"), "cannot write"),
+        (("layout", single, "-o", tmp_path / "s.png"), "has no edges"),
+        (("demo", "-o", tmp_path / "d.png", "--size", 100000), "--size must be between"),
+        (("view", swc, "--size", 100000, 100000, "--screenshot", tmp_path / "v.png"),
+         "--size must be between"),
+        (("view", swc, "--color-by", "surface", "--screenshot", tmp_path / "v.png"),
+         "--color-by surface needs --surface"),
+        (("view", swc, "--organ", path, "--screenshot", tmp_path / "v.png"),
+         "the organ has no polygons"),
+        (("serve", "--size", 100000), "--size must be between"),
+    ]
+    for argv, message in cases:
+        code, out, err = run(capsys, *argv)
+        assert code == 2, (argv, out, err)
+        lines = [x for x in err.splitlines() if x.startswith("vesselvtk ")]
+        assert lines and message in lines[-1], (argv, err)
+        assert "Traceback" not in err, (argv, err)
+    assert not (tmp_path / "z.png").exists() and not (tmp_path / "c.png").exists()
+    assert {p: p.read_bytes() for p in samples.values()} == before
+
+
+def test_a_closed_pipe_stops_quietly():
+    # `vesselvtk risk ... | head -1`: the 1000 lines outgrow the pipe's buffer after head
+    # has gone; no BrokenPipeError traceback
+    from vesselvtk.samples import sample_path
+
+    cmd = (f"{sys.executable} -m vesselvtk.cli risk {sample_path('liver_portal.swc')} "
+           f"--surface {sample_path('tumours.vtp')} --margin 1000 --top 1000 | head -1")
+    res = subprocess.run(cmd, shell=True, capture_output=True, text=True, timeout=300)
+    assert res.stdout.startswith("1000 of 1000 edges at risk"), res
+    assert "Traceback" not in res.stderr and "Error" not in res.stderr, res.stderr

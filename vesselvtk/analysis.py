@@ -18,9 +18,14 @@ reaches into X. Rows follow the per-edge convention of the package: row ``e`` is
 
 from __future__ import annotations
 
+import math
+import os
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from .errors import TreeError
+from .io.surfaces import polygon_count
 
 if TYPE_CHECKING:  # annotations only
     import pyvista as pv
@@ -114,6 +119,11 @@ def surface_distance(tree: VesselTree, surface, *, step: float = DEFAULT_STEP) -
     from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
 
     mesh = _as_polydata(surface, "surface")
+    if polygon_count(mesh) == 0:
+        name = f" {os.fspath(surface)}" if isinstance(surface, (str, os.PathLike)) else ""
+        raise ValueError(f"surface{name} has no polygons ({mesh.n_lines} lines, "
+                         f"{mesh.n_points} points): a distance to a surface needs a closed "
+                         "triangle mesh (an access path goes to path_distance / path=)")
     pts, rad, edge = _axis_samples(tree, step)
     f = vtkImplicitPolyDataDistance()
     f.SetInput(mesh)
@@ -203,6 +213,12 @@ def at_risk(tree: VesselTree, *, surfaces=(), path=None, path_radius: float = 0.
     """
     import pyvista as pv
 
+    if tree.n_edges == 0:
+        raise TreeError("the tree has no edges (it needs at least two nodes joined by an edge)")
+    for name, v in (("margin", margin), ("path_margin", path_margin),
+                    ("path_radius", path_radius)):
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {v}")
     n = len(tree.parents)
     table = pv.Table()
     table["edge"] = np.arange(n)

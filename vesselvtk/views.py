@@ -37,6 +37,7 @@ from .render.view3d import has_display
 from .render.selection import edge_selection, parse_where
 from .render.shading import colormap_colors
 from .analysis import path_distance, surface_distance
+from .errors import TreeError
 
 __all__ = ["LinkedViews", "plot_layout", "linked_views_png", "branch_labels", "PATTERNS",
            "HIGHLIGHT"]
@@ -1525,6 +1526,8 @@ def plot_layout(layout, filename=None, *, mode: str = "linear", size=(1024, 768)
     """
     import pyvista as pv
 
+    if layout.tree.n_edges == 0:
+        raise TreeError("the tree has no edges: there is no graph to draw")
     if off_screen is None:
         off_screen = filename is not None or bool(pv.OFF_SCREEN)
     if filename is not None:

@@ -37,16 +37,6 @@ class CaseError(ValueError):
     """A file the server cannot show (names the file and the reason)."""
 
 
-def _split_surfaces(mesh):
-    """One mesh per tumour of a surface with cell data ``tumour`` (the shipped
-    ``tumours.vtp``); other meshes as they are."""
-    if "tumour" not in mesh.cell_data:
-        return [mesh]
-    lab = np.asarray(mesh.cell_data["tumour"])
-    return [mesh.extract_cells(np.flatnonzero(lab == k)).extract_surface()
-            for k in np.unique(lab)]
-
-
 def _jpeg(rgb, quality=88):
     from PIL import Image
 
@@ -293,6 +283,7 @@ def load_case(source, *, key=None, size=512, resolution=128, surfaces=(), path=N
     import pyvista as pv
 
     from ..io import read_tree
+    from ..io.surfaces import read_surface, split_surfaces
     from ..layout import layout_tree
     from ..samples import sample_path
     from ..sdf import SkeletonSDF
@@ -306,7 +297,7 @@ def load_case(source, *, key=None, size=512, resolution=128, surfaces=(), path=N
     sample = str(source) == "sample"
     if sample:
         src = sample_path("liver_portal.swc")
-        tumours = _split_surfaces(pv.read(sample_path("tumours.vtp")))
+        tumours = split_surfaces(pv.read(sample_path("tumours.vtp")))
         pathmesh = pv.read(sample_path("access_path.vtp"))
         organ = pv.read(sample_path("liver_surface.vtp"))
         name = "sample"
@@ -317,14 +308,13 @@ def load_case(source, *, key=None, size=512, resolution=128, surfaces=(), path=N
             raise CaseError(f"{name}: not a tree file ({' '.join(TREE_SUFFIXES)})")
         if not src.is_file():
             raise CaseError(f"{name}: no such file")
-        for s in surfaces or ():
-            if not Path(s).is_file():
-                raise CaseError(f"{s}: no such surface file")
-            tumours.extend(_split_surfaces(pv.read(str(s))))
-        if path is not None:
-            if not Path(path).is_file():
-                raise CaseError(f"{path}: no such path file")
-            pathmesh = pv.read(str(path))
+        try:
+            for s in surfaces or ():
+                tumours.extend(split_surfaces(read_surface(s, "surface")))
+            if path is not None:
+                pathmesh = read_surface(path, "path")
+        except (OSError, ValueError) as err:
+            raise CaseError(str(err)) from None
     report(0.05, f"reading {name}")
     try:
         tree = read_tree(src)

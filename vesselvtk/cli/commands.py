@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import UsageError, check_output, read_input, same_file
+from .common import UsageError, check_finite, check_output, check_size, read_input, same_file
 
 __all__ = ["cmd_info", "cmd_convert", "cmd_layout", "cmd_sdf", "cmd_compare", "cmd_risk"]
 
@@ -151,8 +151,7 @@ def cmd_compare(args):
     prefix = args.write
     if prefix is not None:
         for suffix in ("_convolution.vtp", "_sdf.vtp"):
-            if same_file(args.file, f"{prefix}{suffix}"):
-                raise UsageError(f"output {prefix}{suffix} is the input file; refusing to overwrite it")
+            check_output(args.file, f"{prefix}{suffix}", {".vtp"})
     print(compare_command(args.file, resolution=args.resolution, spacing=args.spacing,
                           write_prefix=prefix, device=args.device))
     return 0
@@ -165,25 +164,29 @@ def cmd_risk(args):
 
     if not args.surface and args.path is None:
         raise UsageError("risk needs --surface FILE (a tumour; repeatable) and/or --path FILE")
-    for f in (args.surface or []) + ([args.path] if args.path else []):
+    inputs = [args.file, *(args.surface or []), *([args.path] if args.path else []),
+              *([args.organ] if args.organ else [])]
+    for f in inputs[1:]:
         if not Path(f).exists():
             raise UsageError(f"{f}: no such file")
     if args.output is not None:
-        check_output(args.file, args.output, {".csv", ".vtp"})
-    if args.margin < 0 or args.path_margin < 0 or args.path_radius < 0:
-        raise UsageError("--margin, --path-margin and --path-radius must be >= 0")
+        check_output(inputs, args.output, {".csv", ".vtp"})
+    check_finite(args, "margin", "path_margin", "path_radius", low=0.0)
+    if args.top < 0:
+        raise UsageError(f"--top must be >= 0, got {args.top}")
     if args.carve is not None:
         if args.organ is None or not args.surface:
             raise UsageError("--carve needs --organ FILE and --surface FILE")
-        if not Path(args.organ).exists():
-            raise UsageError(f"{args.organ}: no such file")
-        check_output(args.file, args.carve, {".png"})
+        check_output(inputs, args.carve, {".png"})
+        check_size(args.size)
     if args.transfer is not None:
         if not args.surface:
             raise UsageError("--transfer needs --surface FILE")
-        check_output(args.file, args.transfer, {".vtp"})
-        if any(same_file(f, args.transfer) for f in args.surface):
-            raise UsageError(f"output {args.transfer} is an input surface; refusing to overwrite it")
+        check_output(inputs, args.transfer, {".vtp"})
+    outputs = [o for o in (args.output, args.carve, args.transfer) if o is not None]
+    for k, o in enumerate(outputs):
+        if any(same_file(o, other) for other in outputs[k + 1:]):
+            raise UsageError(f"output {o} is named twice")
     tree = read_input(args.file, args)
     kw = dict(surfaces=args.surface or [], path=args.path, path_radius=args.path_radius,
               margin=args.margin, path_margin=args.path_margin)
@@ -224,14 +227,12 @@ def _risk_views(args, tree, risk):
     import numpy as np
     import pyvista as pv
 
+    from ..io.surfaces import read_surface
     from ..triangle_sdf import MeshError
     from ..scene import expose, transfer
     from ..sdf import SkeletonSDF
 
-    try:
-        surfaces = [pv.read(f) for f in args.surface]
-    except Exception as err:  # noqa: BLE001 - VTK readers raise several types
-        raise UsageError(f"cannot read a surface: {err}") from err
+    surfaces = [read_surface(f) for f in args.surface]
     merged = surfaces[0].merge(surfaces[1:]) if len(surfaces) > 1 else surfaces[0]
     merged = merged.extract_surface(algorithm="dataset_surface") if not isinstance(
         merged, pv.PolyData) else merged
@@ -245,7 +246,7 @@ def _risk_views(args, tree, risk):
     if args.carve is not None:
         import matplotlib.image
 
-        organ = pv.read(args.organ)
+        organ = read_surface(args.organ, "organ")
         try:
             sdf = SkeletonSDF(tree, resolution=192, bounds=organ.bounds, padding=4.0)
             scene = expose(sdf, organ, surfaces[0], args.margin)

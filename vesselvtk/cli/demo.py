@@ -22,8 +22,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import check_output
-from .view import split_surfaces
+from ..io.surfaces import split_surfaces
+from .common import MAX_SIZE, check_output, check_size
 
 __all__ = ["cmd_demo", "demo_views", "SCENARIOS"]
 
@@ -91,6 +91,7 @@ def cmd_demo(args):
     if out is not None:
         check_output("", Path(out), {".png"})
     size = int(args.size)
+    check_size(size, low=64, high=MAX_SIZE // 2)   # the window is 2 size x size
     # a first run compiles every OpenCL kernel (PoCL keeps them): say so before the wait
     print("vesselvtk demo: building the linked views (a first run also compiles the OpenCL "
           "kernels for this CPU, about 15 s) ...", file=sys.stderr, flush=True)

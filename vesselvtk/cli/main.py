@@ -166,8 +166,13 @@ def main(argv=None) -> int:
             warnings.simplefilter("always")
             warnings.showwarning = _show_warning
             return args.func(args)
-    except (UsageError, TreeError, FileNotFoundError, IsADirectoryError, PermissionError,
-            MemoryError, ValueError) as err:
+    except BrokenPipeError:  # the reader went away (`vesselvtk info T | head`): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141   # as a shell reports a command stopped by SIGPIPE
+    except (UsageError, TreeError, OSError, MemoryError, ValueError) as err:
+        # OSError: a file that cannot be read or written (FileNotFoundError, IsADirectoryError,
+        # PermissionError, a writer that failed)
         print(f"vesselvtk {args.command}: error: {err}", file=sys.stderr)
         return 2
     except RuntimeError as err:  # no OpenCL platform and the like

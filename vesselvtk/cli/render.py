@@ -16,6 +16,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,7 @@ from ..render.ssp import screen_period
 from ..render.view3d import render_png, save_png
 from ..camera import default_camera
 from ..sdf import SkeletonSDF
-from .common import UsageError, check_output
+from .common import UsageError, check_finite, check_output, check_size
 
 __all__ = ["add_render_command", "cmd_render", "render_pattern_png"]
 
@@ -49,12 +50,12 @@ def cmd_render(args):
     if not inp.exists():
         raise UsageError(f"{inp}: no such file")
     check_output(inp, out, {".png"})
-    if args.size < 8 or args.size > 8192:
-        raise UsageError(f"--size must be between 8 and 8192, got {args.size}")
+    check_size(args.size)
+    check_finite(args, "azimuth", "elevation")
     if args.resolution < 8:
         raise UsageError(f"--resolution must be at least 8, got {args.resolution}")
-    if args.zoom <= 0:
-        raise UsageError(f"--zoom must be positive, got {args.zoom}")
+    if not (args.zoom > 0 and math.isfinite(args.zoom)):
+        raise UsageError(f"--zoom must be a finite number > 0, got {args.zoom}")
     if args.silhouette < 0:
         raise UsageError(f"--silhouette must be >= 0, got {args.silhouette}")
     tree = read_tree(inp)

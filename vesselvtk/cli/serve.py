@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import UsageError
+from .common import UsageError, check_size
 
 __all__ = ["add_serve_command", "cmd_serve"]
 
@@ -49,8 +49,7 @@ def cmd_serve(args):
         raise UsageError("--surface and --path need a FILE (the sample has its own)")
     if not 0 < int(args.port) < 65536:
         raise UsageError(f"--port must be in 1..65535, got {args.port}")
-    if int(args.size) < 64:
-        raise UsageError(f"--size must be at least 64, got {args.size}")
+    check_size(int(args.size), low=64)
     for f in [args.file, *(args.surface or []), args.path]:
         if f is not None and not Path(f).is_file():
             raise UsageError(f"{f}: no such file")

@@ -15,21 +15,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import UsageError, check_output, read_input
+from ..io.surfaces import read_surface, split_surfaces
+from .common import UsageError, check_output, check_size, read_input
 
-__all__ = ["cmd_view", "add_view_command", "views_from_args", "split_surfaces"]
-
-
-def split_surfaces(mesh):
-    """A surface file holding several tumours (cell data ``tumour``, as the shipped
-    ``tumours.vtp``) as one mesh per tumour; other meshes as they are."""
-    import numpy as np
-
-    if "tumour" not in mesh.cell_data:
-        return [mesh]
-    ids = np.unique(np.asarray(mesh.cell_data["tumour"]))
-    return [mesh.extract_cells(np.flatnonzero(np.asarray(mesh.cell_data["tumour"]) == k))
-            .extract_surface(algorithm="dataset_surface") for k in ids]
+__all__ = ["cmd_view", "add_view_command", "views_from_args"]
 
 
 def add_view_command(sub):
@@ -64,14 +53,9 @@ def add_view_command(sub):
 
 
 def _read_mesh(path, what):
-    import pyvista as pv
-
     if not Path(path).exists():
         raise UsageError(f"{path}: no such {what} file")
-    try:
-        return pv.read(path)
-    except Exception as err:  # VTK readers raise many kinds
-        raise UsageError(f"{path}: cannot read the {what} ({err})") from err
+    return read_surface(path, what)
 
 
 def views_from_args(args, *, off_screen=None):
@@ -79,8 +63,8 @@ def views_from_args(args, *, off_screen=None):
     from ..views import LinkedViews
 
     w, h = args.size
-    if w < 64 or h < 32:
-        raise UsageError(f"--size {w} {h}: too small (at least 64 x 32)")
+    check_size(w, low=64)
+    check_size(h, low=32)
     tree = read_input(args.file, args)
     tumours = []
     for f in args.surface or []:
@@ -88,6 +72,9 @@ def views_from_args(args, *, off_screen=None):
     path = _read_mesh(args.path, "path") if args.path else None
     organ = _read_mesh(args.organ, "organ") if args.organ else None
     color_by = args.color_by
+    for needs, given, option in (("surface", tumours, "--surface"), ("path", path, "--path")):
+        if color_by == needs and given in (None, []):
+            raise UsageError(f"--color-by {needs} needs {option} FILE")
     if color_by is None:
         color_by = "surface" if tumours else ("path" if path is not None else "layout")
     lv = LinkedViews(tree, size=(w, h), mode="linear" if args.linear else "radial",
@@ -106,7 +93,8 @@ def cmd_view(args):
     if out is None and not has_display():
         out = "vesselvtk_view.png"
     if out is not None:
-        check_output(args.file, out, {".png"})
+        inputs = [args.file, *(args.surface or []), args.path or "", args.organ or ""]
+        check_output(inputs, out, {".png"})
     lv = views_from_args(args, off_screen=out is not None)
     tree, color_by = lv.tree, lv.color_by
     try:
