@@ -156,3 +156,28 @@ def test_risk_command(scene, tmp_path, capsys):
     assert main(["risk", str(src), "--surface", str(tmp_path / "none.vtp")]) == 2
     assert main(["risk", str(src), "--surface", str(tum), "-o", str(src)]) == 2
     assert "refusing to overwrite" in capsys.readouterr().err
+
+
+def test_sign_does_not_depend_on_the_winding():
+    # a closed surface wound inward (as the sample liver was) gives the same signed distances
+    tree = vv.VesselTree([[0, 0, 0], [10, 0, 0], [-10, 0, 0]], [1.0, 1.0, 1.0], [-1, 0, 0])
+    ball = pv.Sphere(radius=3.0, center=(5, 0, 0), theta_resolution=60, phi_resolution=60)
+    inward = pv.PolyData(ball.points, faces=np.column_stack(
+        [np.full(ball.n_cells, 3), ball.regular_faces[:, ::-1]]).ravel())
+    d = surface_distance(tree, ball, step=0.1)
+    np.testing.assert_allclose(surface_distance(tree, inward, step=0.1), d)
+    assert d[1] < 0 < d[2]   # the edge through the ball is inside, the far one outside
+
+
+def test_default_step_scales_with_the_units():
+    # a tree in nm (x 1e6 of mm) gets the same distances x 1e6, not 1e6 x more samples
+    from vesselvtk.analysis import _axis_samples, default_step
+
+    tree = vv.samples.liver_tree(n_edges=80, seed=1)
+    ball = pv.Sphere(radius=8.0, center=tree.points[40] + 12.0)
+    d = surface_distance(tree, ball)
+    big = vv.VesselTree(tree.points * 1e6, tree.radii * 1e6, tree.parents)
+    ball_big = ball.scale(1e6, inplace=False)
+    assert default_step(big) == pytest.approx(1e6 * default_step(tree))
+    assert len(_axis_samples(big, None)[0]) == len(_axis_samples(tree, None)[0])
+    np.testing.assert_allclose(surface_distance(big, ball_big) / 1e6, d, rtol=1e-6, atol=1e-6)

@@ -9,7 +9,7 @@ reaches into X. Rows follow the per-edge convention of the package: row ``e`` is
 ``parents[e] -> e``, the root's row its node sphere.
 
 * :func:`surface_distance`: to a surface mesh (a tumour, the liver capsule), signed by
-  ``vtkImplicitPolyDataDistance`` (negative inside a closed, consistently oriented mesh);
+  ``vtkImplicitPolyDataDistance`` (negative inside a closed mesh, however it is wound);
 * :func:`path_distance`: to an access path (a polyline) thickened by a needle radius;
 * :func:`at_risk`: both, as a ``pyvista.Table`` with a boolean ``at_risk`` column, for the
   seed paper's "closer than 15 mm" regions (Lichtenberg et al., VCBM 2019, section 5);
@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import TreeError
-from .io.surfaces import polygon_count
+from .io.surfaces import outward, polygon_count
 
 if TYPE_CHECKING:  # annotations only
     import pyvista as pv
@@ -33,14 +33,33 @@ if TYPE_CHECKING:  # annotations only
     from .tree import VesselTree
 
 
-__all__ = ["surface_distance", "path_distance", "at_risk", "risk_polydata"]
+__all__ = ["surface_distance", "path_distance", "at_risk", "risk_polydata", "default_step"]
 
-#: Default axis sampling step of the distances (data units, mm for the samples).
-DEFAULT_STEP = 0.25
+#: The most axis samples the default step makes (see :func:`default_step`).
+MAX_SAMPLES = 1_000_000
+
+
+def default_step(tree) -> float:
+    """The axis sampling step of the distances when none is given, in the tree's units:
+    the thinnest vessel's radius (the sampled wall distance then errs by less than it), but
+    not under the tree's total length / :data:`MAX_SAMPLES`. It scales with the data: 0.3
+    for the shipped liver in mm, 11 for a neuron in nm.
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.analysis import default_step
+    >>> default_step(vv.VesselTree([[0, 0, 0], [10, 0, 0]], [2.0, 0.5], [-1, 0]))
+    0.5
+    """
+    return max(float(np.min(tree.radii)), float(np.sum(tree.edge_lengths)) / MAX_SAMPLES)
 
 
 def _axis_samples(tree, step):
-    """Points on every edge's axis at most ``step`` apart, their radii and edge rows."""
+    """Points on every edge's axis at most ``step`` apart (None: :func:`default_step`),
+    their radii and edge rows."""
+    if step is None:
+        step = default_step(tree)
     if not step > 0:
         raise ValueError(f"step must be positive, got {step}")
     p = np.asarray(tree.points, np.float64)
@@ -88,17 +107,18 @@ def _as_polydata(obj, what):
     return mesh
 
 
-def surface_distance(tree: VesselTree, surface, *, step: float = DEFAULT_STEP) -> np.ndarray:
+def surface_distance(tree: VesselTree, surface, *, step: float | None = None) -> np.ndarray:
     """Per edge, the distance from its vessel wall to a surface mesh.
 
     Parameters
     ----------
     tree : VesselTree
     surface : pyvista.PolyData, any pyvista dataset, or a file name pyvista reads
-        For example a tumour. Closed and consistently oriented meshes give signed distances.
-    step : float, default: 0.25
+        For example a tumour. Closed meshes give signed distances (negative inside, however
+        the file winds its triangles).
+    step : float, optional
         Axis sampling step (data units); the result exceeds the exact distance by at most
-        ``step``.
+        ``step``. Default: :func:`default_step` (the thinnest radius).
 
     Returns
     -------
@@ -126,7 +146,7 @@ def surface_distance(tree: VesselTree, surface, *, step: float = DEFAULT_STEP) -
                          "triangle mesh (an access path goes to path_distance / path=)")
     pts, rad, edge = _axis_samples(tree, step)
     f = vtkImplicitPolyDataDistance()
-    f.SetInput(mesh)
+    f.SetInput(outward(mesh))   # its sign reads the winding: a file wound inward flips it
     out = numpy_to_vtk(np.zeros(len(pts)), deep=1)
     f.FunctionValue(numpy_to_vtk(np.ascontiguousarray(pts), deep=1), out)
     d = vtk_to_numpy(out).astype(np.float64)
@@ -134,7 +154,7 @@ def surface_distance(tree: VesselTree, surface, *, step: float = DEFAULT_STEP) -
 
 
 def path_distance(tree: VesselTree, path, radius: float = 0.0, *,
-                  step: float = DEFAULT_STEP) -> np.ndarray:
+                  step: float | None = None) -> np.ndarray:
     """Per edge, the distance from its vessel wall to an access path of a given radius.
 
     Parameters
@@ -144,7 +164,8 @@ def path_distance(tree: VesselTree, path, radius: float = 0.0, *,
         The path's points in order (a needle from the skin to the target).
     radius : float, default: 0.0
         The needle's radius (plus any safety margin).
-    step : float, default: 0.25
+    step : float, optional
+        As in :func:`surface_distance`.
 
     Returns
     -------
@@ -182,7 +203,7 @@ def path_distance(tree: VesselTree, path, radius: float = 0.0, *,
 
 
 def at_risk(tree: VesselTree, *, surfaces=(), path=None, path_radius: float = 0.0,
-            margin: float = 15.0, path_margin: float = 5.0, step: float = DEFAULT_STEP) -> dict:
+            margin: float = 15.0, path_margin: float = 5.0, step: float | None = None) -> dict:
     """A per-edge table of distances to tumours and an access path, and which edges are at
     risk: within ``margin`` of a surface or within ``path_margin`` of the path.
 

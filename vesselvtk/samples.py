@@ -804,8 +804,14 @@ def _liver_surface(spacing=2.5, target_points=3000):
     smooth.NonManifoldSmoothingOn()
     smooth.NormalizeCoordinatesOn()
     smooth.Update()
-    out = pv.wrap(smooth.GetOutput())
-    return _clean_mesh(out)
+    out = _clean_mesh(pv.wrap(smooth.GetOutput()))
+    # flying edges winds the triangles of a field negative inside inward: turn them out
+    tri = out.regular_faces
+    p = np.asarray(out.points, np.float64)
+    if np.einsum("ij,ij->", p[tri[:, 0]], np.cross(p[tri[:, 1]], p[tri[:, 2]])) < 0:
+        out = pv.PolyData(out.points, faces=np.column_stack(
+            [np.full(len(tri), 3), tri[:, ::-1]]).ravel())
+    return out
 
 
 def _clean_mesh(mesh):

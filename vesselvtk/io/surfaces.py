@@ -16,7 +16,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["read_surface", "split_surfaces", "polygon_count"]
+__all__ = ["read_surface", "split_surfaces", "polygon_count", "outward"]
 
 
 def polygon_count(mesh) -> int:
@@ -97,3 +97,36 @@ def split_surfaces(mesh) -> list:
     lab = np.asarray(mesh.cell_data["tumour"])
     return [mesh.extract_cells(np.flatnonzero(lab == k)).extract_surface(
         algorithm="dataset_surface") for k in np.unique(lab)]
+
+
+def outward(mesh):
+    """A closed surface with every connected piece wound outward (its normals pointing out,
+    as signed distances read them: negative inside), whatever winding the file had; an open
+    surface as it is (its inside is not defined).
+
+    Examples
+    --------
+    >>> import numpy as np, pyvista as pv
+    >>> from vesselvtk.io.surfaces import outward
+    >>> s = pv.Sphere()
+    >>> inward = pv.PolyData(s.points, faces=np.column_stack(
+    ...     [np.full(s.n_cells, 3), s.regular_faces[:, ::-1]]).ravel())
+    >>> n = outward(inward).point_normals
+    >>> bool(np.all(np.sum(n * outward(inward).points, axis=1) > 0))
+    True
+    """
+    import pyvista as pv
+    from vtkmodules.vtkFiltersCore import vtkPolyDataNormals
+
+    mesh = pv.wrap(mesh)
+    if not isinstance(mesh, pv.PolyData):
+        mesh = mesh.extract_surface(algorithm="dataset_surface")
+    if mesh.n_open_edges:
+        return mesh
+    f = vtkPolyDataNormals()   # reorders each region's polygons so their normals point out
+    f.SetInputData(mesh)
+    f.AutoOrientNormalsOn()
+    f.ConsistencyOn()
+    f.SplittingOff()
+    f.Update()
+    return pv.wrap(f.GetOutput())
