@@ -391,3 +391,23 @@ def test_cast_camera_inside_a_vessel():
     g = trace(sdf, cam, size=(32, 32), kernel="cast")
     assert np.all(g.point_data["mask"] == 1)
     assert np.allclose(g.point_data["t"], 0.0)
+
+
+def test_thin_vessels_are_drawn_whole_by_default():
+    # a vessel a tenth of a pixel thick, tilted across the picture: pixel-centre hits alone
+    # draw it dashed; the default silhouette (1.5 px) draws it whole
+    from vesselvtk.render.view3d import render_image
+
+    tree = vv.VesselTree([[-60, -8, 0], [0, 0, 0], [1, 0, 0], [60, 9, 0]],
+                         [4.0, 4.0, 0.05, 0.05], [-1, 0, 1, 2])
+    cols = {}
+    for sil in (None, 0.0):
+        kw = {} if sil is None else {"silhouette": sil}
+        img = render_image(tree, size=256, resolution=96, **kw)
+        drawn = (img[..., :3] < 250).any(-1) & (img[..., 3] > 0)
+        cols[sil] = drawn.any(axis=0)
+    span = np.flatnonzero(cols[None])
+    thin = slice(128 + 8, span[-1] - 3)    # the thin edge's columns (the thick one ends
+    assert span[-1] > 230                  # at the centre)
+    assert cols[None][thin].all(), np.flatnonzero(~cols[None][thin])
+    assert not cols[0.0][thin].all()       # (what the default mends)

@@ -113,8 +113,9 @@ def add_render_command(subparsers):
     p.add_argument("--color-by", choices=["layout", "radius", "strahler"], default="layout",
                    help="edge colours: the 2D layout's HSV colours (default), radius or "
                         "Strahler order")
-    p.add_argument("--silhouette", type=float, default=0.0, metavar="W",
-                   help="silhouette width in pixels (0: none)")
+    p.add_argument("--silhouette", type=float, default=1.5, metavar="W",
+                   help="silhouette width in pixels (1.5; 0: none, where vessels thinner "
+                   "than a pixel break into dashes)")
     p.add_argument("--contours", action="store_true", help="draw inner contours")
     p.add_argument("--depth-shadows", action="store_true", help="depth-dependent shadows")
     p.add_argument("--pattern", choices=["grid", "stipple", "hatch"], default=None,

@@ -40,7 +40,7 @@ def _size2(size):
 
 
 def render_image(tree_or_sdf, *, size=512, camera=None, azimuth=0.0, elevation=0.0, zoom=1.0,
-                 color_by="layout", silhouette=0.0, contours=False, depth_shadows=False,
+                 color_by="layout", silhouette=1.5, contours=False, depth_shadows=False,
                  resolution=128, device=None, **shade_kw) -> np.ndarray:
     """Trace and shade a tree (or a ready :class:`~vesselvtk.SkeletonSDF`) into an RGBA
     array ``(h, w, 4)`` uint8, row 0 at the top.
@@ -69,7 +69,7 @@ def render_image(tree_or_sdf, *, size=512, camera=None, azimuth=0.0, elevation=0
 
 
 def render_png(tree_or_sdf, filename, size=512, *, azimuth=0.0, elevation=0.0, zoom=1.0,
-               color_by="layout", silhouette=0.0, contours=False, depth_shadows=False,
+               color_by="layout", silhouette=1.5, contours=False, depth_shadows=False,
                resolution=128, device=None, background=(255, 255, 255, 255), **shade_kw):
     """Render the traced, shaded vessel surface off screen into a PNG file.
 
@@ -82,8 +82,10 @@ def render_png(tree_or_sdf, filename, size=512, *, azimuth=0.0, elevation=0.0, z
         Camera rotation about the focal point (degrees) after framing the tree from the
         front (-y, z up), and zoom factor.
     color_by : {"layout", "radius", "strahler"} or per-edge array, default "layout"
-    silhouette : float, default 0
-        Silhouette width in pixels.
+    silhouette : float, default 1.5
+        Silhouette width in pixels (0: none). The outline is where a ray passed the
+        surface within that width, so it also draws the vessels thinner than a pixel,
+        which pixel-centre hits alone break into dashes.
     contours, depth_shadows : bool
         Inner contours and depth-dependent shadows (seed section 5).
     resolution : int, default 128
