@@ -19,6 +19,7 @@ Examples
 from __future__ import annotations
 
 import io
+import re
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -35,6 +36,12 @@ TREE_SUFFIXES = (".swc", ".vtp", ".vtk", ".tre", ".json")
 
 class CaseError(ValueError):
     """A file the server cannot show (names the file and the reason)."""
+
+
+#: The numbers of :meth:`LinkedViews.info <vesselvtk.views.LinkedViews.info>` that are
+#: lengths (branch length, mean radius, wall distances).
+_LENGTHS = re.compile(r"\b(?:length|mean radius|wall to tumour|wall to path) "
+                      r"(?:-?\d+(?:\.\d+)?(?:e[-+]?\d+)?|nan|-?inf)\b")
 
 
 def _jpeg(rgb, quality=88):
@@ -62,6 +69,11 @@ class Case:
         Slider range.
     color_by : str
         Default colour code.
+    source : str, optional
+        The tree file (None for the sample).
+    units : str, optional
+        Unit of lengths, radii and distances (``"mm"`` for the sample); None: the file's
+        own, not known (no reader gives units).
 
     Examples
     --------
@@ -71,7 +83,7 @@ class Case:
     """
 
     def __init__(self, key, lv, *, risk, threshold, threshold_range, color_by="layout",
-                 source=None):
+                 source=None, units=None):
         from vtkmodules.vtkRenderingCore import vtkCamera
 
         self.key = str(key)
@@ -81,6 +93,8 @@ class Case:
         self.threshold_range = (float(threshold_range[0]), float(threshold_range[1]))
         self.color_by = color_by
         self.source = source
+        self.units = units
+        self.mode = lv.mode  # the default layout (lv.mode follows the last tab's)
         self.n_edges = int(lv.tree.n_nodes - 1)
         c = lv.plotter.renderers[0].GetActiveCamera()
         self.home_camera = (*c.GetPosition(), *c.GetFocalPoint(), *c.GetViewUp(),
@@ -95,22 +109,32 @@ class Case:
     def default_state(self) -> ViewState:
         """The state a new tab opening this case starts with."""
         return ViewState(file=self.key, pattern="stipple" if self.risk else "none",
-                         color_by=self.color_by, mode=self.lv.mode, threshold=self.threshold)
+                         color_by=self.color_by, mode=self.mode, threshold=self.threshold)
 
     def color_names(self):
         """The colour codes this case offers."""
         return ["layout", "radius", "strahler", *self.lv.scalars]
 
-    def check(self, state: ViewState) -> ViewState:
+    def check(self, state: ViewState, notes=None) -> ViewState:
         """``state`` with what this case cannot show replaced by its defaults (an unknown
-        colour code, edge ids out of range), and the threshold clipped to the slider."""
+        colour code, edge ids out of range), and the threshold clipped to the slider.
+        ``notes``, a list, gets a line for each edge id dropped and each colour code
+        replaced (the tab shows them)."""
         kw: dict = {}
         if state.color_by not in self.color_names():
             kw["color_by"] = self.color_by
+            if notes is not None and state.color_by:
+                notes.append(f"colour code {state.color_by!r} is not one of "
+                             f"{', '.join(self.color_names())} ({self.key}): "
+                             f"{self.color_by} instead")
         sel = tuple(e for e in state.selection if 1 <= int(e) <= self.n_edges
                     and self.lv.tree.parents[int(e)] >= 0)
         if sel != state.selection:
             kw["selection"] = sel
+            if notes is not None:
+                bad = [int(e) for e in state.selection if e not in sel]
+                notes.append(f"URL key sel: no edge {', '.join(map(str, bad))} in {self.key} "
+                             f"(edge ids 1..{self.n_edges})")
         thr = self.threshold if state.threshold is None else state.threshold
         lo, hi = self.threshold_range
         kw["threshold"] = float(min(max(thr, lo), hi))
@@ -203,6 +227,8 @@ class Case:
         ``[(edge, x, y), ...]`` (for tests and users' automation). In 2D: graph line
         midpoints that pick their own edge, longest lines first; in 3D: pixels on a 4 px
         grid whose 3 x 3 neighbourhood shows one edge only."""
+        if limit is not None and limit <= 0:
+            return []
         self._apply(state)
         self.lv.render()
         W, H = self.size
@@ -236,8 +262,13 @@ class Case:
         return out
 
     def info(self, edge):
-        """The side panel text of ``edge``'s branch."""
-        return self.lv.info(int(edge))
+        """The side panel text of ``edge``'s branch, with the units of its lengths, radii and
+        wall distances: after each number where the case knows them (``mm``, the sample),
+        else a last line saying they are the file's."""
+        text = self.lv.info(int(edge))
+        if self.units:
+            return _LENGTHS.sub(lambda m: f"{m.group(0)} {self.units}", text)
+        return text + "\n(lengths, radii, distances: file units)"
 
     def close(self):
         self.lv.close()
@@ -319,7 +350,7 @@ def load_case(source, *, key=None, size=512, resolution=128, surfaces=(), path=N
     try:
         tree = read_tree(src)
     except Exception as err:  # any reader failure is the file's fault
-        raise CaseError(f"{name}: {err}") from None
+        raise CaseError(_own_name(err, src, name)) from None
     if tree.n_nodes < 2:
         raise CaseError(f"{name}: a tree needs at least one edge, got {tree.n_nodes} node(s)")
     report(0.2, f"layout of {tree.n_nodes - 1} edges")
@@ -342,4 +373,22 @@ def load_case(source, *, key=None, size=512, resolution=128, surfaces=(), path=N
                      clim=(0.0, 60.0) if sample else None)
     report(1.0, "ready")
     return Case(key or name, lv, risk=risk, threshold=thr, threshold_range=rng,
-                color_by=color, source=None if sample else str(src))
+                color_by=color, source=None if sample else str(src),
+                units="mm" if sample else None)
+
+
+def _own_name(err, src, name):
+    """A reader's message about ``src`` naming the file by ``name`` only, once (the server's
+    folder stays out of it: ``cycle.swc:3: ...``, not ``cycle.swc: /tmp/.../cycle.swc:3:``).
+
+    Examples
+    --------
+    >>> _own_name(ValueError("/tmp/up/a.swc:3: bad line"), Path("/tmp/up/a.swc"), "a.swc")
+    'a.swc:3: bad line'
+    >>> _own_name(ValueError("no root"), Path("/tmp/up/a.swc"), "a.swc")
+    'a.swc: no root'
+    """
+    msg = str(err)
+    for form in {str(src), str(Path(src).resolve()), Path(src).as_posix()}:
+        msg = msg.replace(form, name)
+    return msg if msg.startswith(name) else f"{name}: {msg}"

@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-__all__ = ["Served", "free_port", "serve_subprocess"]
+__all__ = ["Served", "free_port", "check_port", "serve_subprocess"]
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -37,6 +37,30 @@ def free_port(host: str = "127.0.0.1") -> int:
     with socket.socket() as s:
         s.bind((host, 0))
         return int(s.getsockname()[1])
+
+
+def check_port(host: str, port: int) -> None:
+    """Raise ``OSError`` (as the server's own bind would: address in use, unknown host, no
+    permission) unless a server can listen on ``host``:``port`` now. A bind test, so
+    ``vesselvtk serve`` says so before it builds its first scene.
+
+    Examples
+    --------
+    >>> import socket
+    >>> from vesselvtk.app.launch import check_port
+    >>> with socket.create_server(("127.0.0.1", 0)) as busy:
+    ...     try:
+    ...         check_port("127.0.0.1", busy.getsockname()[1])
+    ...     except OSError as err:
+    ...         print(err.strerror)
+    Address already in use
+    """
+    try:  # SO_REUSEADDR as aiohttp's listener: a port in TIME_WAIT is free for it too
+        with socket.create_server((host, int(port)), reuse_port=False):
+            pass
+    except OSError as err:  # without Python's "(while attempting to bind on ...)"
+        why = str(err.strerror or err).split(" (while attempting")[0]
+        raise OSError(err.errno, why) from None
 
 
 @dataclass

@@ -7,7 +7,8 @@ views, ``<img>`` elements whose ``data-frames`` attribute counts the frames show
 ``#pattern``, ``#color``, ``#mode``, ``#threshold`` (a range input), ``#threshold-value``,
 ``#tumours``, ``#path``, ``#reset``, ``#files``, ``#upload`` (a file input),
 ``#progress-box`` / ``#progress`` (shown while an upload builds), ``#progress-text``,
-``#message`` (errors).
+``#message`` (errors), ``#units`` (the unit of the threshold and of the panel's lengths:
+``mm`` for the sample, ``(file units)`` for a file, whose readers give none).
 
 Per-tab state: trame's shared ``state`` is one per server, so what differs between tabs
 lives in the tab. The keys in :data:`CLIENT_KEYS` are trame *client-only* state
@@ -37,7 +38,8 @@ CLIENT_KEYS = {
     "vv_file": "sample", "vv_files": ["sample"], "vv_pattern": "stipple",
     "vv_patterns": ["none", "stipple", "hatch", "grid"], "vv_color": "layout",
     "vv_colors": ["layout"], "vv_mode": "radial", "vv_threshold": 15.0, "vv_thr_lo": 0.0,
-    "vv_thr_hi": 60.0, "vv_thr_key": "", "vv_risk": "surface", "vv_tumours": True,
+    "vv_thr_hi": 60.0, "vv_thr_key": "", "vv_risk": "surface", "vv_units": "mm",
+    "vv_tumours": True,
     "vv_path": True,
     "vv_has_tumours": False, "vv_has_path": False,
 }
@@ -50,7 +52,7 @@ CSS = """
  .vv-view { width: __SIZE__px; height: __SIZE__px; background: #fff; border: 1px solid #bbb;
             user-select: none; -webkit-user-drag: none; display: block; touch-action: none; }
  #view3d { cursor: grab; } #view3d:active { cursor: grabbing; } #view2d { cursor: crosshair; }
- .vv-main figure { margin: 0; }
+ .vv-main figure { margin: 0; width: calc(__SIZE__px + 2px); }
  .vv-main figcaption { font-size: 12px; color: #555; padding: 2px 0; }
  .vv-aside { width: 300px; background: #fff; border: 1px solid #bbb; padding: 8px 10px; }
  .vv-aside label { display: block; margin: 6px 0 2px; font-size: 12px; color: #444; }
@@ -137,9 +139,10 @@ function answer(ans, seq) {
          vv_patterns: o.patterns, vv_color: s.color_by, vv_colors: o.color_by,
          vv_mode: s.mode, vv_threshold: s.threshold, vv_thr_lo: o.threshold_range[0],
          vv_thr_hi: o.threshold_range[1],
-         vv_thr_key: o.threshold_range.join(":"), vv_risk: o.risk, vv_tumours: s.tumours,
+         vv_thr_key: o.threshold_range.join(":"), vv_risk: o.risk,
+         vv_units: o.units || "(file units)", vv_tumours: s.tumours,
          vv_path: s.path, vv_has_tumours: o.tumours, vv_has_path: o.path,
-         vv_title: s.file + " (" + o.edges + " edges)"});
+         vv_title: s.file + " (" + o.edges + (o.edges === 1 ? " edge)" : " edges)")});
     // the timings line at most twice a second, the last frame's always
     statsText = "frame " + (tm.render || 0).toFixed(0) + " ms (trace " +
       (tm.lv_trace || 0).toFixed(0) + " ms), jpeg " + (tm.encode || 0).toFixed(0) + " ms";
@@ -310,7 +313,8 @@ def build_page(server, size=512):
                     html.Option("linear", value="linear")
                 html.Label('Risk threshold: <span id="risk-name">{{ vv_risk }}</span> &lt; '
                            '<span id="threshold-value">{{ Number(vv_threshold).toFixed(1) }}'
-                           '</span>', **_for("threshold"))
+                           '</span> <span id="units">{{ vv_units }}</span>',
+                           **_for("threshold"))
                 # keyed by its range: a new range re-mounts the slider, so the range is set
                 # before the value (which the browser would clip to the old range)
                 html.Input(id="threshold", type="range", step="any", min=("vv_thr_lo",),

@@ -96,6 +96,32 @@ def apply_setting(state: ViewState, key: str, value) -> ViewState:
     raise StateError(f"unknown setting {key!r}")
 
 
+def _websocket_url(page_url):
+    """The websocket URL trame's client falls back to for a page at ``page_url`` (``ws://``
+    or ``wss://``, the page's host, its folder + ``/ws``), or None where ``page_url`` is
+    not an http(s) URL.
+
+    Examples
+    --------
+    >>> _websocket_url("https://example.org/app/index.html?file=sample")
+    'wss://example.org/app/ws'
+    >>> _websocket_url("http://127.0.0.1:8080/?sel=3"), _websocket_url("")
+    ('ws://127.0.0.1:8080/ws', None)
+    """
+    from urllib.parse import urlsplit
+
+    u = urlsplit(str(page_url))
+    if u.scheme not in ("http", "https") or not u.netloc:
+        return None
+    path = u.path
+    if path.endswith((".html", ".htm")):
+        path = path.rsplit("/", 1)[0]
+    path = path.rstrip("/")
+    if path != path.lower():  # the client lower-cases a launcher's answer
+        return None
+    return f"{'wss' if u.scheme == 'https' else 'ws'}://{u.netloc}{path}/ws"
+
+
 class VesselApp:
     """The ``vesselvtk serve`` application: a trame server and the cases it shows.
 
@@ -154,7 +180,8 @@ class VesselApp:
             self.files.setdefault("sample", ("sample", (), None))
         self.cases: dict = {}
         self.frames = 0
-        self.tabs: set = set()
+        self.tabs_seen: set = set()
+        self._ws = None  # the wslink web server (on_server_bind), for the live connections
         self._loop = None
         self.server = self._build_server()
 
@@ -180,10 +207,12 @@ class VesselApp:
         ``/api/health`` (JSON, for automation without a browser)."""
         from aiohttp import web
 
+        self._ws = wslink_server
+
         async def edges(request):
             q = request.query
             try:
-                rows = await self._on_edges(q.get("file", ""), int(q.get("limit", "20")),
+                rows = await self._on_edges(q.get("file", ""), q.get("limit", "20"),
                                             q.get("view", "2d"), q.get("mode", "radial"))
             except (CaseError, ValueError) as err:
                 return web.json_response({"error": str(err)}, status=400)
@@ -192,8 +221,21 @@ class VesselApp:
         async def health(request):
             return web.json_response(self.health())
 
-        wslink_server.app.router.add_get("/api/edges", edges)
-        wslink_server.app.router.add_get("/api/health", health)
+        async def launcher(request):
+            # trame's client first asks a session launcher (wslink's protocol: POST
+            # <page>/paraview/, answered with the websocket to use) and, refused (405 from
+            # the static files: a red line in the browser's console), falls back to
+            # <page>/ws. The answer here is that fallback, said at once.
+            ws = _websocket_url(request.headers.get("Referer", ""))
+            if ws is None:  # the page's URL unknown: the client's own fallback
+                return web.Response(status=404, text="no session launcher here")
+            return web.json_response({"sessionURL": ws})
+
+        router = wslink_server.app.router
+        router.add_get("/api/edges", edges)
+        router.add_get("/api/health", health)
+        router.add_post("/paraview/", launcher)
+        router.add_post("/paraview", launcher)
 
     async def _run(self, fn, *args):
         return await asyncio.get_running_loop().run_in_executor(self._pool, fn, *args)
@@ -272,7 +314,8 @@ class VesselApp:
         """One round on the render thread: the camera, a click (pick + select), then the
         frames. Returns the answer of ``vv_frame``."""
         case = self._case(state.file)
-        state = case.check(state)
+        notes: list = []
+        state = case.check(state, notes)
         if drag != [0.0, 0.0, 1.0]:
             state = replace(state, camera=case.rotate(case.camera_of(state), *drag))
         if click is not None:
@@ -286,17 +329,18 @@ class VesselApp:
         options = {"color_by": case.color_names(), "patterns": list(PATTERN_NAMES),
                    "threshold_range": list(case.threshold_range), "risk": case.risk,
                    "files": sorted(self.files), "edges": case.n_edges,
-                   "tumours": bool(case.lv.tumours), "path": case.lv.path is not None}
+                   "tumours": bool(case.lv.tumours), "path": case.lv.path is not None,
+                   "units": case.units}
         return {"state": asdict(state), "query": state.to_query(),
                 "panel": self._panel(case, state), "options": options,
-                "timings": dict(case.timings),
+                "timings": dict(case.timings), "notes": notes,
                 "frames": {v: base64.b64encode(b).decode("ascii") for v, b in jpegs.items()}}
 
     # -- triggers --------------------------------------------------------------------------
     async def _on_frame(self, tab, query, events, seq=0):
         """``vv_frame``: see the module docstring."""
         t0 = time.perf_counter()
-        self.tabs.add(str(tab))
+        self.tabs_seen.add(str(tab))
         error = None
         try:
             state, drag, click, need = self._events(query, list(events or ()))
@@ -321,6 +365,8 @@ class VesselApp:
                     return {"seq": seq, "error": f"{error}; and render failed: {err}"}
         ans["seq"] = seq
         ans["timings"]["handle"] = 1e3 * (time.perf_counter() - t0)
+        # what the case could not show (an edge id it does not have...): said, not dropped
+        error = "\n".join([error] * bool(error) + ans.pop("notes", []))
         if error:
             ans["error"] = error
         return ans
@@ -345,7 +391,7 @@ class VesselApp:
         self._loop = asyncio.get_running_loop()
         if not isinstance(file, dict) or "name" not in file:
             return {"ok": False, "error": "upload: expected a file"}
-        raw = str(file.get("name") or "upload")
+        raw = Path(str(file.get("name") or "upload")).name or "upload"
         if file.get("error"):
             return {"ok": False, "error": f"{raw}: could not be read ({file['error']})"}
         name = _SAFE.sub("_", Path(raw).name).strip("._") or "upload"
@@ -371,7 +417,12 @@ class VesselApp:
         except Exception as err:  # a bad file: the tab hears why, the server goes on
             self.files.pop(key, None)
             dest.unlink(missing_ok=True)
-            msg = str(err) if isinstance(err, CaseError) else f"{raw}: {err}"
+            # the file's own name, once; the server's folder stays out of it
+            msg = str(err).replace(str(dest), raw).replace(str(self.upload_dir), "")
+            if key != raw:
+                msg = re.sub(rf"(?<![\w.-]){re.escape(key)}(?![\w-])", raw, msg)
+            if not msg.startswith(raw):
+                msg = f"{raw}: {msg}"
             return {"ok": False, "error": msg, "stages": stages}
         return {"ok": True, "file": key, "stages": stages}
 
@@ -383,20 +434,27 @@ class VesselApp:
         view = "3d" if view == "3d" else "2d"
         if mode not in ("radial", "linear"):
             raise ValueError(f"mode {mode!r} is not radial or linear")
+        try:
+            limit = int(limit)
+        except (TypeError, ValueError):
+            raise ValueError(f"limit {limit!r} is not a whole number") from None
+        if limit < 0:
+            raise ValueError(f"limit must be 0 or more, got {limit}")
 
         def work():
             case = self._case(key)
             state = case.check(replace(case.default_state(), mode=mode))
-            return case.edge_positions(state, limit=int(limit), view=view)
+            return case.edge_positions(state, limit=limit, view=view)
 
         rows = await self._run(work)
         return {"file": key, "mode": mode, "view": view, "size": self.size,
                 "edges": [{"edge": e, "x": x, "y": y} for e, x, y in rows]}
 
     def health(self):
-        """``vv_health`` / ``GET /api/health``: ``{"ok": True, "tabs": ..., "frames": ...,
-        "files": [...]}`` (``tabs``: the tabs that have asked for a frame since the start;
-        ``frames``: the rounds rendered).
+        """``vv_health`` / ``GET /api/health``: ``{"ok": True, "tabs": ..., "tabs_seen":
+        ..., "frames": ..., "files": [...]}`` (``tabs``: the tabs open now, trame's
+        websocket connections; ``tabs_seen``: the tabs that have asked for a frame since the
+        start; ``frames``: the rounds rendered).
 
         Examples
         --------
@@ -405,8 +463,10 @@ class VesselApp:
         ['sample']
         >>> app.close()
         """
-        return {"ok": True, "tabs": len(self.tabs), "frames": self.frames,
-                "files": sorted(self.files)}
+        live = sum(len(getattr(h, "connections", ()))
+                   for h in getattr(self._ws, "_ws_handlers", ()))
+        return {"ok": True, "tabs": live, "tabs_seen": len(self.tabs_seen),
+                "frames": self.frames, "files": sorted(self.files)}
 
     # -- life ------------------------------------------------------------------------------
     def warm(self):

@@ -53,6 +53,12 @@ def cmd_serve(args):
     for f in [args.file, *(args.surface or []), args.path]:
         if f is not None and not Path(f).is_file():
             raise UsageError(f"{f}: no such file")
+    from ..app.launch import check_port
+
+    try:  # before the scene is built (a minute for a big tree), not after
+        check_port(args.host, args.port)
+    except OSError as err:
+        raise UsageError(f"cannot listen on {args.host}:{args.port}: {err}") from None
     app = VesselApp(args.file, surfaces=args.surface or (), path=args.path, size=args.size,
                     resolution=args.resolution)
     print(f"vesselvtk serve: opening {app.default_key} ...", flush=True)

@@ -136,6 +136,8 @@ def save_png(rgba, filename) -> str:
     wr.SetFileName(str(filename))
     wr.SetInputData(img)
     wr.Write()
+    if wr.GetErrorCode():   # VTK only logs a file it could not open
+        raise OSError(f"cannot write {filename}")
     return str(filename)
 
 
