@@ -22,6 +22,7 @@ under the cursor in both.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import time
@@ -1083,6 +1084,12 @@ class LinkedViews:
             lut.SetTableValue(i, *c[:3], 1.0)
         lut.Build()
         self._bar.SetLookupTable(lut)
+        # labels with the decimals their step needs ("0 15 30 45 60", "0.3 1.5 2.6 ..."),
+        # not VTK's "%-#6.3g" ("143.", "0.00 15.0 30.0")
+        step = (hi - lo) / 4.0
+        decimals = 0 if self.color_by == "strahler" or not step > 0 else \
+            int(min(3, max(0, 1 - math.floor(math.log10(step)))))
+        self._bar.SetLabelFormat(f"%.{decimals}f")
         names = {"surface": "vessel wall to the nearest tumour",
                  "path": "vessel wall to the access path", "distance": "distance to the point",
                  "radius": "radius", "strahler": "Strahler order"}
