@@ -256,6 +256,9 @@ def _risk_views(args, tree, risk):
         colors[np.asarray(risk, bool)] = (0.85, 0.1, 0.1)
         cam = scene.view_of(scene.carve.centre, tuple(args.size))
         matplotlib.image.imsave(args.carve, scene.render(cam, tuple(args.size), colors=colors))
+        pieces = int(np.max(surfaces[0].connectivity()["RegionId"])) + 1   # expose() opens
+        which = (f"the largest of the {pieces} pieces of " if pieces > 1 else "") + \
+            str(args.surface[0])                                          # at the largest
         print(f"wrote {args.carve}: {args.organ} carved by a ball of radius "
-              f"{scene.carve.radius:.1f} around {args.surface[0]}, {int(np.sum(risk))} edges "
+              f"{scene.carve.radius:.1f} around {which}, {int(np.sum(risk))} edges "
               f"at risk in red")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 import numpy as np
 
@@ -137,8 +138,19 @@ def compare_command(path, resolution=128, write_prefix=None, *, spacing=None, de
     t1 = time.perf_counter()
     kw = {"spacing": spacing} if spacing is not None else {"resolution": resolution}
     sdf = SkeletonSDF(tree, device=device, **kw)
-    smesh = sdf_mesh(sdf)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        smesh = sdf_mesh(sdf)
     t2 = time.perf_counter()
+    lost = ""
+    for w in caught:
+        msg = str(w.message)
+        if "have no surface in the mesh" in msg:   # the library's hint is a keyword
+            lost = (f"\nSDF mesh: {msg.split(':')[0]} (their radius is under the voxel size "
+                    f"{float(np.max(sdf.spacing)):.3g}; --spacing "
+                    f"{float(np.min(tree.radii)):.2g} resolves them)")
+        else:
+            warnings.warn(w.message, w.category)
     h = float(np.max(sdf.spacing))
     for name, mesh, dt in (("convolution", conv, t1 - t0), ("sdf", smesh, t2 - t1)):
         # radius fidelity only where vessels are resolved (r >= 1.5 voxels)
@@ -149,7 +161,7 @@ def compare_command(path, resolution=128, write_prefix=None, *, spacing=None, de
     text = format_comparison(results)
     text = (f"{path}: {tree.n_edges} edges, convolution grid {tim.get('dims')}, "
             f"SDF grid {tuple(sdf.dims)}, spacing {tim.get('spacing', float('nan')):.4g} / "
-            f"{float(np.max(sdf.spacing)):.4g}\n" + text)
+            f"{float(np.max(sdf.spacing)):.4g}\n" + text + lost)
     if write_prefix is not None:
         prefix = str(write_prefix)
         for name, mesh in meshes.items():

@@ -126,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default=None,
                    help="write OUT.png and exit (default without a display: vesselvtk_demo.png)")
     p.add_argument("--scenario", choices=["tumour", "path", "focus"], default="tumour",
-                   help="tumour (Fig. 2, 15 mm), path (Fig. 10, 20 mm), focus (Fig. 12)")
+                   help="tumour (Fig. 2, 15 mm), path (Fig. 10, 30 mm here), focus (Fig. 12)")
     p.add_argument("--linear", action="store_true", help="linear instead of radial layout")
     p.add_argument("--size", type=int, default=512, help="height of the window in pixels")
 
