@@ -646,3 +646,13 @@ def test_vmtk_branch_split_centerlines(shared_data):
     assert int((tree.n_children == 2).sum()) == 1
     assert int((tree.n_children == 0).sum()) == 2
     assert tree.n_nodes < pv.read(path).n_points
+
+
+def test_cut_off_vtp_is_named(tmp_path):
+    from vesselvtk.samples import sample_path
+
+    data = open(sample_path("access_path.vtp"), "rb").read()
+    cut = tmp_path / "cut.vtp"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(vv.TreeError, match=r"cut\.vtp.*cut short"):
+        vv.read_tree(cut)

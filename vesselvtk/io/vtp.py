@@ -55,6 +55,12 @@ def _load(path):
     poly = reader.GetOutput()
     if poly is None:
         raise TreeError("VTK could not read the file", path=source)
+    if not legacy and poly.GetNumberOfPoints() == 0:
+        with open(source, "rb") as f:   # VTK reads a cut-off XML file as an empty one
+            f.seek(max(0, os.path.getsize(source) - 256))
+            if b"</VTKFile>" not in f.read():
+                raise TreeError("the file is cut short (it does not end with </VTKFile>)",
+                                path=source)
     import pyvista as pv
 
     return pv.wrap(poly)
