@@ -46,7 +46,7 @@ __all__ = ["LinkedViews", "plot_layout", "linked_views_png", "branch_labels", "P
 #: The patterns the ``p`` key cycles through.
 PATTERNS = (None, "stipple", "hatch", "grid")
 #: Colour of the selection outline in both views (RGB in [0, 1]).
-HIGHLIGHT = (1.0, 0.84, 0.0)
+HIGHLIGHT = (1.0, 0.0, 0.8)   # magenta: not in viridis (whose near end is yellow), not the tumours' red
 #: Radius in pixels within which a 2D pick finds a graph line.
 PICK_RADIUS_2D = 3.0
 #: Fraction of the 2D view's height kept below the graph for the scalar bar and its title
