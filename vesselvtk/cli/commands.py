@@ -35,7 +35,13 @@ def cmd_info(args):
     kinds = np.bincount(tree.kind, minlength=4)
     table = tree.branch_table()
     print(f"file       {args.file}")
-    print(f"nodes      {tree.n_nodes}   edges {tree.n_edges}   binary {tree.is_binary}")
+    why = ""
+    if not tree.is_binary:   # the paper's assumption: two children at most, one at the root
+        most = int(np.argmax(tree.n_children))
+        why = (f" (node {most} has {int(tree.n_children[most])} children)"
+               if tree.n_children[most] > 2 else
+               f" (the root has {int(tree.n_children[tree.root])} children, not 1)")
+    print(f"nodes      {tree.n_nodes}   edges {tree.n_edges}   binary {tree.is_binary}{why}")
     print(f"kinds      root {kinds[0]}  regular {kinds[1]}  branch {kinds[2]}  leaf {kinds[3]}")
     print(f"bounds     x {lo[0]:.4g} .. {hi[0]:.4g}   y {lo[1]:.4g} .. {hi[1]:.4g}   "
           f"z {lo[2]:.4g} .. {hi[2]:.4g}")
