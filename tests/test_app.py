@@ -17,6 +17,7 @@ import os
 import shutil
 import sys
 import time
+import urllib.error
 import urllib.request
 from pathlib import Path
 
@@ -70,6 +71,17 @@ def test_cli_serve_usage_errors(tmp_path, capsys):
     assert "--surface and --path need a FILE" in capsys.readouterr().err
     assert main(["serve", "--port", "0"]) == 2
     assert "--port must be in 1..65535, got 0" in capsys.readouterr().err
+    # a busy port is said at once, before the scene is built
+    import socket
+
+    with socket.create_server(("127.0.0.1", 0)) as busy:
+        port = busy.getsockname()[1]
+        t0 = time.monotonic()
+        assert main(["serve", "--port", str(port)]) == 2
+        assert time.monotonic() - t0 < 5.0
+    out = capsys.readouterr()
+    assert f"cannot listen on 127.0.0.1:{port}: [Errno" in out.err
+    assert "in use" in out.err and "opening" not in out.out
 
 
 # -- the server and the browser ------------------------------------------------------------
@@ -161,6 +173,11 @@ def test_click_2d_edge_selects_in_both_views(server, browser):
         _wait_frames(page, f3 + 1, f2 + 1)
         assert _png(page, "#view3d") != before3d  # the branch lit up in 3D
         assert f"sel={row['edge']}" in page.url
+        # the sample is in mm: lengths, radii, distances and the threshold say so
+        text = page.text_content("#selection")
+        assert " mm  mean radius " in text and "wall to tumour " in text, text
+        assert text.count(" mm") == 4, text
+        assert page.text_content("#units") == "mm"
         # an empty spot of the 2D view clears the selection
         f3, f2 = _frames(page)
         page.click("#view2d", position={"x": 2, "y": 2})
@@ -234,7 +251,9 @@ def test_bad_upload_message_and_server_keeps_running(server, browser, tmp_path):
                                                 "buffer": b"1 1 0 0 zero 1 -1\nnot a tree\n"}])
         page.wait_for_selector("#message", state="visible")
         text = page.text_content("#message")
-        assert text.startswith("bad.swc") and "bad.swc" in text, text
+        # the file's own name, once; not the server's temporary folder
+        assert text.startswith("bad.swc:") and text.count("bad.swc") == 1, text
+        assert "vesselvtk-uploads" not in text and "/tmp" not in text, text
         assert _get(server, "/api/health")["ok"] is True
         assert server["proc"].poll() is None
         page.set_input_files("#upload", files=[{"name": "notes.txt", "mimeType": "text/plain",
@@ -248,16 +267,48 @@ def test_bad_upload_message_and_server_keeps_running(server, browser, tmp_path):
         page.close()
 
 
+def _dark_centre(page, view="3d"):
+    """Fraction of non-background pixels of the frame a view shows (its JPEG, without the
+    element's border) and their centroid (x, y in 0..1)."""
+    import base64
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    src = page.get_attribute(f"#view{view}", "src")
+    jpeg = base64.b64decode(src.split(",", 1)[1])
+    img = np.asarray(Image.open(io.BytesIO(jpeg)).convert("L"), float)
+    ys, xs = np.nonzero(img < 200)
+    h, w = img.shape
+    if not len(xs):
+        return 0.0, (None, None)
+    return len(xs) / img.size, (xs.mean() / w, ys.mean() / h)
+
+
 def test_good_upload_with_progress(server, browser, tmp_path):
     import vesselvtk as vv
 
     tree = vv.samples.liver_tree(n_edges=60, seed=3)
     f = tmp_path / "small.swc"
     vv.write_tree(tree, f)
+    # 400 mm away from the sample's coordinates (that upload was blank: VTK culled the
+    # traced frame of a tree away from the origin)
+    rows = [ln.split() for ln in f.read_text().splitlines()]
+    f.write_text("\n".join(" ".join([*r[:2], repr(float(r[2]) + 400.0), *r[3:]])
+                           if r and not r[0].startswith("#") else " ".join(r)
+                           for r in rows) + "\n")
     page = _open(browser, server["url"])
     try:
         page.set_input_files("#upload", str(f))
         page.wait_for_function("window.vv.state && window.vv.state.file === 'small.swc'")
+        page.wait_for_function("document.getElementById('view3d').dataset.seq == "
+                               "String(window.vv.lastStateSeq)")
+        drawn, (cx, cy) = _dark_centre(page)
+        assert drawn > 0.005, drawn  # the tree, not a white view
+        assert 0.35 < cx < 0.65 and 0.3 < cy < 0.7, (cx, cy)  # in the middle
+        # an SWC file says no units: the page does not invent mm
+        assert page.text_content("#units") == "(file units)"
         seen = page.evaluate("window.vv.progressSeen")
         assert any("SDF" in t for t in seen), seen
         # the stages came while the server built the case (trame state pushes)
@@ -285,7 +336,17 @@ def test_url_restores_state_and_tabs_are_independent(server, browser):
         a.wait_for_function("window.vv.sent.size === 0 && window.vv.state.camera !== null")
         a.select_option("#pattern", "hatch")
         a.wait_for_function("window.vv.state.pattern === 'hatch'")
+        a.select_option("#mode", "linear")
+        a.wait_for_function("window.vv.state.mode === 'linear'")
         url, state_a = a.url, a.evaluate("window.vv.state")
+        # a new tab (its own browser context) at the plain URL starts from the defaults
+        d = _open(browser, server["url"])
+        try:
+            state_d = d.evaluate("window.vv.state")
+            assert state_d["mode"] == "radial" and state_d["pattern"] == "stipple"
+            assert d.input_value("#mode") == "radial"
+        finally:
+            d.close()
         # the other tab kept its own selection, camera and pattern
         b.click("#reset")
         b.wait_for_function("window.vv.seq > 1 && window.vv.state !== null")
@@ -301,7 +362,7 @@ def test_url_restores_state_and_tabs_are_independent(server, browser):
                 f".startsWith('edge {row['edge']} ')")
             state_c = c.evaluate("window.vv.state")
             assert state_c["selection"] == [row["edge"]]
-            assert state_c["pattern"] == "hatch"
+            assert state_c["pattern"] == "hatch" and state_c["mode"] == "linear"
             assert state_c["camera"] == pytest.approx(state_a["camera"], rel=1e-5, abs=1e-4)
             assert c.input_value("#pattern") == "hatch"
         finally:
@@ -309,6 +370,45 @@ def test_url_restores_state_and_tabs_are_independent(server, browser):
     finally:
         a.close()
         b.close()
+
+
+def test_api_limits_live_tabs_and_page_messages(server, browser):
+    assert _get(server, "/api/edges?limit=0")["edges"] == []
+    for bad, why in (("-1", "limit must be 0 or more, got -1"),
+                     ("abc", "limit 'abc' is not a whole number")):
+        with pytest.raises(urllib.error.HTTPError) as e:
+            _get(server, f"/api/edges?limit={bad}")
+        assert e.value.code == 400 and json.loads(e.value.read())["error"] == why
+    def tabs_settle_at(n):  # a closed tab's websocket closes a moment later
+        t0 = time.monotonic()
+        while _get(server, "/api/health")["tabs"] != n and time.monotonic() - t0 < 20:
+            time.sleep(0.1)
+        return _get(server, "/api/health")
+
+    n0 = 0
+    assert tabs_settle_at(n0)["tabs"] == n0  # the other tests' tabs are closed
+    page = browser.new_page(viewport={"width": 1200, "height": 700})
+    page.set_default_timeout(TIMEOUT_MS)
+    console = []
+    page.on("console", lambda m: console.append(f"{m.type}: {m.text}"))
+    page.on("requestfailed", lambda r: console.append(f"failed: {r.method} {r.url}"))
+    page.on("response", lambda r: r.status >= 400 and console.append(f"{r.status}: {r.url}"))
+    try:
+        page.goto(server["url"] + "?file=sample&sel=99999")
+        _wait_frames(page, 1, 1)
+        # an edge id the case does not have is said, not dropped silently
+        page.wait_for_function("document.getElementById('message').textContent"
+                               ".includes('no edge 99999 in sample')")
+        assert page.evaluate("window.vv.state.selection") == []
+        assert _get(server, "/api/health")["tabs"] == n0 + 1  # the tabs open now
+        # trame's client asks for a session launcher first (POST /paraview/): answered
+        assert console == [], console
+    finally:
+        page.close()
+    health = tabs_settle_at(n0)
+    assert health["tabs"] == n0 and health["tabs_seen"] >= 1, health
+    # no pyvista deprecation warning at the start (extract_surface without algorithm=)
+    assert not any("extract_surface" in ln for ln in server["log"]), server["log"]
 
 
 def test_screenshot_of_page_is_not_blank(server, browser, tmp_path):
