@@ -101,7 +101,7 @@ def _as_polydata(obj, what):
     else:
         mesh = pv.wrap(obj)
     if not isinstance(mesh, pv.PolyData):
-        mesh = mesh.extract_surface()
+        mesh = mesh.extract_surface(algorithm="dataset_surface")
     if mesh.n_points == 0:
         raise ValueError(f"{what} is empty")
     return mesh
