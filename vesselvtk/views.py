@@ -1225,9 +1225,11 @@ class LinkedViews:
         """Sorted edge ids of the selected branches (int64 array; empty for none)."""
         return self._selected.copy()
 
-    def info(self, edge):
+    def info(self, edge, units=None):
         """One text line about ``edge``'s branch: edge id, branch length, mean radius,
-        Strahler order and each per-edge scalar (the hover text)."""
+        Strahler order and each per-edge scalar (the hover text); ``units`` (e.g. ``"mm"``)
+        after each length, radius and wall distance."""
+        u = f" {units}" if units else ""
         edge = int(edge)
         i = int(self._edge_of[edge])
         b = i - 1
@@ -1236,11 +1238,12 @@ class LinkedViews:
         name = self.labels.get(int(self._chains[i][-1]))
         if name:
             parts[0] += f" ({name})"
-        parts.append(f"length {tab['length'][b]:.1f}  mean radius {tab['mean_radius'][b]:.2f}"
-                     f"  Strahler {int(tab['strahler'][b])}")
+        parts.append(f"length {tab['length'][b]:.1f}{u}  mean radius "
+                     f"{tab['mean_radius'][b]:.2f}{u}  Strahler {int(tab['strahler'][b])}")
         names = {"surface": "wall to tumour", "path": "wall to path"}
         for k, v in self.scalars.items():
-            parts.append(f"{names.get(k, k)} {float(v[edge]):.1f}")
+            parts.append(f"{names.get(k, k)} {float(v[edge]):.1f}"
+                         f"{u if k in ('surface', 'path', 'distance') else ''}")
         return "\n".join(parts)
 
     def hover(self, x, y):

@@ -19,7 +19,6 @@ Examples
 from __future__ import annotations
 
 import io
-import re
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -36,12 +35,6 @@ TREE_SUFFIXES = (".swc", ".vtp", ".vtk", ".tre", ".json")
 
 class CaseError(ValueError):
     """A file the server cannot show (names the file and the reason)."""
-
-
-#: The numbers of :meth:`LinkedViews.info <vesselvtk.views.LinkedViews.info>` that are
-#: lengths (branch length, mean radius, wall distances).
-_LENGTHS = re.compile(r"\b(?:length|mean radius|wall to tumour|wall to path) "
-                      r"(?:-?\d+(?:\.\d+)?(?:e[-+]?\d+)?|nan|-?inf)\b")
 
 
 def _jpeg(rgb, quality=88):
@@ -265,10 +258,9 @@ class Case:
         """The side panel text of ``edge``'s branch, with the units of its lengths, radii and
         wall distances: after each number where the case knows them (``mm``, the sample),
         else a last line saying they are the file's."""
-        text = self.lv.info(int(edge))
         if self.units:
-            return _LENGTHS.sub(lambda m: f"{m.group(0)} {self.units}", text)
-        return text + "\n(lengths, radii, distances: file units)"
+            return self.lv.info(int(edge), units=self.units)
+        return self.lv.info(int(edge)) + "\n(lengths, radii, distances: file units)"
 
     def close(self):
         self.lv.close()
