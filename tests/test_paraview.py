@@ -253,6 +253,63 @@ def test_mpirun_two_pvbatch_ranks_equal_serial(tmp_path, tree):
     np.testing.assert_array_equal(whole.point_data["sdf"], ref.point_data["sdf"])
 
 
+SHARED = r"""
+import sys
+from paraview.simple import *
+from paraview import servermanager as sm
+swc, liver_file = sys.argv[1:3]
+ranks = sm.vtkProcessModule.GetProcessModule().GetNumberOfLocalPartitions()
+
+def area(proxy):
+    ia = IntegrateVariables(Input=proxy)
+    ia.UpdatePipeline()
+    return sm.Fetch(ia).GetCellData().GetArray("Area").GetValue(0)
+
+liver = XMLPolyDataReader(FileName=[liver_file])
+tree = VesselTreeReader(FileName=swc)
+tree.UpdatePipeline()
+print("BEFORE", area(liver), liver.GetDataInformation().GetNumberOfPoints(),
+      tree.GetDataInformation().GetNumberOfPoints())
+for name, f in (("meshsdf", VesselMeshSDF), ("carve", VesselCarve)):
+    c = Contour(Input=f(Input=liver, Resolution=40), ContourBy=["POINTS", "sdf"],
+                Isosurfaces=[0.0])
+    print("CONTOUR", name, area(c))
+VesselRisk(Input=tree, Surface=liver).UpdatePipeline()
+VesselSDF(Input=tree, Resolution=32).UpdatePipeline()
+print("AFTER", area(liver), liver.GetDataInformation().GetNumberOfPoints(),
+      tree.GetDataInformation().GetNumberOfPoints())
+print("RANKS", ranks, flush=True)
+"""
+
+
+def test_mpirun_shared_inputs_untouched_and_image_pieces(tmp_path):
+    """Under ``mpirun -np 2``: the filters gather their inputs without changing what a
+    shared upstream holds for its other consumers (the liver's area and the tree's points
+    are those of one copy), and Vessel Mesh SDF / Carve hand out a piece a rank, so their
+    contours have the serial area (not twice it)."""
+    script = tmp_path / "shared.py"
+    script.write_text(SHARED)
+    args = ("pvbatch", str(script), str(SAMPLES / "liver_portal.swc"),
+            str(SAMPLES / "liver_surface.vtp"))
+    runs = {}
+    for mpi in (0, 2):
+        res, log = _vesselvtk_paraview(*args, mpi=mpi)
+        assert f"RANKS {max(mpi, 1)}" in res.stdout, log[-4000:]
+        runs[mpi] = {}
+        for line in res.stdout.splitlines():
+            words = line.split()
+            if words and words[0] in ("BEFORE", "AFTER"):
+                runs[mpi][words[0]] = words[1:]
+            elif words and words[0] == "CONTOUR":
+                runs[mpi][words[1]] = float(words[2])
+    serial, parallel = runs[0], runs[2]
+    assert parallel["AFTER"] == parallel["BEFORE"] == serial["BEFORE"], runs
+    assert serial["BEFORE"][1:] == ["3001", "1001"], serial
+    for name in ("meshsdf", "carve"):
+        np.testing.assert_allclose(parallel[name], serial[name], rtol=1e-9)
+    assert serial["carve"] > serial["meshsdf"] > 6e4
+
+
 def test_pvbatch_example_renders_the_contour(tmp_path):
     """plugins/examples/sdf_mpi.py (small): a PNG of the SDF contour coloured by segment."""
     prefix = tmp_path / "shot"
