@@ -569,7 +569,8 @@ class VesselSDF(_Algorithm):
     def _preflight(self, grid):
         """What fails whatever the extent asked: the Device, and a grid whose share of one
         rank (its voxels over the ranks, a lower bound of the largest piece) is more than
-        SkeletonSDF builds (2^31 voxels) or than the memory holds (8 bytes a voxel)."""
+        SkeletonSDF builds (2^31 voxels) or than the memory holds (16 bytes a voxel: the
+        build's 8 and the output's copy of them)."""
         from vesselvtk.cl import get_runtime
 
         runtime = get_runtime(self._device or None)
@@ -583,7 +584,7 @@ class VesselSDF(_Algorithm):
         if share >= 2**31 - 64:
             raise ValueError(f"{what} is more than 2^31 voxels{' a rank' if ranks > 1 else ''}; "
                              f"{hint}")
-        runtime.check_memory(what, 8 * share, 4 * share, hint=hint)
+        runtime.check_memory(what, 16 * share, 4 * share, hint=hint)
 
     def _piece(self, grid, ext):
         """The (nz, ny, nx) arrays ``sdf`` and ``segment`` of the voxels of ``ext`` only
@@ -592,7 +593,8 @@ class VesselSDF(_Algorithm):
 
         sdf = _vv().SkeletonSDF(grid["tree"], extent=ext, **grid["kw"])
         nx, ny, nz = sdf.out_dims
-        vol = sdf.volume
+        vol = sdf.volume   # a copy (8 bytes a voxel, beside the build's 8 until it goes)
+        del sdf
         return {name: np.asarray(vol.point_data[name]).reshape(nz, ny, nx)
                 for name in ("sdf", "segment")}
 
@@ -643,7 +645,8 @@ class VesselSDF(_Algorithm):
         out.SetOrigin(*sdf["origin"])
         out.SetSpacing(*sdf["spacing"])
         for name in ("sdf", "segment"):
-            arr = numpy_to_vtk(np.ascontiguousarray(piece[name]).ravel(), deep=1)
+            # no copy: the VTK array keeps the numpy array (the piece's own copy) alive
+            arr = numpy_to_vtk(np.ascontiguousarray(piece[name]).ravel(), deep=0)
             arr.SetName(name)
             out.GetPointData().AddArray(arr)
         out.GetPointData().SetActiveScalars("sdf")
