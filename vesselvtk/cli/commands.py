@@ -111,9 +111,9 @@ def cmd_sdf(args):
         kwargs["resolution"] = args.resolution
     sdf = SkeletonSDF(tree, **kwargs)
     sdf.save(args.output)
-    dims = sdf.volume.dimensions
+    dims = sdf.out_dims    # (sdf.volume would copy the whole volume twice to say this)
     print(f"wrote {args.output} ({dims[0]} x {dims[1]} x {dims[2]} voxels, "
-          f"spacing {sdf.volume.spacing[0]:.4g})")
+          f"spacing {sdf.spacing[0]:.4g})")
     return 0
 
 
