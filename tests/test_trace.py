@@ -411,3 +411,19 @@ def test_thin_vessels_are_drawn_whole_by_default():
     assert span[-1] > 230                  # at the centre)
     assert cols[None][thin].all(), np.flatnonzero(~cols[None][thin])
     assert not cols[0.0][thin].all()       # (what the default mends)
+
+
+def test_coincident_surfaces_take_one_label():
+    # a zero-length leaf edge (2) on the end sphere of its parent (1), as dense centerlines
+    # have: the cap belongs to both at float32 rounding; it is drawn as the lower id, not as
+    # salt and pepper of both
+    tree = vv.VesselTree([[0, 0, 0], [10, 0, 0], [10, 0, 0]], [2.0, 2.0, 2.0], [-1, 0, 1])
+    sdf = vv.SkeletonSDF(tree, resolution=64)
+    cam = default_camera(tree.surface_bounds, (96, 96), azimuth=90, zoom=1.5)  # from +x
+    g = trace(sdf, cam, size=(96, 96))
+    mask = g.point_data["mask"].astype(bool).reshape(96, 96)
+    inner = ndimage.binary_erosion(mask, iterations=2)   # grazing rays at the outline: the
+    seg = np.asarray(g.point_data["segment"]).reshape(96, 96)   # two spheres' t drift apart
+    assert inner.sum() > 500
+    assert set(np.unique(seg[inner]).tolist()) == {1}, np.unique(seg[inner], return_counts=True)
+    assert (seg[mask] == 1).mean() > 0.98

@@ -272,6 +272,14 @@
     }                                                                                       \
 } while (0)
 
+/* The first hit of a ray over the bin's segments: a nearer t, or a t within float32
+ * rounding of the best (4e-6 of it, a few ulps) and a lower edge id, so that coincident
+ * surfaces (two edges' records meeting on one node sphere, a zero-length edge on its
+ * parent's end) take one label instead of salt and pepper. */
+#define VV_FIRST(t, th, e, B)                                                              \
+    (((t) < (th) * (1.0f - 4e-6f)) |                 /* t >= 0: ray parameters */         \
+     (((t) <= (th) * (1.0f + 4e-6f)) & ((int16)(e) < (B))))
+
 /* Normal, segment, depth and the writes of one pixel after the march (W1 / W3: the stores,
  * to the global buffers at pix in trace_pixel, to the tile's private rows in trace_tile). */
 #define FINISH() do {                                                                     \
@@ -516,8 +524,7 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
                     if (anyin) {
                         float16 d0;
                         SC_DIST(float16, int16, VV_SQRT16, S, P0X, P0Y, P0Z, d0);
-                        const int16 in = live & (d0 < 0.0f) & ((T0 < th) | ((T0 == th) &
-                                                                  ((int16)(e) < B)));
+                        const int16 in = live & (d0 < 0.0f) & VV_FIRST(T0, th, e, B);
                         th = in ? T0 : th;
                         B = in ? (int16)(e) : B;
                     }
@@ -529,8 +536,7 @@ __kernel void trace_tile(TRACE_ARGS CULL_ARGS)
                 float16 tr;
                 SC_RAY(float16, int16, VV_SQRT16, S, ax, ay, az, DX, DY, DZ, T0 - tc, tr);
                 const float16 tt = tc + tr;
-                const int16 m = live & (tr < VV_BIG) & (tt <= T1) &
-                                ((tt < th) | ((tt == th) & ((int16)(e) < B)));
+                const int16 m = live & (tr < VV_BIG) & (tt <= T1) & VV_FIRST(tt, th, e, B);
                 th = m ? tt : th;
                 B = m ? (int16)(e) : B;
             }
