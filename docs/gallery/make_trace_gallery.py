@@ -11,7 +11,7 @@ from vesselvtk.render.view3d import render_png
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent
 brava = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "brava" / "BH0002.CNG.swc"
 liver = vv.SkeletonSDF(vv.read_tree(vv.samples.sample_path("liver_portal.swc")), resolution=128)
-render_png(liver, out / "trace_liver_lit.png", 512, zoom=1.6, color_by="layout")
+render_png(liver, out / "trace_liver_lit.png", 512, zoom=1.6, color_by="layout", silhouette=0)
 render_png(liver, out / "trace_liver_silhouette.png", 512, zoom=1.6, azimuth=40, elevation=15,
            color_by="radius", silhouette=2.0)
 render_png(liver, out / "trace_liver_shadows_contours.png", 512, zoom=1.6, azimuth=40,
@@ -19,6 +19,6 @@ render_png(liver, out / "trace_liver_shadows_contours.png", 512, zoom=1.6, azimu
 if brava.exists():
     b = vv.SkeletonSDF(vv.read_tree(brava), resolution=128)
     render_png(b, out / "trace_brava_lit.png", 512, zoom=1.5, elevation=-90,
-               color_by="strahler")
+               color_by="strahler", silhouette=0)
     render_png(b, out / "trace_brava_silhouette.png", 512, zoom=1.5, elevation=-90,
                color_by="layout", silhouette=2.0, depth_shadows=True)
