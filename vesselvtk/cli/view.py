@@ -52,12 +52,6 @@ def add_view_command(sub):
     return p
 
 
-def _read_mesh(path, what):
-    if not Path(path).exists():
-        raise UsageError(f"{path}: no such {what} file")
-    return read_surface(path, what)
-
-
 def views_from_args(args, *, off_screen=None):
     """The :class:`~vesselvtk.LinkedViews` that ``vesselvtk view`` opens for ``args``."""
     from ..views import LinkedViews
@@ -68,9 +62,9 @@ def views_from_args(args, *, off_screen=None):
     tree = read_input(args.file, args)
     tumours = []
     for f in args.surface or []:
-        tumours += split_surfaces(_read_mesh(f, "surface"))
-    path = _read_mesh(args.path, "path") if args.path else None
-    organ = _read_mesh(args.organ, "organ") if args.organ else None
+        tumours += split_surfaces(read_surface(f, "surface"))
+    path = read_surface(args.path, "path") if args.path else None
+    organ = read_surface(args.organ, "organ") if args.organ else None
     color_by = args.color_by
     for needs, given, option in (("surface", tumours, "--surface"), ("path", path, "--path")):
         if color_by == needs and given in (None, []):
