@@ -13,7 +13,7 @@ pytest.importorskip("distributed")
 zarr = pytest.importorskip("zarr")
 
 import vesselvtk as vv  # noqa: E402
-from vesselvtk.distributed import (BrickError, assign_bricks, build_sdf,  # noqa: E402
+from vesselvtk.distributed import (BrickError, DistributedSDF, assign_bricks, build_sdf,  # noqa: E402
                                    resolution_spacing, sdf_grid)
 
 SPACING = 1.4  # large_liver_tree(3000) -> a 160 x 116 x 91 grid: 64^3 bricks do not divide it
@@ -213,6 +213,15 @@ def test_region(built):
         vol.region((1, 0, 0, 1, 0, 1))
     with pytest.raises(ValueError, match="level"):
         vol.to_dask(level=vol.levels)
+    # the store reopened from its own metadata reads the same
+    again = DistributedSDF.open(vol.store)
+    assert (again.dims, again.brick, again.levels) == (vol.dims, vol.brick, vol.levels)
+    np.testing.assert_array_equal(again.origin, vol.origin)
+    np.testing.assert_array_equal(again.spacing, vol.spacing)
+    np.testing.assert_array_equal(np.asarray(again.region((-20.0, 10.0, -5.0, 5.0, 0.0, 14.0))
+                                             .point_data["sdf"]), np.asarray(img.point_data["sdf"]))
+    with pytest.raises(ValueError, match="not a vesselvtk SDF store"):
+        DistributedSDF.open(vol.store + "-missing")
 
 
 def test_worker_killed_mid_build(built, tree, client, tmp_path):
@@ -272,6 +281,8 @@ def test_bad_arguments(tree, tmp_path):
         build_sdf(tree, spacing=1.0, brick=64, store=None)
     with pytest.raises(BrickError, match="spacing"):
         build_sdf(tree, spacing=-1.0, brick=64, store=tmp_path / "x.zarr")
+    with pytest.raises(BrickError, match="n_workers must be at least 1"):
+        build_sdf(tree, spacing=1.0, brick=64, store=tmp_path / "x.zarr", n_workers=0)
     assert not (tmp_path / "x.zarr").exists()
 
 
@@ -290,3 +301,10 @@ def test_cli_zarr(client, tmp_path, capsys):
     assert main(["sdf", str(swc), "-o", str(tmp_path / "t.vti"), "--scheduler", addr]) == 2
     assert main(["sdf", str(swc), "-o", str(tmp_path / "u.zarr"), "--brick", "20",
                  "--scheduler", addr]) == 2
+    capsys.readouterr()
+    assert main(["sdf", str(swc), "-o", str(tmp_path / "w.zarr"), "--workers", "0"]) == 2
+    err = capsys.readouterr().err   # at once: no progress bar, no 30 s wait for workers
+    assert "--workers must be at least 1" in err and "sdf bricks" not in err, err
+    assert main(["sdf", str(swc), "-o", str(tmp_path / "b.vti"), "--brick", "64"]) == 2
+    assert "--brick needs a .zarr output" in capsys.readouterr().err
+    assert not (tmp_path / "w.zarr").exists() and not (tmp_path / "b.vti").exists()

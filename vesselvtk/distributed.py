@@ -374,6 +374,30 @@ class DistributedSDF:
     report: list = field(default_factory=list)
     seconds: float = 0.0
 
+    @classmethod
+    def open(cls, store) -> "DistributedSDF":
+        """The handle of a store :func:`build_sdf` (or ``vesselvtk sdf -o OUT.zarr``) wrote,
+        from its own metadata (``report`` empty, ``seconds`` 0).
+
+        Examples
+        --------
+        >>> from vesselvtk.distributed import DistributedSDF
+        >>> vol = DistributedSDF.open("liver.zarr")        # doctest: +SKIP
+        >>> vol.region((-10, 10, -10, 10, -10, 10))        # doctest: +SKIP
+        """
+        import zarr
+
+        try:
+            root = zarr.open_group(str(store), mode="r")
+            meta = dict(root.attrs["vesselvtk"])
+            levels = len(root.attrs["multiscales"][0]["datasets"])
+        except (KeyError, IndexError, FileNotFoundError, ValueError) as err:
+            raise ValueError(f"{store}: not a vesselvtk SDF store ({err!r})") from None
+        return cls(store=str(store), origin=np.asarray(meta["origin"], np.float64),
+                   spacing=np.asarray(meta["spacing"], np.float64),
+                   dims=tuple(int(v) for v in meta["dims"]), brick=int(meta["brick"]),
+                   levels=levels)
+
     def _component(self, name, level):
         if name not in ("sdf", "segment"):
             raise ValueError(f"name must be 'sdf' or 'segment', got {name!r}")
@@ -499,6 +523,8 @@ def build_sdf(tree, *, spacing, brick: int = 256, store, client=None, halo: int 
     halo = int(halo)
     if halo < 0:
         raise BrickError(f"halo must be >= 0, got {halo}")
+    if client is None and not int(n_workers) >= 1:
+        raise BrickError(f"n_workers must be at least 1, got {n_workers}")
     if store is None:
         raise BrickError("build_sdf needs a store (a path or URL for the Zarr output)")
     t_start = time.perf_counter()

@@ -102,8 +102,10 @@ def cmd_sdf(args):
     tree = read_input(args.file, args)
     if Path(args.output).suffix.lower() == ".zarr":
         return _sdf_zarr(tree, args)
-    if args.scheduler is not None:
-        raise UsageError("--scheduler needs a .zarr output")
+    for option, value, default in (("--scheduler", args.scheduler, None),
+                                   ("--brick", args.brick, 256), ("--workers", args.workers, 2)):
+        if value != default:
+            raise UsageError(f"{option} needs a .zarr output")
     kwargs = {"device": args.device}
     if args.spacing is not None:
         kwargs["spacing"] = args.spacing
@@ -121,6 +123,10 @@ def _sdf_zarr(tree, args):
     """``sdf -o OUT.zarr``: :func:`vesselvtk.distributed.build_sdf`, a bar over the bricks."""
     from ..distributed import build_sdf, resolution_spacing
 
+    if args.scheduler is None and args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    if args.brick < 16 or args.brick % 16:
+        raise UsageError(f"--brick must be a positive multiple of 16 voxels, got {args.brick}")
     spacing = args.spacing if args.spacing is not None else resolution_spacing(tree, args.resolution)
     client = None
     if args.scheduler is not None:
