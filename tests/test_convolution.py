@@ -309,3 +309,24 @@ def test_a_tree_of_zero_length_edges_is_refused():
     tree = vv.VesselTree([[1, 2, 3], [1, 2, 3]], [1.0, 1.0], [-1, 0])
     with pytest.raises(ValueError, match="every edge of the tree has zero length"):
         convolution_surface(tree)
+
+
+def test_thin_vessels_lost_by_the_convolution_surface_are_counted():
+    # edges thinner than the voxel that get no vertex: one warning with their count, as the
+    # SDF mesh says, pointing at the caller; none where the grid resolves every vessel
+    import warnings
+
+    from vesselvtk.geometry import tree_segments, vanished_thin_edges
+
+    tree = vv.VesselTree([[0, 0, 0], [10, 0, 0], [20, 0, 0], [30, 0, 0], [30, 6, 0]],
+                         [2.0, 2.0, 0.15, 0.15, 0.15], [-1, 0, 1, 2, 3])
+    tim = {}
+    with pytest.warns(UserWarning, match="edges have no surface in the convolution mesh") as rec:
+        mesh = convolution_surface(tree, resolution=32, timings=tim)
+    lost = vanished_thin_edges(tree_segments(tree), mesh.point_data["segment"], tim["spacing"])
+    assert lost.size >= 1 and str(rec[0].message).startswith(f"{lost.size} of 4 edges")
+    assert rec[0].filename == __file__
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fine = convolution_surface(tree, spacing=0.1)
+    assert set(np.unique(fine.point_data["segment"]).tolist()) == {1, 2, 3, 4}

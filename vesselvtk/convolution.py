@@ -76,7 +76,9 @@ import time
 import numpy as np
 
 from .cl import nd_range
-from .geometry import column_bounds, dot3, float32_margin, segment_clusters, tree_segments
+from .errors import warn
+from .geometry import (column_bounds, dot3, float32_margin, segment_clusters, tree_segments,
+                       vanished_thin_edges)
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -562,7 +564,9 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
         Radius per kernel segment (:func:`convolution_segments`).
     label : bool, default True
         Add point data ``segment`` (nearest edge id of the exact sphere-cone union) and
-        ``Radius`` (the tree's interpolated radius there).
+        ``Radius`` (the tree's interpolated radius there). With labels, a warning counts
+        the edges thinner than a voxel that got no vertex (they vanish, or their vessels
+        break into blobs).
     device : optional
         OpenCL device (see :func:`vesselvtk.cl.get_runtime`).
     timings : dict, optional
@@ -623,6 +627,13 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
             cl.enqueue_copy(rt.queue, seg, seg_buf, wait_for=[ev_label])
             cl.enqueue_copy(rt.queue, rad, rad_buf).wait()
         arrays.update(segment=seg, Radius=rad)
+        _, _, ra, rb, edges = st["segments"]
+        lost = vanished_thin_edges(st["segments"], seg, float(np.max(h)))
+        if lost.size:
+            warn(f"{lost.size} of {edges.size} edges have no surface in the convolution "
+                 f"mesh: their radius (down to {min(ra.min(), rb.min()):.3g}) is under the "
+                 f"grid's voxel size {float(np.max(h)):.3g}, and the thin vessels that remain "
+                 f"may be strings of blobs; a finer spacing keeps them")
     mesh = to_polydata(points, nrm, tri, **arrays)
     bar.update(1)
     bar.close()

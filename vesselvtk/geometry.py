@@ -134,6 +134,27 @@ def tree_segments(tree):
     return points[par], points[ids], radii[par], radii[ids], ids
 
 
+def vanished_thin_edges(segments, seen, h, level=0.0) -> np.ndarray:
+    """The edges thinner than a voxel (both end radii + ``level`` under ``h``) that have no
+    vertex in a mesh: ``segments`` from :func:`tree_segments`, ``seen`` the mesh's
+    ``segment`` point data. What a level set sampled at ``h`` loses.
+
+    Examples
+    --------
+    >>> import vesselvtk as vv
+    >>> from vesselvtk.geometry import tree_segments, vanished_thin_edges
+    >>> t = vv.VesselTree([[0, 0, 0], [10, 0, 0], [20, 0, 0]], [2.0, 2.0, 0.2], [-1, 0, 1])
+    >>> vanished_thin_edges(tree_segments(t), [1, 1], h=1.0).tolist()
+    []
+    >>> t = vv.VesselTree([[0, 0, 0], [10, 0, 0], [20, 0, 0]], [2.0, 0.3, 0.2], [-1, 0, 1])
+    >>> vanished_thin_edges(tree_segments(t), [1, 1], h=1.0).tolist()
+    [2]
+    """
+    _, _, ra, rb, edges = segments
+    thin = edges[np.maximum(ra, rb) + level < h]
+    return np.setdiff1d(thin, np.asarray(seen)) if thin.size else thin
+
+
 def segment_records(a, b, ra, rb, ids, origin):
     """Pack segments into the kernels' float16 records (see ``kernels/sphere_cone.h``).
 

@@ -68,7 +68,8 @@ from .cl.cellgrid import (CELL, DeviceBuild, bin_into_cells, cell_grid, cell_ran
                           kernel_scalars, maxn_option, row_sizes)
 from .errors import warn
 from .geometry import (as_points, column_bounds, exact_sdf, float32_margin, segment_boxes,
-                       segment_clusters, segment_records, tree_segments)
+                       segment_clusters, segment_records, tree_segments,
+                       vanished_thin_edges)
 from .progress import progress
 
 if TYPE_CHECKING:  # annotations only
@@ -1012,13 +1013,11 @@ def _warn_vanished(sdf, mesh, level):
     the edges outside it anyway)."""
     if sdf.extent is not None:
         return
-    _, _, ra, rb, edges = tree_segments(sdf.tree)
+    segments = tree_segments(sdf.tree)
+    _, _, ra, rb, edges = segments
     h = float(np.max(sdf.spacing))
-    thin = edges[np.maximum(ra, rb) + level < h]
-    if not thin.size:
-        return
     seen = np.asarray(mesh.point_data["segment"]) if mesh.n_points else np.empty(0, np.int32)
-    lost = np.setdiff1d(thin, seen)
+    lost = vanished_thin_edges(segments, seen, h, level)
     if lost.size:
         warn(
             f"{lost.size} of {edges.size} edges have no surface in the mesh: their radius "

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..compare import branch_nodes, compare_surface
 from ..convolution import convolution_surface
-from ..geometry import label_points
+from ..geometry import label_points, tree_segments
 from ..io import read_tree
 from ..samples import liver_tree
 from ..sdf import SkeletonSDF, sdf_mesh
@@ -100,6 +100,18 @@ def format_comparison(results, *, units="mm"):
     return "\n".join(lines)
 
 
+def _thin_note(tree, h):
+    """A line on the edges thinner than the voxel size ``h``, which neither mesh keeps whole
+    (their coverage in the table), and the spacing that resolves them; '' when none is."""
+    _, _, ra, rb, _ = tree_segments(tree)
+    thin = int(np.sum(np.maximum(ra, rb) < h))
+    if not thin:
+        return ""
+    return (f"\nthin vessels: {thin} of {ra.size} edges have a radius under the voxel size "
+            f"{h:.3g} (down to {float(np.min(tree.radii)):.2g}), which the meshes may lose or break "
+            f"them (edges covered); --spacing {float(np.min(tree.radii)):.2g} resolves them")
+
+
 def compare_command(path, resolution=128, write_prefix=None, *, spacing=None, device=None):
     """``vesselvtk compare FILE``: the convolution surface and the SDF mesh against the union.
 
@@ -142,14 +154,8 @@ def compare_command(path, resolution=128, write_prefix=None, *, spacing=None, de
         warnings.simplefilter("always")
         smesh = sdf_mesh(sdf)
     t2 = time.perf_counter()
-    lost = ""
-    for w in caught:
-        msg = str(w.message)
-        if "have no surface in the mesh" in msg:   # the library's hint is a keyword
-            lost = (f"\nSDF mesh: {msg.split(':')[0]} (their radius is under the voxel size "
-                    f"{float(np.max(sdf.spacing)):.3g}; --spacing "
-                    f"{float(np.min(tree.radii)):.2g} resolves them)")
-        else:
+    for w in caught:   # the vanished-edge warning is said below, for both meshes
+        if "have no surface in the mesh" not in str(w.message):
             warnings.warn(w.message, w.category)
     h = float(np.max(sdf.spacing))
     for name, mesh, dt in (("convolution", conv, t1 - t0), ("sdf", smesh, t2 - t1)):
@@ -161,7 +167,7 @@ def compare_command(path, resolution=128, write_prefix=None, *, spacing=None, de
     text = format_comparison(results)
     text = (f"{path}: {tree.n_edges} edges, convolution grid {tim.get('dims')}, "
             f"SDF grid {tuple(sdf.dims)}, spacing {tim.get('spacing', float('nan')):.4g} / "
-            f"{float(np.max(sdf.spacing)):.4g}\n" + text + lost)
+            f"{float(np.max(sdf.spacing)):.4g}\n" + text + _thin_note(tree, h))
     if write_prefix is not None:
         prefix = str(write_prefix)
         for name, mesh in meshes.items():
