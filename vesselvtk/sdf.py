@@ -518,7 +518,10 @@ class SkeletonSDF(DeviceBuild):
         """The zero level set (or the ``level`` offset surface) as a ``pyvista.PolyData``.
 
         The triangles of VTK's flying edges on :attr:`volume`, made on the device
-        (:func:`sdf_mesh`); point data ``segment`` from the nearest voxel.
+        (:func:`sdf_mesh`); point data ``segment`` from the nearest voxel (93 % of the
+        sample's vertices name the exactly nearest edge, the rest a neighbour within a
+        voxel; ``sdf.closest_segment(mesh.points)`` gives the exact ones, at 3-6x the
+        mesh's time).
         Save it with ``mesh.save("vessels.vtp")`` or ``.stl``. Vessels thinner than the
         grid's voxels break up or vanish from a level set sampled on it (a warning says how
         many edges got no vertex); ``min_radius="voxel"`` keeps them one voxel thick
