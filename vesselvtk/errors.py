@@ -58,6 +58,8 @@ class TreeError(ValueError):
         The file the tree was read from.
     line : int, optional
         The 1-based line number in ``path``.
+    what : str, default "node"
+        What the ids are (``"point id"`` for the points of a polydata file).
 
     Examples
     --------
@@ -69,14 +71,15 @@ class TreeError(ValueError):
     negative radius at node [0]
     """
 
-    def __init__(self, message: str, *, nodes=None, path=None, line=None):
+    def __init__(self, message: str, *, nodes=None, path=None, line=None, what="node"):
         self.nodes = None if nodes is None else [int(n) for n in nodes]
         self.path = None if path is None else str(path)
         self.line = None if line is None else int(line)
         self.reason = message
+        self.what = what
         text = message
         if self.nodes:
-            text = f"{text} at node{'s' if len(self.nodes) > 1 else ''} {_short_list(self.nodes)}"
+            text = f"{text} at {what}{'s' if len(self.nodes) > 1 else ''} {_short_list(self.nodes)}"
         where = self.path or ""
         if self.line is not None:
             where = f"{where}:{self.line}" if where else f"line {self.line}"
@@ -87,4 +90,4 @@ class TreeError(ValueError):
     def with_location(self, path=None, line=None) -> "TreeError":
         """Return a copy of this error that names ``path`` (and ``line``)."""
         return TreeError(self.reason, nodes=self.nodes, path=path or self.path,
-                         line=line if line is not None else self.line)
+                         line=line if line is not None else self.line, what=self.what)

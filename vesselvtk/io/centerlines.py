@@ -433,11 +433,11 @@ def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=N
     by_position = len(cells) > 1 and not (uses > 1).any()
     bad = used[~np.isfinite(points[used]).all(axis=1)]
     if bad.size:
-        raise TreeError("non-finite coordinates at point ids", nodes=bad, path=source)
+        raise TreeError("non-finite coordinates", nodes=bad, path=source, what="point id")
     bad = used[~np.isfinite(radii[used]) | (radii[used] < 0)]
     if bad.size:
-        raise TreeError(f"radius {radius_name!r} is negative or not finite at point ids",
-                        nodes=bad, path=source)
+        raise TreeError(f"radius {radius_name!r} is negative or not finite", nodes=bad,
+                        path=source, what="point id")
     span = np.ptp(points[used], axis=0).max() if used.size else 0.0
     eps = 1e-9 * max(span, 1.0)
 
@@ -499,8 +499,9 @@ def tree_from_polydata(poly, *, radius=None, root=None, tolerance=0.05, source=N
         for start in range(n_nodes):
             cyc = _find_cycle(graph.adj, start)
             if cyc:
-                raise TreeError("the lines form a cycle through point ids",
-                                nodes=[graph.rep[c] for c in cyc], path=source)
+                raise TreeError("the lines form a cycle",
+                                nodes=[graph.rep[c] for c in cyc], path=source,
+                                what="point id")
         raise TreeError("the lines form a cycle", path=source)  # pragma: no cover
 
     # root(s)
