@@ -46,7 +46,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -388,9 +388,9 @@ class DistributedSDF:
         import zarr
 
         try:
-            root = zarr.open_group(str(store), mode="r")
-            meta = dict(root.attrs["vesselvtk"])
-            levels = len(root.attrs["multiscales"][0]["datasets"])
+            attrs: dict[str, Any] = dict(zarr.open_group(str(store), mode="r").attrs)
+            meta = attrs["vesselvtk"]
+            levels = len(attrs["multiscales"][0]["datasets"])
         except (KeyError, IndexError, FileNotFoundError, ValueError) as err:
             raise ValueError(f"{store}: not a vesselvtk SDF store ({err!r})") from None
         return cls(store=str(store), origin=np.asarray(meta["origin"], np.float64),
