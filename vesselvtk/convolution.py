@@ -629,7 +629,7 @@ def convolution_surface(tree: VesselTree, resolution: int = 128, *,
         arrays.update(segment=seg, Radius=rad)
         _, _, ra, rb, edges = st["segments"]
         lost = vanished_thin_edges(st["segments"], seg, float(np.max(h)))
-        if lost.size:
+        if lost.size and seg.size:   # (an empty surface has another cause: iso, cutoff)
             warn(f"{lost.size} of {edges.size} edges have no surface in the convolution "
                  f"mesh: their radius (down to {min(ra.min(), rb.min()):.3g}) is under the "
                  f"grid's voxel size {float(np.max(h)):.3g}, and the thin vessels that remain "

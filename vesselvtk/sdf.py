@@ -1014,13 +1014,12 @@ def _warn_vanished(sdf, mesh, level):
     """Warn when edges thinner than a voxel (radius + ``level`` under the largest spacing)
     have no vertex in ``mesh``, the exact level set of a whole grid (a piece's mesh lacks
     the edges outside it anyway)."""
-    if sdf.extent is not None:
+    if sdf.extent is not None or not mesh.n_points:   # (an empty mesh: the level's doing)
         return
     segments = tree_segments(sdf.tree)
     _, _, ra, rb, edges = segments
     h = float(np.max(sdf.spacing))
-    seen = np.asarray(mesh.point_data["segment"]) if mesh.n_points else np.empty(0, np.int32)
-    lost = vanished_thin_edges(segments, seen, h, level)
+    lost = vanished_thin_edges(segments, mesh.point_data["segment"], h, level)
     if lost.size:
         warn(
             f"{lost.size} of {edges.size} edges have no surface in the mesh: their radius "
