@@ -152,7 +152,12 @@ def vanished_thin_edges(segments, seen, h, level=0.0) -> np.ndarray:
     """
     _, _, ra, rb, edges = segments
     thin = edges[np.maximum(ra, rb) + level < h]
-    return np.setdiff1d(thin, np.asarray(seen)) if thin.size else thin
+    seen = np.asarray(seen, np.int64)
+    if not thin.size or not seen.size:
+        return thin
+    hit = np.zeros(max(int(edges.max()), int(seen.max())) + 1, bool)   # (no sort: O(n))
+    hit[seen[seen >= 0]] = True
+    return thin[~hit[thin]]
 
 
 def segment_records(a, b, ra, rb, ids, origin):
