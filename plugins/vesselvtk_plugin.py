@@ -581,10 +581,10 @@ class VesselSDF(_Algorithm):
         per_rank = f", {share:,} a rank" if ranks > 1 else ""
         what = f"the grid of {nx} x {ny} x {nz} voxels ({n:,}{per_rank})"
         hint = "raise Spacing or lower Resolution" + (" (or use more ranks)" if ranks > 1 else "")
-        if share >= 2**31 - 64:
-            raise ValueError(f"{what} is more than 2^31 voxels{' a rank' if ranks > 1 else ''}; "
-                             f"{hint}")
-        runtime.check_memory(what, 16 * share, 4 * share, hint=hint)
+        _vv()
+        from vesselvtk.sdf import check_volume
+
+        check_volume(share, what=what, copies=2, runtime=runtime, hint=hint)
 
     def _piece(self, grid, ext):
         """The (nz, ny, nx) arrays ``sdf`` and ``segment`` of the voxels of ``ext`` only

@@ -76,7 +76,8 @@ if TYPE_CHECKING:  # annotations only
     import pyvista as pv
 
 
-__all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh"]
+__all__ = ["SkeletonSDF", "VolumeTooLargeError", "segment_records", "sdf_mesh", "check_volume",
+           "MAX_VOXELS"]
 
 _CLOSEST_KEEP = 1 << 21  # closest_segment keeps its device buffers for calls up to this size
 
@@ -101,6 +102,40 @@ def _release(event, keep):
     except Exception:  # noqa: BLE001 - at interpreter exit the context may be gone
         pass
     del keep
+
+
+#: The most voxels a SkeletonSDF (or a piece of one) holds: its kernels index voxels in int.
+MAX_VOXELS = 2**31 - 64
+
+
+def check_volume(n_voxels: int, *, what: str | None = None, need: int | None = None,
+                 copies: int = 1, runtime=None, device=None, memory: bool = True,
+                 hint: str = "lower the resolution or increase the spacing") -> None:
+    """Refuse a volume of ``n_voxels`` before anything is allocated
+    (:class:`VolumeTooLargeError`): more than :data:`MAX_VOXELS`, or (``memory``) ``need``
+    bytes (default the build's 8 bytes a voxel) times ``copies`` beyond what the host and
+    the device hold. Callers that keep copies of the volume (a ParaView output) pass them;
+    ``hint`` ends the message (what to change, in the caller's terms).
+
+    Examples
+    --------
+    >>> from vesselvtk.sdf import check_volume, VolumeTooLargeError
+    >>> check_volume(128 ** 3)
+    >>> try:
+    ...     check_volume(3 * 10 ** 9)
+    ... except VolumeTooLargeError as err:
+    ...     print(str(err).split(": ")[1].split(";")[0])
+    more than 2^31 voxels is not supported
+    """
+    n = int(n_voxels)
+    what = what or f"a volume of {n:,} voxels"
+    need = (8 * n if need is None else int(need)) * int(copies)
+    if n >= MAX_VOXELS:
+        raise VolumeTooLargeError(f"{what} needs {gib(need)}: more than 2^31 voxels is not "
+                                  f"supported; {hint}")
+    if memory:
+        rt = runtime if runtime is not None else get_runtime(device)
+        rt.check_memory(what, need, 4 * n, error=VolumeTooLargeError, hint=hint)
 
 
 class SkeletonSDF(DeviceBuild):
@@ -363,8 +398,7 @@ class SkeletonSDF(DeviceBuild):
         nvox = math.prod(self.out_dims)
         what = f"SkeletonSDF with dims {self.out_dims} ({nvox:,} voxels)"
         where = f"{what} needs {gib(need)}"
-        if nvox >= 2**31 - 64:
-            raise VolumeTooLargeError(f"{where}: more than 2^31 voxels is not supported")
+        check_volume(nvox, what=what, need=need, runtime=self.runtime, memory=False)
         if self._box_info[2] >= 2**32:
             raise VolumeTooLargeError(f"{where}: the segments' boxes cover more than 2^32 cells")
         if max(self.cell_dims) > 1024:
