@@ -916,39 +916,18 @@ class _ImageFilter(_Algorithm):
             return 1
         if ext == whole:
             out.ShallowCopy(img)
-        else:
-            _crop(img, ext, out)
+        else:   # the voxels of ext, extent and arrays kept (VTK's own sub-volume filter)
+            from vtkmodules.vtkImagingCore import vtkExtractVOI
+
+            voi = vtkExtractVOI()
+            voi.SetInputData(img)
+            voi.SetVOI(*ext)
+            voi.Update()
+            out.ShallowCopy(voi.GetOutput())
         ghosts = info.Get(_sddp().UPDATE_NUMBER_OF_GHOST_LEVELS()) or 0
         if ghosts > 0 and ext != whole:
             _mark_ghosts(out, ext, whole, ghosts)
         return 1
-
-
-def _crop(img, ext, out):
-    """``out`` = the voxels of ``ext`` of ``img`` (point data only, copied)."""
-    import numpy as np
-    from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
-
-    e0 = img.GetExtent()
-    nx, ny, nz = img.GetDimensions()
-    i0, i1, j0, j1, k0, k1 = (ext[a] - e0[2 * (a // 2)] for a in range(6))
-    out.SetExtent(*ext)
-    out.SetOrigin(img.GetOrigin())
-    out.SetSpacing(img.GetSpacing())
-    src = img.GetPointData()
-    for i in range(src.GetNumberOfArrays()):
-        a = src.GetArray(i)
-        if a is None:
-            continue
-        nc = a.GetNumberOfComponents()
-        v = vtk_to_numpy(a).reshape(nz, ny, nx, nc)[k0:k1 + 1, j0:j1 + 1, i0:i1 + 1]
-        arr = numpy_to_vtk(np.ascontiguousarray(v).reshape(-1, nc) if nc > 1
-                           else np.ascontiguousarray(v).ravel(), deep=1)
-        arr.SetName(a.GetName())
-        out.GetPointData().AddArray(arr)
-    scalars = src.GetScalars()
-    if scalars is not None:
-        out.GetPointData().SetActiveScalars(scalars.GetName())
 
 
 def _surface(poly, what):

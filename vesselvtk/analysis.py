@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import TreeError
-from .io.surfaces import outward, polygon_count
+from .io.surfaces import outward, polygon_count, read_surface
 
 if TYPE_CHECKING:  # annotations only
     import pyvista as pv
@@ -87,17 +87,7 @@ def _as_polydata(obj, what):
     import pyvista as pv
 
     if isinstance(obj, (str, bytes)) or hasattr(obj, "__fspath__"):
-        import warnings
-
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                mesh = pv.read(obj)
-            except Exception as err:  # noqa: BLE001 - any reader failure is the user's file
-                raise ValueError(f"{what}: cannot read {obj}: {err}") from err
-        if caught or mesh is None or mesh.n_points == 0:
-            why = str(caught[0].message).splitlines()[0] if caught else "no points"
-            raise ValueError(f"{what}: cannot read {obj}: {why}")
+        mesh = read_surface(os.fsdecode(obj), what)   # names the file; a surface has polygons
     else:
         mesh = pv.wrap(obj)
     if not isinstance(mesh, pv.PolyData):

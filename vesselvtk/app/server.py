@@ -417,8 +417,9 @@ class VesselApp:
         except Exception as err:  # a bad file: the tab hears why, the server goes on
             self.files.pop(key, None)
             dest.unlink(missing_ok=True)
-            # the file's own name, once; the server's folder stays out of it
-            msg = str(err).replace(str(dest), raw).replace(str(self.upload_dir), "")
+            # the file's own name, once (load_case names it by key, without the server's
+            # folder: cases._own_name)
+            msg = str(err)
             if key != raw:
                 msg = re.sub(rf"(?<![\w.-]){re.escape(key)}(?![\w-])", raw, msg)
             if not msg.startswith(raw):

@@ -125,8 +125,6 @@ def _sdf_zarr(tree, args):
 
     if args.scheduler is None and args.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
-    if args.brick < 16 or args.brick % 16:
-        raise UsageError(f"--brick must be a positive multiple of 16 voxels, got {args.brick}")
     spacing = args.spacing if args.spacing is not None else resolution_spacing(tree, args.resolution)
     client = None
     if args.scheduler is not None:
@@ -135,18 +133,20 @@ def _sdf_zarr(tree, args):
         client = Client(args.scheduler)
     from tqdm import tqdm
 
-    bar = tqdm(total=None, unit="brick", desc="sdf bricks")
+    bars = []   # made at the first brick: build_sdf's argument errors come before any bar
 
     def progress(done, total):
-        bar.total = total
-        bar.update(done - bar.n)
+        if not bars:
+            bars.append(tqdm(total=total, unit="brick", desc="sdf bricks"))
+        bars[0].update(done - bars[0].n)
 
     try:
         vol = build_sdf(tree, spacing=spacing, brick=args.brick, store=args.output,
                         client=client, n_workers=args.workers, progress=progress,
                         device=args.device)
     finally:
-        bar.close()
+        for bar in bars:
+            bar.close()
         if client is not None:
             client.close()
     nx, ny, nz = vol.dims

@@ -69,7 +69,8 @@ def read_surface(path, what: str = "surface"):
         try:
             mesh = pv.read(name)
         except Exception as err:  # noqa: BLE001 - VTK readers raise many kinds
-            raise ValueError(f"{name}: cannot read the {what} ({err})") from None
+            why = (str(err).strip().splitlines() or [type(err).__name__])[0]
+            raise ValueError(f"{name}: cannot read the {what} ({why})") from None
     if mesh is None or mesh.n_points == 0:
         why = str(caught[0].message).splitlines()[0] if caught else "no points"
         raise ValueError(f"{name}: cannot read the {what} ({why})")
